@@ -1,0 +1,49 @@
+//! The command line: one subcommand per job, each with its own `--help`.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+use crate::cmd;
+
+/// PoseStreamer: real-time 6-DoF pose tracking of fast, previously unseen objects from stereo RGB and
+/// stereo event cameras, on a CPU.
+#[derive(Debug, Parser)]
+#[command(name = "posestreamer", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// The job to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Validate and print board profiles.
+    #[command(subcommand)]
+    Config(cmd::config::ConfigCommand),
+}
+
+/// Parses the arguments, runs the job and maps its error to a message and a non-zero exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Config(c) => cmd::config::run(c),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let msg = e.to_string();
+            eprintln!("error: {msg}");
+            let mut source = e.source();
+            while let Some(s) = source {
+                let cause = s.to_string();
+                // thiserror messages often embed their source already; do not repeat it.
+                if !msg.contains(&cause) {
+                    eprintln!("  caused by: {cause}");
+                }
+                source = s.source();
+            }
+            ExitCode::FAILURE
+        }
+    }
+}

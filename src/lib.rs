@@ -1,0 +1,6 @@
+//! The `posestreamer` command-line program: argument parsing and the wiring of drivers → tracker →
+//! sinks. No algorithms live here; they are in `posestreamer-tracker`.
+
+pub mod cli;
+pub mod cmd;
+pub mod profile;
