@@ -1,2 +1,6 @@
-//! Drivers that connect PoseStreamer's core to real data: replay of recorded files (`replay`),
-//! pose sinks over UDP and serial (`sink`) and the wire codecs they speak (`wire`).
+//! Drivers that connect PoseStreamer's core to real data: event recordings (`events`), trajectories
+//! (`tum`), and, as they land, sequence replay, pose sinks over UDP and serial and their wire codecs.
+
+pub mod events;
+pub mod timefmt;
+pub mod tum;
