@@ -2,5 +2,6 @@
 //! (`tum`), and, as they land, sequence replay, pose sinks over UDP and serial and their wire codecs.
 
 pub mod events;
+pub mod mesh;
 pub mod timefmt;
 pub mod tum;

@@ -13,3 +13,5 @@
 //! Time is an argument: the core never reads a clock or touches files, sockets or threads.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
+
+pub mod symmetry;
