@@ -14,4 +14,7 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
 
+// Buffers are sized once at construction (`alloc`); the per-step loop never allocates (tests count it).
+extern crate alloc;
+
 pub mod symmetry;
