@@ -18,3 +18,4 @@
 extern crate alloc;
 
 pub mod symmetry;
+pub mod m3d;

@@ -1,0 +1,190 @@
+//! Event windows to event frames: a signed-count frame, a time surface and the 8-bit image LK tracks.
+//!
+//! The tracking image is the window's *unsigned* event count splatted with the 3×3 binomial kernel
+//! `[1 2 1; 2 4 2; 1 2 1]` times [`SPLAT_GAIN`], saturating at 255. Why this image: LK needs a
+//! smooth intensity with gradients that moves with the object; a moving edge fires a band of pixels
+//! whose count per pixel depends on its contrast (not its speed), so the splatted count is a blurred
+//! edge map that translates with the edge from window to window (brightness constancy holds up to
+//! event noise). Polarity is dropped because it flips with the edge's direction of contrast, which would
+//! split one edge into two of opposite sign. The blur gives sub-pixel gradients, and the cost is
+//! proportional to the events, not the pixels (the only per-pixel work is clearing). The time
+//! surface (last event time per pixel) and the signed counts are kept for the Ray Pose Filter.
+
+use alloc::vec;
+use alloc::vec::Vec;
+use posestreamer_hal::event::Event;
+
+/// Weight of one event at the centre of its 3×3 splat is `4 × SPLAT_GAIN` (grey levels).
+pub const SPLAT_GAIN: u16 = 12;
+
+/// One camera's event frame for the current window.
+#[derive(Clone, Debug)]
+pub struct EventFrame {
+    width: usize,
+    height: usize,
+    counts: Vec<i16>,
+    last_t_us: Vec<u64>,
+    image: Vec<u8>,
+    t_us: u64,
+    used: usize,
+    dropped: usize,
+}
+
+/// A borrowed view of an event frame.
+#[derive(Clone, Copy, Debug)]
+pub struct EventFrameView<'a> {
+    /// Width, pixels.
+    pub width: usize,
+    /// Height, pixels.
+    pub height: usize,
+    /// Signed event count of the window per pixel (ON − OFF), row-major `width × height`.
+    pub counts: &'a [i16],
+    /// Time surface: time of each pixel's latest event, µs (0 = never), row-major.
+    pub last_t_us: &'a [u64],
+    /// The 8-bit tracking image (splatted unsigned count), row-major.
+    pub image: &'a [u8],
+    /// End time of the window, µs.
+    pub t_us: u64,
+    /// Events accumulated in this window (after the cap).
+    pub used: usize,
+    /// Events of the window skipped by the cap.
+    pub dropped: usize,
+}
+
+impl EventFrame {
+    /// An empty frame of `width × height` pixels; allocates once.
+    pub fn new(width: usize, height: usize) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            counts: vec![0; n],
+            last_t_us: vec![0; n],
+            image: vec![0; n],
+            t_us: 0,
+            used: 0,
+            dropped: 0,
+        }
+    }
+
+    /// Replaces the window with `events` ending at `t_us`: at most `max_events` of them are used, chosen
+    /// deterministically and evenly spread over the window (event `⌊k·n/max⌋` for k = 0..max). Events
+    /// outside the sensor are skipped. The time surface keeps earlier windows' times.
+    pub fn accumulate(&mut self, events: &[Event], max_events: usize, t_us: u64) {
+        self.counts.fill(0);
+        self.image.fill(0);
+        self.t_us = t_us;
+        let n = events.len();
+        let take = n.min(max_events.max(1));
+        self.used = 0;
+        self.dropped = n - take;
+        for k in 0..take {
+            let idx = if take == n {
+                k
+            } else {
+                ((k as u64 * n as u64) / take as u64) as usize
+            };
+            let e = events[idx];
+            let (x, y) = (usize::from(e.x), usize::from(e.y));
+            if x >= self.width || y >= self.height {
+                self.dropped += 1;
+                continue;
+            }
+            self.used += 1;
+            let i = y * self.width + x;
+            self.counts[i] = self.counts[i].saturating_add(i16::from(e.polarity.sign()));
+            self.last_t_us[i] = e.t_us;
+            self.splat(x, y);
+        }
+    }
+
+    fn splat(&mut self, x: usize, y: usize) {
+        const K: [[u16; 3]; 3] = [[1, 2, 1], [2, 4, 2], [1, 2, 1]];
+        for (dy, krow) in K.iter().enumerate() {
+            let yy = y + dy;
+            if yy == 0 || yy > self.height {
+                continue;
+            }
+            let row = (yy - 1) * self.width;
+            for (dx, k) in krow.iter().enumerate() {
+                let xx = x + dx;
+                if xx == 0 || xx > self.width {
+                    continue;
+                }
+                let p = &mut self.image[row + xx - 1];
+                *p = (u16::from(*p) + k * SPLAT_GAIN).min(255) as u8;
+            }
+        }
+    }
+
+    /// The current frame.
+    pub fn view(&self) -> EventFrameView<'_> {
+        EventFrameView {
+            width: self.width,
+            height: self.height,
+            counts: &self.counts,
+            last_t_us: &self.last_t_us,
+            image: &self.image,
+            t_us: self.t_us,
+            used: self.used,
+            dropped: self.dropped,
+        }
+    }
+
+    /// The 8-bit tracking image, row-major.
+    pub fn image(&self) -> &[u8] {
+        &self.image
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use posestreamer_hal::event::Polarity;
+
+    fn ev(t: u64, x: u16, y: u16, on: bool) -> Event {
+        Event {
+            t_us: t,
+            x,
+            y,
+            polarity: if on { Polarity::On } else { Polarity::Off },
+        }
+    }
+
+    #[test]
+    fn counts_signs_time_surface_and_splat() {
+        let mut f = EventFrame::new(8, 6);
+        f.accumulate(
+            &[ev(5, 2, 3, true), ev(6, 2, 3, true), ev(7, 2, 3, false), ev(8, 0, 0, false), ev(9, 99, 0, true)],
+            100,
+            10,
+        );
+        let v = f.view();
+        assert_eq!(v.counts[3 * 8 + 2], 1);
+        assert_eq!(v.counts[0], -1);
+        assert_eq!(v.last_t_us[3 * 8 + 2], 7);
+        assert_eq!((v.used, v.dropped), (4, 1));
+        assert_eq!(v.image[3 * 8 + 2], (3 * 4 * SPLAT_GAIN) as u8);
+        assert_eq!(v.image[2 * 8 + 2], (3 * 2 * SPLAT_GAIN) as u8);
+        assert_eq!(v.image[0], (4 * SPLAT_GAIN) as u8);
+        assert_eq!(v.image[8 + 1], SPLAT_GAIN as u8);
+        // A new window clears the counts but keeps the time surface.
+        f.accumulate(&[], 100, 20);
+        assert_eq!(f.view().counts[3 * 8 + 2], 0);
+        assert_eq!(f.view().last_t_us[3 * 8 + 2], 7);
+    }
+
+    #[test]
+    fn cap_subsamples_evenly_and_deterministically() {
+        let events: Vec<Event> = (0..1000).map(|i| ev(i, (i % 8) as u16, 0, true)).collect();
+        let mut f = EventFrame::new(8, 1);
+        f.accumulate(&events, 100, 1000);
+        let v = f.view();
+        assert_eq!((v.used, v.dropped), (100, 900));
+        // Indices 0, 10, 20, ... : x = 0, 2, 4, 6 repeating, the last one is event 990.
+        assert_eq!(v.counts.iter().map(|&c| i32::from(c)).sum::<i32>(), 100);
+        assert_eq!(v.counts[0], 25);
+        assert_eq!(v.counts[1], 0);
+        assert_eq!(v.last_t_us[6], 990);
+    }
+}

@@ -1,0 +1,240 @@
+//! Shi–Tomasi feature selection (minimum eigenvalue of the 3×3-summed structure tensor), spread over
+//! the image with a minimum distance, in fixed buffers.
+
+use super::image::GrayView;
+use alloc::vec;
+use alloc::vec::Vec;
+
+/// Keep corners whose response is at least this share of the strongest one (OpenCV's `qualityLevel`).
+pub const QUALITY_LEVEL: f32 = 0.01;
+/// Points per distance-grid cell; with cells of `min_distance` side at most 4 points fit one cell.
+const CELL_SLOTS: usize = 4;
+/// Marks an empty slot of the distance grid.
+const EMPTY: u16 = u16::MAX;
+
+/// A Shi–Tomasi detector for images of one size.
+#[derive(Clone, Debug)]
+pub struct Detector {
+    width: usize,
+    height: usize,
+    gxx: Vec<f32>,
+    gxy: Vec<f32>,
+    gyy: Vec<f32>,
+    resp: Vec<f32>,
+    candidates: Vec<(f32, u32)>,
+    grid: Vec<[u16; CELL_SLOTS]>,
+    points: Vec<[f32; 2]>,
+    cell: f32,
+    gw: usize,
+    gh: usize,
+}
+
+impl Detector {
+    /// A detector for `width × height` images spacing features `min_distance_px` (≥ 1) apart and
+    /// holding up to `capacity` points (existing + new); allocates once.
+    pub fn new(width: usize, height: usize, min_distance_px: f32, capacity: usize) -> Self {
+        let cell = min_distance_px.max(1.0);
+        let gw = (width as f32 / cell) as usize + 1;
+        let gh = (height as f32 / cell) as usize + 1;
+        let n = width * height;
+        Self {
+            width,
+            height,
+            gxx: vec![0.0; n],
+            gxy: vec![0.0; n],
+            gyy: vec![0.0; n],
+            resp: vec![0.0; n],
+            candidates: Vec::with_capacity(gw * gh),
+            grid: vec![[EMPTY; CELL_SLOTS]; gw * gh],
+            points: Vec::with_capacity(capacity),
+            cell,
+            gw,
+            gh,
+        }
+    }
+
+    /// Appends to `out` (up to its capacity) the strongest corners of `img` that lie at least
+    /// `border_px` from the image edge and at least the minimum distance from each other and from
+    /// every point of `existing`; returns how many it added. Only `img`'s size must match.
+    pub fn detect(
+        &mut self,
+        img: &GrayView<'_>,
+        existing: &[[f32; 2]],
+        border_px: usize,
+        out: &mut Vec<[f32; 2]>,
+    ) -> usize {
+        if img.width != self.width || img.height != self.height {
+            return 0;
+        }
+        let (w, h) = (self.width, self.height);
+        let border = border_px.max(2);
+        if w <= 2 * border || h <= 2 * border {
+            return 0;
+        }
+        self.structure_tensor(img, border);
+        // Per cell, the strongest pixel; then keep those above the quality level.
+        self.candidates.clear();
+        let mut best_all = 0.0f32;
+        for gy in 0..self.gh {
+            let y0 = ((gy as f32 * self.cell) as usize).max(border);
+            let y1 = (((gy + 1) as f32 * self.cell) as usize).min(h - border);
+            for gx in 0..self.gw {
+                let x0 = ((gx as f32 * self.cell) as usize).max(border);
+                let x1 = (((gx + 1) as f32 * self.cell) as usize).min(w - border);
+                let mut best = (0.0f32, 0u32);
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        let r = self.resp[y * w + x];
+                        if r > best.0 {
+                            best = (r, (y * w + x) as u32);
+                        }
+                    }
+                }
+                if best.0 > 0.0 && self.candidates.len() < self.candidates.capacity() {
+                    self.candidates.push(best);
+                    best_all = best_all.max(best.0);
+                }
+            }
+        }
+        let floor = best_all * QUALITY_LEVEL;
+        self.candidates.retain(|c| c.0 >= floor);
+        // Strongest first; ties by pixel index so the order is deterministic.
+        self.candidates
+            .sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        for c in &mut self.grid {
+            *c = [EMPTY; CELL_SLOTS];
+        }
+        self.points.clear();
+        for &p in existing {
+            self.insert(p);
+        }
+        let mut added = 0;
+        for i in 0..self.candidates.len() {
+            if out.len() >= out.capacity() || self.points.len() >= self.points.capacity() {
+                break;
+            }
+            let idx = self.candidates[i].1 as usize;
+            let p = [(idx % w) as f32, (idx / w) as f32];
+            if self.is_free(p) {
+                self.insert(p);
+                out.push(p);
+                added += 1;
+            }
+        }
+        added
+    }
+
+    /// Minimum-eigenvalue response (Sobel gradients, 3×3 box sum) for pixels `border` from the edge.
+    fn structure_tensor(&mut self, img: &GrayView<'_>, border: usize) {
+        let (w, h) = (self.width, self.height);
+        let d = img.data;
+        for y in border - 1..h - border + 1 {
+            let (r0, r1, r2) = (&d[(y - 1) * w..y * w], &d[y * w..(y + 1) * w], &d[(y + 1) * w..(y + 2) * w]);
+            for x in border - 1..w - border + 1 {
+                let px = |r: &[u8], i: usize| f32::from(r[i]);
+                let gx = (px(r0, x + 1) - px(r0, x - 1))
+                    + 2.0 * (px(r1, x + 1) - px(r1, x - 1))
+                    + (px(r2, x + 1) - px(r2, x - 1));
+                let gy = (px(r2, x - 1) - px(r0, x - 1))
+                    + 2.0 * (px(r2, x) - px(r0, x))
+                    + (px(r2, x + 1) - px(r0, x + 1));
+                let i = y * w + x;
+                self.gxx[i] = gx * gx;
+                self.gxy[i] = gx * gy;
+                self.gyy[i] = gy * gy;
+            }
+        }
+        self.resp.fill(0.0);
+        for y in border..h - border {
+            for x in border..w - border {
+                let (mut a, mut b, mut c) = (0.0f32, 0.0f32, 0.0f32);
+                for yy in y - 1..=y + 1 {
+                    let i = yy * w;
+                    for xx in x - 1..=x + 1 {
+                        a += self.gxx[i + xx];
+                        b += self.gxy[i + xx];
+                        c += self.gyy[i + xx];
+                    }
+                }
+                let disc = libm::sqrtf((a - c) * (a - c) + 4.0 * b * b);
+                self.resp[y * w + x] = 0.5 * (a + c - disc);
+            }
+        }
+    }
+
+    fn cell_of(&self, p: [f32; 2]) -> (usize, usize) {
+        let gx = ((p[0].max(0.0) / self.cell) as usize).min(self.gw - 1);
+        let gy = ((p[1].max(0.0) / self.cell) as usize).min(self.gh - 1);
+        (gx, gy)
+    }
+
+    fn is_free(&self, p: [f32; 2]) -> bool {
+        let (gx, gy) = self.cell_of(p);
+        let d2 = self.cell * self.cell;
+        for cy in gy.saturating_sub(1)..=(gy + 1).min(self.gh - 1) {
+            for cx in gx.saturating_sub(1)..=(gx + 1).min(self.gw - 1) {
+                for &s in &self.grid[cy * self.gw + cx] {
+                    if s == EMPTY {
+                        break;
+                    }
+                    let q = self.points[usize::from(s)];
+                    let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+                    if dx * dx + dy * dy < d2 {
+                        return false;
+                    }
+                }
+            }
+        }
+        true
+    }
+
+    fn insert(&mut self, p: [f32; 2]) {
+        if self.points.len() >= self.points.capacity() {
+            return;
+        }
+        let (gx, gy) = self.cell_of(p);
+        let id = self.points.len() as u16;
+        self.points.push(p);
+        if let Some(slot) = self.grid[gy * self.gw + gx].iter_mut().find(|s| **s == EMPTY) {
+            *slot = id;
+        }
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    #[test]
+    fn finds_the_corners_of_squares_with_spacing() {
+        let (w, h) = (80usize, 60usize);
+        let mut img = vec![20u8; w * h];
+        for y in 20..40 {
+            for x in 30..50 {
+                img[y * w + x] = 220;
+            }
+        }
+        let view = GrayView { width: w, height: h, data: &img };
+        let mut det = Detector::new(w, h, 5.0, 16);
+        let mut out = Vec::with_capacity(16);
+        let n = det.detect(&view, &[], 4, &mut out);
+        assert!(n >= 4, "{out:?}");
+        for c in [[30.0, 20.0], [49.0, 20.0], [30.0, 39.0], [49.0, 39.0]] {
+            assert!(
+                out.iter().any(|p| (p[0] - c[0]).abs() <= 1.5 && (p[1] - c[1]).abs() <= 1.5),
+                "corner {c:?} missing from {out:?}"
+            );
+        }
+        for (i, a) in out.iter().enumerate() {
+            for b in &out[i + 1..] {
+                assert!((a[0] - b[0]).hypot(a[1] - b[1]) >= 5.0);
+            }
+        }
+        // Existing points block their neighbourhood.
+        let mut out2 = Vec::with_capacity(16);
+        det.detect(&view, &out, 4, &mut out2);
+        for p in &out2 {
+            assert!(out.iter().all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= 5.0));
+        }
+    }
+}

@@ -1,0 +1,423 @@
+//! Pyramidal Lucas–Kanade feature tracking (translation model, Bouguet's coarse-to-fine scheme).
+//!
+//! For every point the template (intensities and Scharr gradients) is sampled once per level at the
+//! point's sub-pixel position by bilinear interpolation into a padded patch, then each Gauss–Newton
+//! iteration samples the target window with one set of bilinear weights (the window moves by whole
+//! pixels plus one shared fraction), accumulating `Σ (J − I)·∇I` lane by lane so the inner loop is plain
+//! element-wise `f32` arithmetic the compiler vectorises. Nothing is allocated after [`Lk::new`].
+//!
+//! Coordinates are level-0 pixels with (0, 0) at the centre of the top-left pixel.
+
+use super::image::{GrayView, Pyramid};
+use alloc::vec;
+use alloc::vec::Vec;
+
+/// Vector width the template rows are padded to (one AVX register of `f32`).
+const LANE_PAD: usize = 8;
+/// Two consecutive steps that nearly cancel (|δ_k + δ_{k−1}| below this, px) mean the solution oscillates
+/// around a pixel-grid artefact: take the midpoint and stop (as OpenCV does).
+const OSCILLATION_PX: f32 = 0.01;
+/// Scharr's 3×3 kernel sums to 32 × the derivative (weights 3, 10, 3 times the central difference 2).
+const SCHARR_NORM: f32 = 1.0 / 32.0;
+
+/// Lucas–Kanade parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LkParams {
+    /// Window side, pixels (odd, 3..=63).
+    pub window_px: usize,
+    /// Gauss–Newton iterations per level (≥ 1).
+    pub iterations: u32,
+    /// Stop a level when the step is shorter than this, pixels.
+    pub epsilon_px: f32,
+    /// Smallest accepted minimum eigenvalue of the structure tensor divided by the window area,
+    /// intensity²/px² (OpenCV's `minEigThreshold` is this / 1024 with its 8-bit fixed-point scales).
+    pub min_eig: f32,
+}
+
+impl Default for LkParams {
+    fn default() -> Self {
+        Self {
+            window_px: 21,
+            iterations: 10,
+            epsilon_px: 0.01,
+            min_eig: 0.1,
+        }
+    }
+}
+
+/// Why a point was not tracked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LkFailure {
+    /// The point left the image.
+    OutOfImage,
+    /// The window has too little texture (small minimum eigenvalue) to fix both coordinates.
+    Flat,
+}
+
+/// A pyramidal Lucas–Kanade tracker with its scratch buffers.
+#[derive(Clone, Debug)]
+pub struct Lk {
+    params: LkParams,
+    lanes: usize,
+    patch: Vec<f32>,
+    t_i: Vec<f32>,
+    t_gx: Vec<f32>,
+    t_gy: Vec<f32>,
+    acc_x: Vec<f32>,
+    acc_y: Vec<f32>,
+    rows: Vec<u8>,
+}
+
+/// Bilinear weights for a fractional offset `(ax, ay)` in `[0, 1)`.
+#[inline]
+fn weights(ax: f32, ay: f32) -> [f32; 4] {
+    [
+        (1.0 - ax) * (1.0 - ay),
+        ax * (1.0 - ay),
+        (1.0 - ax) * ay,
+        ax * ay,
+    ]
+}
+
+/// Row `y` of `img`, pixels `x0 .. x0 + n`, clamped to the image: borrowed when inside, else copied to `buf`.
+#[inline]
+fn row_span<'a>(img: &GrayView<'a>, x0: isize, y: isize, n: usize, buf: &'a mut [u8]) -> &'a [u8] {
+    let yc = y.clamp(0, img.height as isize - 1) as usize;
+    let row = &img.data[yc * img.width..(yc + 1) * img.width];
+    if x0 >= 0 && x0 as usize + n <= img.width {
+        return &row[x0 as usize..x0 as usize + n];
+    }
+    let buf = &mut buf[..n];
+    for (i, b) in buf.iter_mut().enumerate() {
+        *b = row[(x0 + i as isize).clamp(0, img.width as isize - 1) as usize];
+    }
+    buf
+}
+
+impl Lk {
+    /// A tracker for `params` (window clamped to an odd 3..=63); allocates its scratch once.
+    pub fn new(params: LkParams) -> Self {
+        let win = (params.window_px.clamp(3, 63)) | 1;
+        let lanes = win.div_ceil(LANE_PAD) * LANE_PAD;
+        let params = LkParams {
+            window_px: win,
+            iterations: params.iterations.max(1),
+            ..params
+        };
+        Self {
+            params,
+            lanes,
+            patch: vec![0.0; (win + 2) * (lanes + 2)],
+            t_i: vec![0.0; win * lanes],
+            t_gx: vec![0.0; win * lanes],
+            t_gy: vec![0.0; win * lanes],
+            acc_x: vec![0.0; lanes],
+            acc_y: vec![0.0; lanes],
+            rows: vec![0; 2 * (lanes + 3)],
+        }
+    }
+
+    /// The parameters in use.
+    pub const fn params(&self) -> &LkParams {
+        &self.params
+    }
+
+    /// Tracks each `prev_pts[i]` from `prev` to `next`, starting from `next_pts[i]` (pass the previous
+    /// positions, or a prediction); writes the result to `next_pts[i]` and whether it succeeded to
+    /// `status[i]`. Both pyramids must have the same size; only their first common levels are used.
+    ///
+    /// # Panics
+    /// If the three slices differ in length (a caller bug).
+    pub fn track(
+        &mut self,
+        prev: &Pyramid,
+        next: &Pyramid,
+        prev_pts: &[[f32; 2]],
+        next_pts: &mut [[f32; 2]],
+        status: &mut [bool],
+    ) {
+        assert!(prev_pts.len() == next_pts.len() && prev_pts.len() == status.len());
+        for ((p, q), s) in prev_pts.iter().zip(next_pts.iter_mut()).zip(status.iter_mut()) {
+            match self.track_point(prev, next, *p, *q) {
+                Ok(r) => {
+                    *q = r;
+                    *s = true;
+                }
+                Err(_) => *s = false,
+            }
+        }
+    }
+
+    /// Tracks one point `p` (level-0 px) of `prev` into `next` from the guess `guess`.
+    pub fn track_point(
+        &mut self,
+        prev: &Pyramid,
+        next: &Pyramid,
+        p: [f32; 2],
+        guess: [f32; 2],
+    ) -> Result<[f32; 2], LkFailure> {
+        let levels = prev.len().min(next.len());
+        let top = levels - 1;
+        let s = 1.0 / (1u32 << top) as f32;
+        let mut q = [guess[0] * s, guess[1] * s];
+        for level in (0..levels).rev() {
+            let scale = 1.0 / (1u32 << level) as f32;
+            let pl = [p[0] * scale, p[1] * scale];
+            if level != top {
+                q = [q[0] * 2.0, q[1] * 2.0];
+            }
+            let img_i = prev.level(level);
+            let img_j = next.level(level);
+            let inside = |v: [f32; 2], im: &GrayView<'_>| {
+                v[0] >= 0.0
+                    && v[1] >= 0.0
+                    && v[0] <= (im.width - 1) as f32
+                    && v[1] <= (im.height - 1) as f32
+            };
+            if !inside(pl, &img_i) {
+                return Err(LkFailure::OutOfImage);
+            }
+            let Some(g) = self.sample_template(&img_i, pl) else {
+                if level == 0 {
+                    return Err(LkFailure::Flat);
+                }
+                continue;
+            };
+            let mut prev_delta = [0.0f32; 2];
+            for k in 0..self.params.iterations {
+                if !inside(q, &img_j) {
+                    return Err(LkFailure::OutOfImage);
+                }
+                let b = self.mismatch(&img_j, q);
+                let delta = [
+                    (g.a12 * b[1] - g.a22 * b[0]) * g.inv_det,
+                    (g.a12 * b[0] - g.a11 * b[1]) * g.inv_det,
+                ];
+                q[0] += delta[0];
+                q[1] += delta[1];
+                if delta[0] * delta[0] + delta[1] * delta[1]
+                    <= self.params.epsilon_px * self.params.epsilon_px
+                {
+                    break;
+                }
+                if k > 0
+                    && libm::fabsf(delta[0] + prev_delta[0]) < OSCILLATION_PX
+                    && libm::fabsf(delta[1] + prev_delta[1]) < OSCILLATION_PX
+                {
+                    q[0] -= delta[0] * 0.5;
+                    q[1] -= delta[1] * 0.5;
+                    break;
+                }
+                prev_delta = delta;
+            }
+        }
+        let base = next.level(0);
+        if q[0] < 0.0
+            || q[1] < 0.0
+            || q[0] > (base.width - 1) as f32
+            || q[1] > (base.height - 1) as f32
+            || !q[0].is_finite()
+            || !q[1].is_finite()
+        {
+            return Err(LkFailure::OutOfImage);
+        }
+        Ok(q)
+    }
+
+    /// Samples intensities and gradients of the window centred at `p` (this level's px) into the
+    /// template; returns the structure tensor, or `None` when it is too weak.
+    fn sample_template(&mut self, img: &GrayView<'_>, p: [f32; 2]) -> Option<Tensor> {
+        let win = self.params.window_px;
+        let lanes = self.lanes;
+        let half = ((win - 1) / 2) as f32;
+        let ox = p[0] - half - 1.0;
+        let oy = p[1] - half - 1.0;
+        let fx = libm::floorf(ox);
+        let fy = libm::floorf(oy);
+        let [w00, w01, w10, w11] = weights(ox - fx, oy - fy);
+        let (ix, iy) = (fx as isize, fy as isize);
+        let pw = lanes + 2;
+        let (buf0, buf1) = self.rows.split_at_mut(lanes + 3);
+        for r in 0..win + 2 {
+            let r0 = row_span(img, ix, iy + r as isize, pw + 1, buf0);
+            let r1 = row_span(img, ix, iy + r as isize + 1, pw + 1, buf1);
+            let (a0, a1) = (&r0[..pw], &r0[1..=pw]);
+            let (b0, b1) = (&r1[..pw], &r1[1..=pw]);
+            let out = &mut self.patch[r * pw..(r + 1) * pw];
+            for c in 0..pw {
+                out[c] = w00 * f32::from(a0[c])
+                    + w01 * f32::from(a1[c])
+                    + w10 * f32::from(b0[c])
+                    + w11 * f32::from(b1[c]);
+            }
+        }
+        let (mut a11, mut a12, mut a22) = (0.0f32, 0.0f32, 0.0f32);
+        for r in 0..win {
+            let p0 = &self.patch[r * pw..(r + 1) * pw];
+            let p1 = &self.patch[(r + 1) * pw..(r + 2) * pw];
+            let p2 = &self.patch[(r + 2) * pw..(r + 3) * pw];
+            let ti = &mut self.t_i[r * lanes..(r + 1) * lanes];
+            let gx = &mut self.t_gx[r * lanes..(r + 1) * lanes];
+            let gy = &mut self.t_gy[r * lanes..(r + 1) * lanes];
+            for c in 0..lanes {
+                let dx = 3.0 * (p0[c + 2] - p0[c])
+                    + 10.0 * (p1[c + 2] - p1[c])
+                    + 3.0 * (p2[c + 2] - p2[c]);
+                let dy = 3.0 * (p2[c] - p0[c])
+                    + 10.0 * (p2[c + 1] - p0[c + 1])
+                    + 3.0 * (p2[c + 2] - p0[c + 2]);
+                let keep = if c < win { SCHARR_NORM } else { 0.0 };
+                ti[c] = p1[c + 1];
+                gx[c] = dx * keep;
+                gy[c] = dy * keep;
+            }
+            for c in 0..win {
+                a11 += gx[c] * gx[c];
+                a12 += gx[c] * gy[c];
+                a22 += gy[c] * gy[c];
+            }
+        }
+        let area = (win * win) as f32;
+        let det = a11 * a22 - a12 * a12;
+        let tr = a11 + a22;
+        let disc = libm::sqrtf((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12);
+        let min_eig = (tr - disc) * 0.5 / area;
+        if !(min_eig >= self.params.min_eig) || !(det > f32::EPSILON) {
+            return None;
+        }
+        Some(Tensor {
+            a11,
+            a12,
+            a22,
+            inv_det: 1.0 / det,
+        })
+    }
+
+    /// `Σ (J − I)·∇I` over the window of `img` centred at `q` (this level's px).
+    fn mismatch(&mut self, img: &GrayView<'_>, q: [f32; 2]) -> [f32; 2] {
+        let win = self.params.window_px;
+        let lanes = self.lanes;
+        let half = ((win - 1) / 2) as f32;
+        let ox = q[0] - half;
+        let oy = q[1] - half;
+        let fx = libm::floorf(ox);
+        let fy = libm::floorf(oy);
+        let [w00, w01, w10, w11] = weights(ox - fx, oy - fy);
+        let (jx, jy) = (fx as isize, fy as isize);
+        let acc_x = &mut self.acc_x[..lanes];
+        let acc_y = &mut self.acc_y[..lanes];
+        acc_x.fill(0.0);
+        acc_y.fill(0.0);
+        let (buf0, buf1) = self.rows.split_at_mut(lanes + 3);
+        for r in 0..win {
+            let r0 = row_span(img, jx, jy + r as isize, lanes + 1, buf0);
+            let r1 = row_span(img, jx, jy + r as isize + 1, lanes + 1, buf1);
+            let (a0, a1) = (&r0[..lanes], &r0[1..=lanes]);
+            let (b0, b1) = (&r1[..lanes], &r1[1..=lanes]);
+            let ti = &self.t_i[r * lanes..(r + 1) * lanes];
+            let gx = &self.t_gx[r * lanes..(r + 1) * lanes];
+            let gy = &self.t_gy[r * lanes..(r + 1) * lanes];
+            for c in 0..lanes {
+                let j = w00 * f32::from(a0[c])
+                    + w01 * f32::from(a1[c])
+                    + w10 * f32::from(b0[c])
+                    + w11 * f32::from(b1[c]);
+                let d = j - ti[c];
+                acc_x[c] += d * gx[c];
+                acc_y[c] += d * gy[c];
+            }
+        }
+        [acc_x.iter().sum(), acc_y.iter().sum()]
+    }
+}
+
+/// The structure tensor `G = Σ ∇I ∇Iᵀ` of a template window and `1 / det G`.
+#[derive(Clone, Copy, Debug)]
+struct Tensor {
+    a11: f32,
+    a12: f32,
+    a22: f32,
+    inv_det: f32,
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    /// A smooth random texture: a sum of a few seeded sinusoids (so any sub-pixel warp has a closed form).
+    pub(crate) fn texture(x: f64, y: f64) -> f64 {
+        let mut v = 128.0;
+        let waves = [
+            (0.11, 0.07, 0.3, 40.0),
+            (-0.05, 0.13, 1.1, 30.0),
+            (0.21, -0.17, 2.0, 20.0),
+            (0.03, 0.29, 0.7, 15.0),
+            (0.31, 0.19, 2.9, 10.0),
+        ];
+        for (kx, ky, ph, a) in waves {
+            v += a * libm::sin(kx * x + ky * y + ph);
+        }
+        v.clamp(0.0, 255.0)
+    }
+
+    fn render(w: usize, h: usize, warp: impl Fn(f64, f64) -> (f64, f64)) -> Vec<u8> {
+        let mut img = vec![0u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (sx, sy) = warp(x as f64, y as f64);
+                img[y * w + x] = libm::round(texture(sx, sy)) as u8;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn subpixel_translation_and_rotation_mean_endpoint_error_below_005_px() {
+        let (w, h) = (320usize, 240usize);
+        let (tx, ty) = (3.37f64, -1.81f64);
+        // 0.5°: a rotation the translation model absorbs (1° gives 0.070 px here, all of it model error:
+        // the same pair without rotation gives 0.006 px).
+        let ang = 0.5f64.to_radians();
+        let (c, s) = (ang.cos(), ang.sin());
+        let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
+        // Next image: point p of the first image appears at R (p − c) + c + t.
+        let a = render(w, h, |x, y| (x, y));
+        let b = render(w, h, |x, y| {
+            let (dx, dy) = (x - cx - tx, y - cy - ty);
+            (c * dx + s * dy + cx, -s * dx + c * dy + cy)
+        });
+        let mut pa = Pyramid::new(w, h, 3);
+        let mut pb = Pyramid::new(w, h, 3);
+        assert!(pa.build(&a) && pb.build(&b));
+        let mut lk = Lk::new(LkParams::default());
+        let mut sum = 0.0;
+        let mut n = 0;
+        for gy in 0..8 {
+            for gx in 0..10 {
+                let p = [40.0 + gx as f32 * 26.3, 35.0 + gy as f32 * 23.7];
+                let q = lk.track_point(&pa, &pb, p, p).unwrap();
+                let (dx, dy) = (f64::from(p[0]) - cx, f64::from(p[1]) - cy);
+                let tq = [c * dx - s * dy + cx + tx, s * dx + c * dy + cy + ty];
+                sum += ((f64::from(q[0]) - tq[0]).powi(2) + (f64::from(q[1]) - tq[1]).powi(2)).sqrt();
+                n += 1;
+            }
+        }
+        let epe = sum / f64::from(n);
+        assert!(epe < 0.05, "mean endpoint error {epe} px");
+    }
+
+    #[test]
+    fn flat_window_and_out_of_image_fail() {
+        let mut pa = Pyramid::new(64, 64, 2);
+        assert!(pa.build(&[100u8; 64 * 64]));
+        let mut lk = Lk::new(LkParams::default());
+        assert_eq!(
+            lk.track_point(&pa, &pa, [30.0, 30.0], [30.0, 30.0]),
+            Err(LkFailure::Flat)
+        );
+        assert_eq!(
+            lk.track_point(&pa, &pa, [-3.0, 30.0], [30.0, 30.0]),
+            Err(LkFailure::OutOfImage)
+        );
+    }
+}

@@ -1,0 +1,664 @@
+//! M3D, the multi-modal 3D centre tracker (paper §III-B): feature points tracked with pyramidal
+//! Lucas–Kanade, clustered by motion consistency (Eq. 1), the dominant moving cluster triangulated
+//! into the object's 3D centre (Eq. 2, with per-feature epipolar matching and a robust median).
+//!
+//! Modality-agnostic: an event window becomes an 8-bit tracking image ([`event_frame`]), an RGB or grey
+//! frame becomes its luminance, and from there the same code runs on both. Each modality keeps its own
+//! pyramids and tracks (LK between an event frame and an RGB frame would compare unlike images), so
+//! [`M3d::step_events`] can run at the event-window rate (500 Hz for 2 ms windows) and
+//! [`M3d::step_frames`] at the RGB rate, interleaved.
+//!
+//! Frames and units: pixels of the rectified left (or right) image, (0, 0) at the centre of the
+//! top-left pixel; the centre is in the left camera frame (x right, y down, z forward), metres.
+//! Everything is allocated in [`M3d::new`]; a step allocates nothing and its work is bounded by the
+//! configuration (features, levels, iterations, window, events per window).
+
+pub mod cluster;
+pub mod event_frame;
+pub mod features;
+pub mod image;
+pub mod lk;
+
+use alloc::vec;
+use alloc::vec::Vec;
+use cluster::Clusterer;
+use core::fmt;
+use event_frame::{EventFrame, EventFrameView};
+use features::Detector;
+use image::{GrayView, Pyramid};
+use lk::{Lk, LkParams};
+use nalgebra::Vector3;
+use posestreamer_hal::calib::{CalibError, StereoCalib};
+use posestreamer_hal::camera::ImageFrame;
+use posestreamer_hal::event::Event;
+
+/// A stereo match must land within this many pixels of the left point's row (rectified images).
+pub const EPIPOLAR_TOL_PX: f32 = 1.0;
+/// Fewest matched points for a disparity median, and fewest points of a dominant cluster.
+pub const MIN_CLUSTER_POINTS: usize = 4;
+/// Points of the dominant cluster used by the global disparity search when no prior exists.
+const SEARCH_POINTS: usize = 32;
+/// Half side of the search patches at the top pyramid level, px.
+const SEARCH_HALF: usize = 4;
+
+/// M3D's parameters; names and units follow the `[tracker]` keys of the board profiles.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct M3dConfig {
+    /// Most feature points tracked per modality (8..=512).
+    pub max_features: usize,
+    /// Re-detect features when fewer are tracked (1..=`max_features`).
+    pub min_features: usize,
+    /// Minimum spacing of detected features, px (1..=100).
+    pub feature_min_distance_px: f32,
+    /// LK pyramid levels, 1 = none (1..=6).
+    pub pyramid_levels: usize,
+    /// LK window side, px, odd (5..=41).
+    pub lk_window_px: usize,
+    /// LK iterations per level (1..=100).
+    pub lk_iterations: u32,
+    /// LK convergence step, px (1e-6..=1).
+    pub lk_epsilon_px: f32,
+    /// Forward–backward error that drops a track, px (0.01..=20).
+    pub lk_fb_threshold_px: f32,
+    /// Weight λ of the normalised position in Eq. (1) (paper: 0.3), 0..=10.
+    pub cluster_lambda: f32,
+    /// Linking distance τ of Eq. (1) in z-scored feature space (0.001..=10).
+    pub cluster_tau: f32,
+    /// Nearest accepted centre depth, m (> 0).
+    pub depth_min_m: f64,
+    /// Farthest accepted centre depth, m (> `depth_min_m`).
+    pub depth_max_m: f64,
+    /// Cap of events per window and camera (100..=1 000 000); beyond it events are subsampled evenly.
+    pub event_window_max_events: usize,
+    /// A cluster is moving (a target candidate) when its mean |Δp| per step is at least this, px.
+    /// Static background has |Δp| ≈ 0 and never becomes the target; see [`M3d`].
+    pub cluster_min_motion_px: f32,
+    /// Most points of the dominant cluster matched left → right per step (1..=`max_features`).
+    pub stereo_max_points: usize,
+    /// Distance from the visible surface (where features lie) to the object's centre along the view
+    /// ray, m (0 = report the surface centroid); the integration sets it from the object model.
+    pub centre_depth_offset_m: f64,
+    /// Smallest LK structure-tensor minimum eigenvalue per window pixel, intensity²/px².
+    pub lk_min_eig: f32,
+}
+
+impl Default for M3dConfig {
+    /// The values of `firmware-config/boards/sim-default.toml` (and conservative extras).
+    fn default() -> Self {
+        Self {
+            max_features: 256,
+            min_features: 48,
+            feature_min_distance_px: 5.0,
+            pyramid_levels: 3,
+            lk_window_px: 21,
+            lk_iterations: 10,
+            lk_epsilon_px: 0.01,
+            lk_fb_threshold_px: 1.0,
+            cluster_lambda: 0.3,
+            cluster_tau: 0.5,
+            depth_min_m: 0.1,
+            depth_max_m: 5.0,
+            event_window_max_events: 20000,
+            cluster_min_motion_px: 0.01,
+            stereo_max_points: 128,
+            centre_depth_offset_m: 0.0,
+            lk_min_eig: 0.1,
+        }
+    }
+}
+
+/// Why M3D could not be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum M3dError {
+    /// A configuration value is outside its range.
+    InvalidConfig {
+        /// The `[tracker]` key.
+        key: &'static str,
+        /// The rejected value.
+        value: f64,
+    },
+    /// The calibration is invalid.
+    Calib(CalibError),
+    /// The image is too small for the pyramid and window (or larger than 65 535 px a side).
+    ImageSize {
+        /// Width, px.
+        width: u32,
+        /// Height, px.
+        height: u32,
+    },
+}
+
+impl fmt::Display for M3dError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::InvalidConfig { key, value } => {
+                write!(f, "tracker.{key} = {value} is out of range")
+            }
+            Self::Calib(e) => write!(f, "{e}"),
+            Self::ImageSize { width, height } => {
+                write!(f, "image {width}x{height} is too small for the M3D pyramid and window")
+            }
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for M3dError {}
+
+impl M3dConfig {
+    /// Checks every value against its range, naming the first bad key.
+    pub fn validate(&self) -> Result<(), M3dError> {
+        let bad = |key, value: f64| Err(M3dError::InvalidConfig { key, value });
+        let mf = self.max_features;
+        let checks: [(&'static str, f64, f64, f64); 13] = [
+            ("max_features", mf as f64, 8.0, 512.0),
+            ("min_features", self.min_features as f64, 1.0, mf as f64),
+            ("feature_min_distance_px", f64::from(self.feature_min_distance_px), 1.0, 100.0),
+            ("pyramid_levels", self.pyramid_levels as f64, 1.0, 6.0),
+            ("lk_window_px", self.lk_window_px as f64, 5.0, 41.0),
+            ("lk_iterations", f64::from(self.lk_iterations), 1.0, 100.0),
+            ("lk_epsilon_px", f64::from(self.lk_epsilon_px), 1e-6, 1.0),
+            ("lk_fb_threshold_px", f64::from(self.lk_fb_threshold_px), 0.01, 20.0),
+            ("cluster_lambda", f64::from(self.cluster_lambda), 0.0, 10.0),
+            ("cluster_tau", f64::from(self.cluster_tau), 0.001, 10.0),
+            ("event_window_max_events", self.event_window_max_events as f64, 100.0, 1e6),
+            ("stereo_max_points", self.stereo_max_points as f64, 1.0, mf as f64),
+            ("cluster_min_motion_px", f64::from(self.cluster_min_motion_px), 0.0, 100.0),
+        ];
+        for (key, v, lo, hi) in checks {
+            if !(v >= lo && v <= hi) {
+                return bad(key, v);
+            }
+        }
+        if self.lk_window_px % 2 == 0 {
+            return bad("lk_window_px", self.lk_window_px as f64);
+        }
+        if !(self.depth_min_m > 0.0 && self.depth_min_m.is_finite()) {
+            return bad("depth_min_m", self.depth_min_m);
+        }
+        if !(self.depth_max_m > self.depth_min_m && self.depth_max_m.is_finite()) {
+            return bad("depth_max_m", self.depth_max_m);
+        }
+        if !(self.centre_depth_offset_m.abs() < 10.0) {
+            return bad("centre_depth_offset_m", self.centre_depth_offset_m);
+        }
+        if !(self.lk_min_eig >= 0.0 && self.lk_min_eig.is_finite()) {
+            return bad("lk_min_eig", f64::from(self.lk_min_eig));
+        }
+        Ok(())
+    }
+}
+
+/// Which camera of the stereo pair.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// The left (reference) camera.
+    Left,
+    /// The right camera (at +baseline along x).
+    Right,
+}
+
+/// What one M3D step measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct M3dOutput {
+    /// Sensor time of the input, µs (end of the event window, or the left frame's mid-exposure).
+    pub t_us: u64,
+    /// The object's 3D centre in the left camera frame, m; `None` without a dominant cluster, enough
+    /// stereo matches, a positive disparity or a depth in the configured range.
+    pub centre_cam_m: Option<Vector3<f64>>,
+    /// Centroid of the dominant cluster in the left image, px.
+    pub centroid_left_px: Option<[f64; 2]>,
+    /// Median left − right disparity of the cluster's matched points, px (> 0).
+    pub disparity_px: Option<f64>,
+    /// Points in the dominant cluster.
+    pub cluster_len: usize,
+    /// Points tracked through this step (forward–backward check passed).
+    pub tracked: usize,
+    /// Cluster points matched in the right image.
+    pub stereo_matches: usize,
+    /// Bounding box of the dominant cluster in the left image `[x_min, y_min, x_max, y_max]`, px.
+    pub bbox_left_px: Option<[f32; 4]>,
+    /// Points newly detected this step.
+    pub detected: usize,
+    /// True when the input did not fit the calibration (wrong frame size): nothing was done.
+    pub rejected_input: bool,
+}
+
+/// One tracked feature point.
+#[derive(Clone, Copy, Debug, Default)]
+struct Feature {
+    /// Position in the newest left image, px.
+    pos: [f32; 2],
+    /// Last displacement, px per step (the prediction for the next step).
+    vel: [f32; 2],
+    /// Last left − right disparity, px; NaN when unknown.
+    disp: f32,
+    /// Member of the target cluster at the last step that had one.
+    object: bool,
+}
+
+/// Per-modality state: pyramids of the previous and current image of each eye, and the tracks.
+#[derive(Clone, Debug)]
+struct Track {
+    left: [Pyramid; 2],
+    right: [Pyramid; 2],
+    cur: usize,
+    have_prev: bool,
+    feats: Vec<Feature>,
+    prev_pts: Vec<[f32; 2]>,
+    next_pts: Vec<[f32; 2]>,
+    back_pts: Vec<[f32; 2]>,
+    ok_fwd: Vec<bool>,
+    ok_back: Vec<bool>,
+    motion: Vec<[f32; 2]>,
+    members: Vec<u16>,
+    disps: Vec<f32>,
+    new_pts: Vec<[f32; 2]>,
+    last_disp: Option<f32>,
+}
+
+impl Track {
+    fn new(w: usize, h: usize, cfg: &M3dConfig) -> Self {
+        let n = cfg.max_features;
+        let pyr = || Pyramid::new(w, h, cfg.pyramid_levels);
+        Self {
+            left: [pyr(), pyr()],
+            right: [pyr(), pyr()],
+            cur: 0,
+            have_prev: false,
+            feats: Vec::with_capacity(n),
+            prev_pts: vec![[0.0; 2]; n],
+            next_pts: vec![[0.0; 2]; n],
+            back_pts: vec![[0.0; 2]; n],
+            ok_fwd: vec![false; n],
+            ok_back: vec![false; n],
+            motion: vec![[0.0; 2]; n],
+            members: Vec::with_capacity(n),
+            disps: Vec::with_capacity(n),
+            new_pts: Vec::with_capacity(n),
+            last_disp: None,
+        }
+    }
+}
+
+/// The shared machinery both modalities run through.
+#[derive(Clone, Debug)]
+struct Engine {
+    cfg: M3dConfig,
+    calib: StereoCalib,
+    lk: Lk,
+    clusterer: Clusterer,
+    detector: Detector,
+    search_cost: Vec<u32>,
+    d_min_px: f32,
+    d_max_px: f32,
+}
+
+/// The multi-modal 3D centre tracker.
+///
+/// Static background is kept out of the target as follows: Eq. (1) clusters all tracked points;
+/// a cluster is a target candidate only when its mean |Δp| is at least
+/// [`M3dConfig::cluster_min_motion_px`], and among candidates the one with the largest
+/// `len × mean |Δp|` wins (size alone could pick a large static background cluster; motion alone a
+/// few outliers). When no cluster moves (the object paused), the points that were in the target at the
+/// last step that had one are used. On event frames the background fires no events, so it has no
+/// features in the first place.
+#[derive(Clone, Debug)]
+pub struct M3d {
+    engine: Engine,
+    ev_left: EventFrame,
+    ev_right: EventFrame,
+    events: Track,
+    frames: Track,
+    gray: image::GrayImage,
+}
+
+impl M3d {
+    /// Validates `config` and `calib` and allocates every buffer (pyramids, event frames, tracks).
+    pub fn new(config: M3dConfig, calib: StereoCalib) -> Result<Self, M3dError> {
+        config.validate()?;
+        calib.validate().map_err(M3dError::Calib)?;
+        let (w, h) = (calib.width as usize, calib.height as usize);
+        let (tw, th) = image::level_size(w, h, config.pyramid_levels - 1);
+        if w > usize::from(u16::MAX) || h > usize::from(u16::MAX) || tw < 8 || th < 8 || w <= config.lk_window_px + 4 || h <= config.lk_window_px + 4 {
+            return Err(M3dError::ImageSize {
+                width: calib.width,
+                height: calib.height,
+            });
+        }
+        let fb = calib.fx * calib.baseline_m;
+        let d_min_px = (fb / config.depth_max_m) as f32;
+        let d_max_px = ((fb / config.depth_min_m) as f32).min(w as f32);
+        let top = 1usize << (config.pyramid_levels - 1);
+        let lk = Lk::new(LkParams {
+            window_px: config.lk_window_px,
+            iterations: config.lk_iterations,
+            epsilon_px: config.lk_epsilon_px,
+            min_eig: config.lk_min_eig,
+        });
+        Ok(Self {
+            engine: Engine {
+                cfg: config,
+                calib,
+                lk,
+                clusterer: Clusterer::new(config.max_features),
+                detector: Detector::new(w, h, config.feature_min_distance_px, config.max_features),
+                search_cost: vec![0; 2 * ((d_max_px as usize) / top + 2)],
+                d_min_px,
+                d_max_px,
+            },
+            ev_left: EventFrame::new(w, h),
+            ev_right: EventFrame::new(w, h),
+            events: Track::new(w, h, &config),
+            frames: Track::new(w, h, &config),
+            gray: image::GrayImage::new(w, h),
+        })
+    }
+
+    /// The configuration in use.
+    pub const fn config(&self) -> &M3dConfig {
+        &self.engine.cfg
+    }
+
+    /// One event window per camera, ending at `t_us` (µs): accumulate, track, cluster, triangulate.
+    /// Events beyond the sensor are skipped; beyond `event_window_max_events` they are subsampled.
+    pub fn step_events(&mut self, left: &[Event], right: &[Event], t_us: u64) -> M3dOutput {
+        let cap = self.engine.cfg.event_window_max_events;
+        self.ev_left.accumulate(left, cap, t_us);
+        self.ev_right.accumulate(right, cap, t_us);
+        let t = &mut self.events;
+        let nxt = t.cur ^ 1;
+        let ok = t.left[nxt].build(self.ev_left.image()) && t.right[nxt].build(self.ev_right.image());
+        if !ok {
+            return M3dOutput {
+                t_us,
+                rejected_input: true,
+                ..M3dOutput::default()
+            };
+        }
+        self.engine.step(t, t_us)
+    }
+
+    /// One stereo pair of RGB or grey frames (the calibration's size); timed by the left frame.
+    pub fn step_frames(&mut self, left: &ImageFrame<'_>, right: &ImageFrame<'_>) -> M3dOutput {
+        let t_us = left.t_us();
+        let t = &mut self.frames;
+        let nxt = t.cur ^ 1;
+        let ok = self.gray.load_frame(left) && t.left[nxt].build(self.gray.data()) && self.gray.load_frame(right) && t.right[nxt].build(self.gray.data());
+        if !ok {
+            return M3dOutput {
+                t_us,
+                rejected_input: true,
+                ..M3dOutput::default()
+            };
+        }
+        self.engine.step(t, t_us)
+    }
+
+    /// The current event frame of one camera (signed counts, time surface, tracking image), for the
+    /// Ray Pose Filter to score against.
+    pub fn event_frame(&self, side: Side) -> EventFrameView<'_> {
+        match side {
+            Side::Left => self.ev_left.view(),
+            Side::Right => self.ev_right.view(),
+        }
+    }
+
+    /// Forgets every track of both modalities (the next step starts afresh).
+    pub fn reset(&mut self) {
+        for t in [&mut self.events, &mut self.frames] {
+            t.feats.clear();
+            t.have_prev = false;
+            t.last_disp = None;
+        }
+    }
+}
+
+impl Engine {
+    /// Runs one step on `t`, whose `left[cur ^ 1]` / `right[cur ^ 1]` hold the new pyramids.
+    fn step(&mut self, t: &mut Track, t_us: u64) -> M3dOutput {
+        let mut out = M3dOutput {
+            t_us,
+            ..M3dOutput::default()
+        };
+        let (prev, cur) = (t.cur, t.cur ^ 1);
+        t.cur = cur;
+        let n = t.feats.len();
+        if t.have_prev && n > 0 {
+            self.track_features(t, prev, cur);
+            out.tracked = t.feats.len();
+            self.select_target(t);
+            out.cluster_len = t.members.len();
+            self.triangulate(t, cur, &mut out);
+        } else {
+            t.members.clear();
+        }
+        t.have_prev = true;
+        if t.feats.len() < self.cfg.min_features {
+            out.detected = self.detect(t, cur);
+        }
+        out
+    }
+
+    /// Forward LK prev → cur from a constant-velocity guess, backward LK cur → prev, drop tracks whose
+    /// round trip misses by more than `lk_fb_threshold_px`; fills `motion` with Δp and keeps `prev_pts`
+    /// (p^t) of the survivors.
+    fn track_features(&mut self, t: &mut Track, prev: usize, cur: usize) {
+        let n = t.feats.len();
+        for (i, f) in t.feats.iter().enumerate() {
+            t.prev_pts[i] = f.pos;
+            t.next_pts[i] = [f.pos[0] + f.vel[0], f.pos[1] + f.vel[1]];
+            t.back_pts[i] = f.pos;
+        }
+        self.lk.track(&t.left[prev], &t.left[cur], &t.prev_pts[..n], &mut t.next_pts[..n], &mut t.ok_fwd[..n]);
+        self.lk.track(&t.left[cur], &t.left[prev], &t.next_pts[..n], &mut t.back_pts[..n], &mut t.ok_back[..n]);
+        let fb2 = self.cfg.lk_fb_threshold_px * self.cfg.lk_fb_threshold_px;
+        let mut k = 0;
+        for i in 0..n {
+            let (p, q, b) = (t.prev_pts[i], t.next_pts[i], t.back_pts[i]);
+            let e2 = (b[0] - p[0]) * (b[0] - p[0]) + (b[1] - p[1]) * (b[1] - p[1]);
+            if !(t.ok_fwd[i] && t.ok_back[i] && e2 <= fb2) {
+                continue;
+            }
+            let mut f = t.feats[i];
+            f.vel = [q[0] - p[0], q[1] - p[1]];
+            f.pos = q;
+            t.feats[k] = f;
+            t.prev_pts[k] = p;
+            t.motion[k] = f.vel;
+            k += 1;
+        }
+        t.feats.truncate(k);
+    }
+
+    /// Eq. (1) on the survivors, then the dominant moving cluster into `members` (see [`M3d`]).
+    fn select_target(&mut self, t: &mut Track) {
+        let n = t.feats.len();
+        t.members.clear();
+        if n < MIN_CLUSTER_POINTS {
+            return;
+        }
+        let (w, h) = (self.calib.width as usize, self.calib.height as usize);
+        self.clusterer.cluster(&t.prev_pts[..n], &t.motion[..n], w, h, self.cfg.cluster_lambda, self.cfg.cluster_tau);
+        let mut best: Option<(f32, usize)> = None;
+        for c in self.clusterer.clusters() {
+            if c.len < MIN_CLUSTER_POINTS || c.mean_motion_px < self.cfg.cluster_min_motion_px {
+                continue;
+            }
+            let score = c.len as f32 * c.mean_motion_px;
+            if best.is_none_or(|b| score > b.0) {
+                best = Some((score, c.root));
+            }
+        }
+        match best {
+            Some((_, root)) => {
+                for i in 0..n {
+                    let inside = self.clusterer.label(i) == root;
+                    t.feats[i].object = inside;
+                    if inside {
+                        t.members.push(i as u16);
+                    }
+                }
+            }
+            None => {
+                for (i, f) in t.feats.iter().enumerate() {
+                    if f.object {
+                        t.members.push(i as u16);
+                    }
+                }
+                if t.members.len() < MIN_CLUSTER_POINTS {
+                    t.members.clear();
+                }
+            }
+        }
+    }
+
+    /// Matches the cluster's points left → right along the epipolar line (LK from the last disparity),
+    /// takes the median disparity and triangulates the centroid with Eq. (2).
+    fn triangulate(&mut self, t: &mut Track, cur: usize, out: &mut M3dOutput) {
+        if t.members.len() < MIN_CLUSTER_POINTS {
+            return;
+        }
+        let (mut sx, mut sy) = (0.0f64, 0.0f64);
+        let mut bb = [f32::MAX, f32::MAX, f32::MIN, f32::MIN];
+        for &m in &t.members {
+            let p = t.feats[usize::from(m)].pos;
+            sx += f64::from(p[0]);
+            sy += f64::from(p[1]);
+            bb = [bb[0].min(p[0]), bb[1].min(p[1]), bb[2].max(p[0]), bb[3].max(p[1])];
+        }
+        let nm = t.members.len() as f64;
+        let centroid = [sx / nm, sy / nm];
+        out.centroid_left_px = Some(centroid);
+        out.bbox_left_px = Some(bb);
+        let prior = match t.last_disp {
+            Some(d) => Some(d),
+            None => self.search_disparity(t, cur),
+        };
+        t.disps.clear();
+        let step = t.members.len().div_ceil(self.cfg.stereo_max_points).max(1);
+        for k in (0..t.members.len()).step_by(step) {
+            let i = usize::from(t.members[k]);
+            let f = t.feats[i];
+            let guess_d = if f.disp.is_finite() { f.disp } else if let Some(d) = prior { d } else { continue };
+            let guess = [f.pos[0] - guess_d, f.pos[1]];
+            let m = self.lk.track_point(&t.left[cur], &t.right[cur], f.pos, guess);
+            let d = match m {
+                Ok(q) if libm::fabsf(q[1] - f.pos[1]) <= EPIPOLAR_TOL_PX => f.pos[0] - q[0],
+                _ => f32::NAN,
+            };
+            let d = if d >= self.d_min_px && d <= self.d_max_px { d } else { f32::NAN };
+            t.feats[i].disp = d;
+            if d.is_finite() {
+                t.disps.push(d);
+            }
+        }
+        out.stereo_matches = t.disps.len();
+        if t.disps.len() < MIN_CLUSTER_POINTS {
+            t.last_disp = None;
+            return;
+        }
+        let mid = t.disps.len() / 2;
+        let (_, med, _) = t.disps.select_nth_unstable_by(mid, f32::total_cmp);
+        let d = f64::from(*med);
+        t.last_disp = Some(*med);
+        out.disparity_px = Some(d);
+        // Eq. (2): C = b/d · [u_L − c_x, v_L − c_y, f_x] (with f_y for the row when fx ≠ fy).
+        let Some(z) = self.calib.depth_from_disparity(d) else {
+            return;
+        };
+        let c = self.calib.unproject(centroid, z);
+        let zc = z + self.cfg.centre_depth_offset_m;
+        if !(zc >= self.cfg.depth_min_m && zc <= self.cfg.depth_max_m) {
+            return;
+        }
+        let s = zc / z;
+        out.centre_cam_m = Some(Vector3::new(c[0] * s, c[1] * s, c[2] * s));
+    }
+
+    /// One disparity for the whole cluster when no prior exists: the sum over up to [`SEARCH_POINTS`]
+    /// cluster points of the SAD between (2·[`SEARCH_HALF`]+1)² patches at the top pyramid level,
+    /// minimised over every integer disparity of the depth range; LK then refines per point.
+    fn search_disparity(&mut self, t: &Track, cur: usize) -> Option<f32> {
+        let top = t.left[cur].len() - 1;
+        let scale = (1usize << top) as f32;
+        let (l, r) = (t.left[cur].level(top), t.right[cur].level(top));
+        let lo = (self.d_min_px / scale) as usize;
+        let hi = ((self.d_max_px / scale) as usize).min(self.search_cost.len() - 1);
+        if hi <= lo {
+            return None;
+        }
+        let half_len = self.search_cost.len() / 2;
+        let (cost, count) = self.search_cost.split_at_mut(half_len);
+        let (cost, count) = (&mut cost[..=hi], &mut count[..=hi]);
+        cost.fill(0);
+        count.fill(0);
+        let hw = SEARCH_HALF;
+        let step = t.members.len().div_ceil(SEARCH_POINTS).max(1);
+        let mut used = 0;
+        for k in (0..t.members.len()).step_by(step) {
+            let p = t.feats[usize::from(t.members[k])].pos;
+            let (x, y) = ((p[0] / scale + 0.5) as usize, (p[1] / scale + 0.5) as usize);
+            if x < hw + lo || x + hw >= l.width || y < hw || y + hw >= l.height {
+                continue;
+            }
+            used += 1;
+            let d_hi = hi.min(x - hw);
+            for d in lo..=d_hi {
+                cost[d] += sad(&l, &r, x, y, x - d, hw);
+                count[d] += 1;
+            }
+        }
+        // Mean SAD per disparity, over at least half of the points (near the left edge fewer fit).
+        let mut best: Option<(u64, usize)> = None;
+        for d in lo..=hi {
+            if count[d] == 0 || 2 * count[d] < used {
+                continue;
+            }
+            let mean = (u64::from(cost[d]) << 16) / u64::from(count[d]);
+            if best.is_none_or(|b| mean < b.0) {
+                best = Some((mean, d));
+            }
+        }
+        let best = best?;
+        Some(best.1 as f32 * scale)
+    }
+
+    /// Adds new Shi–Tomasi corners of the current left image (away from existing tracks).
+    fn detect(&mut self, t: &mut Track, cur: usize) -> usize {
+        t.new_pts.clear();
+        for (i, f) in t.feats.iter().enumerate() {
+            t.prev_pts[i] = f.pos;
+        }
+        let n = t.feats.len();
+        let room = self.cfg.max_features - n;
+        let border = self.cfg.lk_window_px / 2 + 2;
+        let img: GrayView<'_> = t.left[cur].level(0);
+        self.detector.detect(&img, &t.prev_pts[..n], border, &mut t.new_pts);
+        let mut added = 0;
+        for &p in t.new_pts.iter().take(room) {
+            t.feats.push(Feature {
+                pos: p,
+                vel: [0.0; 2],
+                disp: f32::NAN,
+                object: false,
+            });
+            added += 1;
+        }
+        added
+    }
+}
+
+/// Sum of absolute differences of the (2h+1)² patches of `a` at (xa, y) and `b` at (xb, y).
+fn sad(a: &GrayView<'_>, b: &GrayView<'_>, xa: usize, y: usize, xb: usize, h: usize) -> u32 {
+    let mut s = 0u32;
+    for yy in y - h..=y + h {
+        let ra = &a.data[yy * a.width + xa - h..=yy * a.width + xa + h];
+        let rb = &b.data[yy * b.width + xb - h..=yy * b.width + xb + h];
+        for (p, q) in ra.iter().zip(rb) {
+            s += u32::from(p.abs_diff(*q));
+        }
+    }
+    s
+}
