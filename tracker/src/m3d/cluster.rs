@@ -7,6 +7,13 @@
 //! dimensions *after* their normalisation — that keeps the role the paper gives it (it weighs the
 //! spatial term against motion, λ = 0.3). A dimension with zero spread (all equal) contributes zero.
 //!
+//! Guard for a degenerate spread: when every point lies on the target (event frames have no static
+//! background), the spread of Δp is only the target's own sub-pixel rotation and noise, and a plain
+//! z-score would blow it up to unit variance and shatter the target into many small clusters. The
+//! motion dimensions are therefore divided by `max(σ, motion_std_floor)`; with a floor of 0 this is
+//! exactly Eq. (1), and whenever the motion spread exceeds the floor (a moving object over a static
+//! background) it is Eq. (1) as written.
+//!
 //! The pairwise pass is O(n²) over at most the configured capacity (≤ 512 points: 130 816 pairs of
 //! 4-D squared distances, vectorised over j); the criterion bench `m3d` shows it fits the step budget.
 
@@ -58,6 +65,7 @@ impl Clusterer {
     }
 
     /// Clusters points at `pos` (px) with displacements `motion` (px) in a `width × height` image;
+    /// `motion_std_floor` (px) bounds the spread Δp is normalised by from below (see the module docs);
     /// points beyond the capacity are ignored. Afterwards [`Clusterer::label`] gives each point's cluster.
     ///
     /// # Panics
@@ -70,6 +78,7 @@ impl Clusterer {
         height: usize,
         lambda: f32,
         tau: f32,
+        motion_std_floor: f32,
     ) {
         assert_eq!(pos.len(), motion.len());
         let n = pos.len().min(self.capacity());
@@ -85,7 +94,11 @@ impl Clusterer {
             let mean = col.iter().sum::<f32>() / n.max(1) as f32;
             let var = col.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / n.max(1) as f32;
             let std = libm::sqrtf(var);
-            let weight = if k >= 2 { lambda } else { 1.0 };
+            let (weight, std) = if k >= 2 {
+                (lambda, std)
+            } else {
+                (1.0, std.max(motion_std_floor))
+            };
             let scale = if std > MIN_STD { weight / std } else { 0.0 };
             for v in col.iter_mut() {
                 *v = (*v - mean) * scale;
@@ -141,11 +154,12 @@ impl Clusterer {
             return;
         }
         // Larger tree keeps its root; on a tie the smaller index (deterministic).
-        let (keep, gone) = if self.size[ra] > self.size[rb] || (self.size[ra] == self.size[rb] && ra < rb) {
-            (ra, rb)
-        } else {
-            (rb, ra)
-        };
+        let (keep, gone) =
+            if self.size[ra] > self.size[rb] || (self.size[ra] == self.size[rb] && ra < rb) {
+                (ra, rb)
+            } else {
+                (rb, ra)
+            };
         self.parent[gone] = keep as u16;
         self.size[keep] += self.size[gone];
     }
@@ -187,7 +201,7 @@ mod test {
             mot.push([3.0 + (i % 3) as f32 * 0.05, 0.1]);
         }
         let mut c = Clusterer::new(512);
-        c.cluster(&pos, &mot, 346, 260, 0.3, 0.5);
+        c.cluster(&pos, &mot, 346, 260, 0.3, 0.5, 0.0);
         let obj = c.label(60);
         for i in 60..90 {
             assert_eq!(c.label(i), obj);
@@ -209,7 +223,7 @@ mod test {
             let pos: Vec<[f32; 2]> = pts.iter().map(|p| [p.0, p.1]).collect();
             let mot: Vec<[f32; 2]> = pts.iter().map(|p| [p.2, p.3]).collect();
             let mut c = Clusterer::new(64);
-            c.cluster(&pos, &mot, 346, 260, 0.3, 0.5);
+            c.cluster(&pos, &mot, 346, 260, 0.3, 0.5, 0.0);
             let n = pos.len();
             // Reference: the same z-scored features, computed in f64.
             let mut f = vec![[0.0f64; 4]; n];

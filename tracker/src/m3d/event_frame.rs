@@ -1,21 +1,30 @@
 //! Event windows to event frames: a signed-count frame, a time surface and the 8-bit image LK tracks.
 //!
-//! The tracking image is the window's *unsigned* event count splatted with the 3×3 binomial kernel
-//! `[1 2 1; 2 4 2; 1 2 1]` times [`SPLAT_GAIN`], saturating at 255. Why this image: LK needs a
-//! smooth intensity with gradients that moves with the object; a moving edge fires a band of pixels
-//! whose count per pixel depends on its contrast (not its speed), so the splatted count is a blurred
-//! edge map that translates with the edge from window to window (brightness constancy holds up to
-//! event noise). Polarity is dropped because it flips with the edge's direction of contrast, which would
-//! split one edge into two of opposite sign. The blur gives sub-pixel gradients, and the cost is
-//! proportional to the events, not the pixels (the only per-pixel work is clearing). The time
-//! surface (last event time per pixel) and the signed counts are kept for the Ray Pose Filter.
+//! The tracking image is a *leaky* unsigned event count: every window the previous trace is halved
+//! ([`TRACE_DECAY_SHIFT`]) and each new event adds the 3×3 binomial kernel `[1 2 1; 2 4 2; 1 2 1]`
+//! times [`SPLAT_GAIN`]; the image is the trace saturated at 255. Why this image: LK needs a smooth
+//! intensity with gradients that moves with the object. A moving edge fires a band of pixels whose
+//! count per pixel depends on its contrast (not its speed), so the splatted count is a blurred edge
+//! map that translates with the edge. A single 2 ms window is sparse (a pixel fires 0–2 times), so
+//! consecutive windows alone differ by event noise more than by motion; the leak averages about two
+//! windows, which makes consecutive images near-translates of each other (brightness constancy) at the
+//! price of a known lag, [`TRACE_LAG_WINDOWS`], that M3D compensates with the cluster's velocity.
+//! Polarity is dropped because it flips with the edge's direction of contrast, which would split one
+//! edge into two of opposite sign. Per window the per-pixel work is one shift and one clamp (both
+//! vectorised); the rest is proportional to the events. The time surface (last event time per pixel)
+//! and the signed counts of the window are kept for the Ray Pose Filter.
 
 use alloc::vec;
 use alloc::vec::Vec;
 use posestreamer_hal::event::Event;
 
 /// Weight of one event at the centre of its 3×3 splat is `4 × SPLAT_GAIN` (grey levels).
-pub const SPLAT_GAIN: u16 = 12;
+pub const SPLAT_GAIN: u16 = 8;
+/// The trace is shifted right by this many bits per window (decay ½).
+pub const TRACE_DECAY_SHIFT: u32 = 1;
+/// Mean age of the tracking image's content behind the window's end, in windows: half a window for
+/// events spread over the window plus `a / (1 − a)` = 1 for the decay a = ½.
+pub const TRACE_LAG_WINDOWS: f32 = 1.5;
 
 /// One camera's event frame for the current window.
 #[derive(Clone, Debug)]
@@ -24,6 +33,7 @@ pub struct EventFrame {
     height: usize,
     counts: Vec<i16>,
     last_t_us: Vec<u64>,
+    trace: Vec<u16>,
     image: Vec<u8>,
     t_us: u64,
     used: usize,
@@ -60,6 +70,7 @@ impl EventFrame {
             height,
             counts: vec![0; n],
             last_t_us: vec![0; n],
+            trace: vec![0; n],
             image: vec![0; n],
             t_us: 0,
             used: 0,
@@ -72,7 +83,9 @@ impl EventFrame {
     /// outside the sensor are skipped. The time surface keeps earlier windows' times.
     pub fn accumulate(&mut self, events: &[Event], max_events: usize, t_us: u64) {
         self.counts.fill(0);
-        self.image.fill(0);
+        for v in &mut self.trace {
+            *v >>= TRACE_DECAY_SHIFT;
+        }
         self.t_us = t_us;
         let n = events.len();
         let take = n.min(max_events.max(1));
@@ -96,6 +109,9 @@ impl EventFrame {
             self.last_t_us[i] = e.t_us;
             self.splat(x, y);
         }
+        for (o, &v) in self.image.iter_mut().zip(&self.trace) {
+            *o = v.min(255) as u8;
+        }
     }
 
     fn splat(&mut self, x: usize, y: usize) {
@@ -106,13 +122,14 @@ impl EventFrame {
                 continue;
             }
             let row = (yy - 1) * self.width;
+            let trace = &mut self.trace[row..row + self.width];
             for (dx, k) in krow.iter().enumerate() {
                 let xx = x + dx;
                 if xx == 0 || xx > self.width {
                     continue;
                 }
-                let p = &mut self.image[row + xx - 1];
-                *p = (u16::from(*p) + k * SPLAT_GAIN).min(255) as u8;
+                let p = &mut trace[xx - 1];
+                *p = p.saturating_add(k * SPLAT_GAIN);
             }
         }
     }
@@ -155,7 +172,13 @@ mod test {
     fn counts_signs_time_surface_and_splat() {
         let mut f = EventFrame::new(8, 6);
         f.accumulate(
-            &[ev(5, 2, 3, true), ev(6, 2, 3, true), ev(7, 2, 3, false), ev(8, 0, 0, false), ev(9, 99, 0, true)],
+            &[
+                ev(5, 2, 3, true),
+                ev(6, 2, 3, true),
+                ev(7, 2, 3, false),
+                ev(8, 0, 0, false),
+                ev(9, 99, 0, true),
+            ],
             100,
             10,
         );
@@ -168,9 +191,10 @@ mod test {
         assert_eq!(v.image[2 * 8 + 2], (3 * 2 * SPLAT_GAIN) as u8);
         assert_eq!(v.image[0], (4 * SPLAT_GAIN) as u8);
         assert_eq!(v.image[8 + 1], SPLAT_GAIN as u8);
-        // A new window clears the counts but keeps the time surface.
+        // A new window clears the counts, halves the trace and keeps the time surface.
         f.accumulate(&[], 100, 20);
         assert_eq!(f.view().counts[3 * 8 + 2], 0);
+        assert_eq!(f.view().image[3 * 8 + 2], (3 * 2 * SPLAT_GAIN) as u8);
         assert_eq!(f.view().last_t_us[3 * 8 + 2], 7);
     }
 

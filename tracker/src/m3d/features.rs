@@ -129,7 +129,11 @@ impl Detector {
         let (w, h) = (self.width, self.height);
         let d = img.data;
         for y in border - 1..h - border + 1 {
-            let (r0, r1, r2) = (&d[(y - 1) * w..y * w], &d[y * w..(y + 1) * w], &d[(y + 1) * w..(y + 2) * w]);
+            let (r0, r1, r2) = (
+                &d[(y - 1) * w..y * w],
+                &d[y * w..(y + 1) * w],
+                &d[(y + 1) * w..(y + 2) * w],
+            );
             for x in border - 1..w - border + 1 {
                 let px = |r: &[u8], i: usize| f32::from(r[i]);
                 let gx = (px(r0, x + 1) - px(r0, x - 1))
@@ -195,7 +199,10 @@ impl Detector {
         let (gx, gy) = self.cell_of(p);
         let id = self.points.len() as u16;
         self.points.push(p);
-        if let Some(slot) = self.grid[gy * self.gw + gx].iter_mut().find(|s| **s == EMPTY) {
+        if let Some(slot) = self.grid[gy * self.gw + gx]
+            .iter_mut()
+            .find(|s| **s == EMPTY)
+        {
             *slot = id;
         }
     }
@@ -214,14 +221,19 @@ mod test {
                 img[y * w + x] = 220;
             }
         }
-        let view = GrayView { width: w, height: h, data: &img };
+        let view = GrayView {
+            width: w,
+            height: h,
+            data: &img,
+        };
         let mut det = Detector::new(w, h, 5.0, 16);
         let mut out = Vec::with_capacity(16);
         let n = det.detect(&view, &[], 4, &mut out);
         assert!(n >= 4, "{out:?}");
         for c in [[30.0, 20.0], [49.0, 20.0], [30.0, 39.0], [49.0, 39.0]] {
             assert!(
-                out.iter().any(|p| (p[0] - c[0]).abs() <= 1.5 && (p[1] - c[1]).abs() <= 1.5),
+                out.iter()
+                    .any(|p| (p[0] - c[0]).abs() <= 1.5 && (p[1] - c[1]).abs() <= 1.5),
                 "corner {c:?} missing from {out:?}"
             );
         }

@@ -76,7 +76,8 @@ impl GrayImage {
                 PixelFormat::Gray8 => dst.copy_from_slice(src),
                 PixelFormat::Rgb8 => {
                     for (d, p) in dst.iter_mut().zip(src.chunks_exact(3)) {
-                        let l = 299 * u32::from(p[0]) + 587 * u32::from(p[1]) + 114 * u32::from(p[2]);
+                        let l =
+                            299 * u32::from(p[0]) + 587 * u32::from(p[1]) + 114 * u32::from(p[2]);
                         *d = ((l + 500) / 1000) as u8;
                     }
                 }

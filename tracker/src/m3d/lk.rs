@@ -137,7 +137,11 @@ impl Lk {
         status: &mut [bool],
     ) {
         assert!(prev_pts.len() == next_pts.len() && prev_pts.len() == status.len());
-        for ((p, q), s) in prev_pts.iter().zip(next_pts.iter_mut()).zip(status.iter_mut()) {
+        for ((p, q), s) in prev_pts
+            .iter()
+            .zip(next_pts.iter_mut())
+            .zip(status.iter_mut())
+        {
             match self.track_point(prev, next, *p, *q) {
                 Ok(r) => {
                     *q = r;
@@ -398,7 +402,8 @@ mod test {
                 let q = lk.track_point(&pa, &pb, p, p).unwrap();
                 let (dx, dy) = (f64::from(p[0]) - cx, f64::from(p[1]) - cy);
                 let tq = [c * dx - s * dy + cx + tx, s * dx + c * dy + cy + ty];
-                sum += ((f64::from(q[0]) - tq[0]).powi(2) + (f64::from(q[1]) - tq[1]).powi(2)).sqrt();
+                sum +=
+                    ((f64::from(q[0]) - tq[0]).powi(2) + (f64::from(q[1]) - tq[1]).powi(2)).sqrt();
                 n += 1;
             }
         }

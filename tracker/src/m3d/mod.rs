@@ -36,10 +36,25 @@ use posestreamer_hal::event::Event;
 pub const EPIPOLAR_TOL_PX: f32 = 1.0;
 /// Fewest matched points for a disparity median, and fewest points of a dominant cluster.
 pub const MIN_CLUSTER_POINTS: usize = 4;
+/// Grey level of the event tracking image below which a pixel counts as without recent events
+/// (one event's splat decays below it after about four windows).
+const EVENT_MIN_SUPPORT: u8 = 4;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
 /// Half side of the search patches at the top pyramid level, px.
 const SEARCH_HALF: usize = 4;
+
+/// How the dominant cluster's 2D centre is taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Centre2d {
+    /// The mean of the cluster's points (the paper's centroid).
+    Mean,
+    /// The midpoint of the cluster's bounding box: features (texture corners, event-frame edges) are
+    /// not spread evenly over the object, so their mean leans towards the busier side, while the
+    /// extreme points sit on the silhouette, whose box is centred on the object's projection.
+    #[default]
+    BoxCentre,
+}
 
 /// M3D's parameters; names and units follow the `[tracker]` keys of the board profiles.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -74,6 +89,9 @@ pub struct M3dConfig {
     /// A cluster is moving (a target candidate) when its mean |Δp| per step is at least this, px.
     /// Static background has |Δp| ≈ 0 and never becomes the target; see [`M3d`].
     pub cluster_min_motion_px: f32,
+    /// Smallest spread of Δp the z-score of Eq. (1) divides by, px per step (0 = Eq. (1) verbatim);
+    /// keeps a target with only sub-pixel internal motion differences in one piece.
+    pub cluster_motion_std_floor_px: f32,
     /// Most points of the dominant cluster matched left → right per step (1..=`max_features`).
     pub stereo_max_points: usize,
     /// Distance from the visible surface (where features lie) to the object's centre along the view
@@ -81,6 +99,8 @@ pub struct M3dConfig {
     pub centre_depth_offset_m: f64,
     /// Smallest LK structure-tensor minimum eigenvalue per window pixel, intensity²/px².
     pub lk_min_eig: f32,
+    /// Which 2D centre of the dominant cluster is triangulated.
+    pub centre_2d: Centre2d,
 }
 
 impl Default for M3dConfig {
@@ -101,9 +121,11 @@ impl Default for M3dConfig {
             depth_max_m: 5.0,
             event_window_max_events: 20000,
             cluster_min_motion_px: 0.01,
+            cluster_motion_std_floor_px: 0.5,
             stereo_max_points: 128,
             centre_depth_offset_m: 0.0,
             lk_min_eig: 0.1,
+            centre_2d: Centre2d::BoxCentre,
         }
     }
 }
@@ -137,7 +159,10 @@ impl fmt::Display for M3dError {
             }
             Self::Calib(e) => write!(f, "{e}"),
             Self::ImageSize { width, height } => {
-                write!(f, "image {width}x{height} is too small for the M3D pyramid and window")
+                write!(
+                    f,
+                    "image {width}x{height} is too small for the M3D pyramid and window"
+                )
             }
         }
     }
@@ -151,20 +176,51 @@ impl M3dConfig {
     pub fn validate(&self) -> Result<(), M3dError> {
         let bad = |key, value: f64| Err(M3dError::InvalidConfig { key, value });
         let mf = self.max_features;
-        let checks: [(&'static str, f64, f64, f64); 13] = [
+        let checks: [(&'static str, f64, f64, f64); 14] = [
             ("max_features", mf as f64, 8.0, 512.0),
             ("min_features", self.min_features as f64, 1.0, mf as f64),
-            ("feature_min_distance_px", f64::from(self.feature_min_distance_px), 1.0, 100.0),
+            (
+                "feature_min_distance_px",
+                f64::from(self.feature_min_distance_px),
+                1.0,
+                100.0,
+            ),
             ("pyramid_levels", self.pyramid_levels as f64, 1.0, 6.0),
             ("lk_window_px", self.lk_window_px as f64, 5.0, 41.0),
             ("lk_iterations", f64::from(self.lk_iterations), 1.0, 100.0),
             ("lk_epsilon_px", f64::from(self.lk_epsilon_px), 1e-6, 1.0),
-            ("lk_fb_threshold_px", f64::from(self.lk_fb_threshold_px), 0.01, 20.0),
+            (
+                "lk_fb_threshold_px",
+                f64::from(self.lk_fb_threshold_px),
+                0.01,
+                20.0,
+            ),
             ("cluster_lambda", f64::from(self.cluster_lambda), 0.0, 10.0),
             ("cluster_tau", f64::from(self.cluster_tau), 0.001, 10.0),
-            ("event_window_max_events", self.event_window_max_events as f64, 100.0, 1e6),
-            ("stereo_max_points", self.stereo_max_points as f64, 1.0, mf as f64),
-            ("cluster_min_motion_px", f64::from(self.cluster_min_motion_px), 0.0, 100.0),
+            (
+                "event_window_max_events",
+                self.event_window_max_events as f64,
+                100.0,
+                1e6,
+            ),
+            (
+                "stereo_max_points",
+                self.stereo_max_points as f64,
+                1.0,
+                mf as f64,
+            ),
+            (
+                "cluster_min_motion_px",
+                f64::from(self.cluster_min_motion_px),
+                0.0,
+                100.0,
+            ),
+            (
+                "cluster_motion_std_floor_px",
+                f64::from(self.cluster_motion_std_floor_px),
+                0.0,
+                100.0,
+            ),
         ];
         for (key, v, lo, hi) in checks {
             if !(v >= lo && v <= hi) {
@@ -256,10 +312,15 @@ struct Track {
     disps: Vec<f32>,
     new_pts: Vec<[f32; 2]>,
     last_disp: Option<f32>,
+    /// How many steps the tracking image lags behind the step's time (see [`event_frame`]).
+    lag_steps: f32,
+    /// Event frames only: a track whose 3×3 neighbourhood in the new image is all below this grey
+    /// level sits where no event fired recently (it slid off the moving edges) and is dropped; 0 = off.
+    min_support: u8,
 }
 
 impl Track {
-    fn new(w: usize, h: usize, cfg: &M3dConfig) -> Self {
+    fn new(w: usize, h: usize, cfg: &M3dConfig, lag_steps: f32, min_support: u8) -> Self {
         let n = cfg.max_features;
         let pyr = || Pyramid::new(w, h, cfg.pyramid_levels);
         Self {
@@ -278,6 +339,8 @@ impl Track {
             disps: Vec::with_capacity(n),
             new_pts: Vec::with_capacity(n),
             last_disp: None,
+            lag_steps,
+            min_support,
         }
     }
 }
@@ -321,7 +384,13 @@ impl M3d {
         calib.validate().map_err(M3dError::Calib)?;
         let (w, h) = (calib.width as usize, calib.height as usize);
         let (tw, th) = image::level_size(w, h, config.pyramid_levels - 1);
-        if w > usize::from(u16::MAX) || h > usize::from(u16::MAX) || tw < 8 || th < 8 || w <= config.lk_window_px + 4 || h <= config.lk_window_px + 4 {
+        if w > usize::from(u16::MAX)
+            || h > usize::from(u16::MAX)
+            || tw < 8
+            || th < 8
+            || w <= config.lk_window_px + 4
+            || h <= config.lk_window_px + 4
+        {
             return Err(M3dError::ImageSize {
                 width: calib.width,
                 height: calib.height,
@@ -350,8 +419,14 @@ impl M3d {
             },
             ev_left: EventFrame::new(w, h),
             ev_right: EventFrame::new(w, h),
-            events: Track::new(w, h, &config),
-            frames: Track::new(w, h, &config),
+            events: Track::new(
+                w,
+                h,
+                &config,
+                event_frame::TRACE_LAG_WINDOWS,
+                EVENT_MIN_SUPPORT,
+            ),
+            frames: Track::new(w, h, &config, 0.0, 0),
             gray: image::GrayImage::new(w, h),
         })
     }
@@ -369,7 +444,8 @@ impl M3d {
         self.ev_right.accumulate(right, cap, t_us);
         let t = &mut self.events;
         let nxt = t.cur ^ 1;
-        let ok = t.left[nxt].build(self.ev_left.image()) && t.right[nxt].build(self.ev_right.image());
+        let ok =
+            t.left[nxt].build(self.ev_left.image()) && t.right[nxt].build(self.ev_right.image());
         if !ok {
             return M3dOutput {
                 t_us,
@@ -385,7 +461,10 @@ impl M3d {
         let t_us = left.t_us();
         let t = &mut self.frames;
         let nxt = t.cur ^ 1;
-        let ok = self.gray.load_frame(left) && t.left[nxt].build(self.gray.data()) && self.gray.load_frame(right) && t.right[nxt].build(self.gray.data());
+        let ok = self.gray.load_frame(left)
+            && t.left[nxt].build(self.gray.data())
+            && self.gray.load_frame(right)
+            && t.right[nxt].build(self.gray.data());
         if !ok {
             return M3dOutput {
                 t_us,
@@ -451,14 +530,30 @@ impl Engine {
             t.next_pts[i] = [f.pos[0] + f.vel[0], f.pos[1] + f.vel[1]];
             t.back_pts[i] = f.pos;
         }
-        self.lk.track(&t.left[prev], &t.left[cur], &t.prev_pts[..n], &mut t.next_pts[..n], &mut t.ok_fwd[..n]);
-        self.lk.track(&t.left[cur], &t.left[prev], &t.next_pts[..n], &mut t.back_pts[..n], &mut t.ok_back[..n]);
+        self.lk.track(
+            &t.left[prev],
+            &t.left[cur],
+            &t.prev_pts[..n],
+            &mut t.next_pts[..n],
+            &mut t.ok_fwd[..n],
+        );
+        self.lk.track(
+            &t.left[cur],
+            &t.left[prev],
+            &t.next_pts[..n],
+            &mut t.back_pts[..n],
+            &mut t.ok_back[..n],
+        );
         let fb2 = self.cfg.lk_fb_threshold_px * self.cfg.lk_fb_threshold_px;
+        let img = t.left[cur].level(0);
         let mut k = 0;
         for i in 0..n {
             let (p, q, b) = (t.prev_pts[i], t.next_pts[i], t.back_pts[i]);
             let e2 = (b[0] - p[0]) * (b[0] - p[0]) + (b[1] - p[1]) * (b[1] - p[1]);
             if !(t.ok_fwd[i] && t.ok_back[i] && e2 <= fb2) {
+                continue;
+            }
+            if t.min_support > 0 && !has_support(&img, q, t.min_support) {
                 continue;
             }
             let mut f = t.feats[i];
@@ -480,8 +575,25 @@ impl Engine {
             return;
         }
         let (w, h) = (self.calib.width as usize, self.calib.height as usize);
-        self.clusterer.cluster(&t.prev_pts[..n], &t.motion[..n], w, h, self.cfg.cluster_lambda, self.cfg.cluster_tau);
+        self.clusterer.cluster(
+            &t.prev_pts[..n],
+            &t.motion[..n],
+            w,
+            h,
+            self.cfg.cluster_lambda,
+            self.cfg.cluster_tau,
+            self.cfg.cluster_motion_std_floor_px,
+        );
         let mut best: Option<(f32, usize)> = None;
+        #[cfg(feature = "std")]
+        if std::env::var_os("M3D_DEBUG").is_some() {
+            for c in self.clusterer.clusters() {
+                if c.len > 1 {
+                    std::eprint!("[{} {:.2}] ", c.len, c.mean_motion_px);
+                }
+            }
+            std::eprintln!();
+        }
         for c in self.clusterer.clusters() {
             if c.len < MIN_CLUSTER_POINTS || c.mean_motion_px < self.cfg.cluster_min_motion_px {
                 continue;
@@ -521,15 +633,34 @@ impl Engine {
             return;
         }
         let (mut sx, mut sy) = (0.0f64, 0.0f64);
+        let (mut vx, mut vy) = (0.0f64, 0.0f64);
         let mut bb = [f32::MAX, f32::MAX, f32::MIN, f32::MIN];
         for &m in &t.members {
-            let p = t.feats[usize::from(m)].pos;
+            let f = t.feats[usize::from(m)];
+            let p = f.pos;
             sx += f64::from(p[0]);
             sy += f64::from(p[1]);
-            bb = [bb[0].min(p[0]), bb[1].min(p[1]), bb[2].max(p[0]), bb[3].max(p[1])];
+            vx += f64::from(f.vel[0]);
+            vy += f64::from(f.vel[1]);
+            bb = [
+                bb[0].min(p[0]),
+                bb[1].min(p[1]),
+                bb[2].max(p[0]),
+                bb[3].max(p[1]),
+            ];
         }
         let nm = t.members.len() as f64;
-        let centroid = [sx / nm, sy / nm];
+        // The image content is `lag_steps` behind the step's time: move the centroid forward by the
+        // cluster's mean velocity over that lag.
+        let lag = f64::from(t.lag_steps);
+        let (vx, vy) = (vx / nm * lag, vy / nm * lag);
+        let centroid = match self.cfg.centre_2d {
+            Centre2d::Mean => [sx / nm + vx, sy / nm + vy],
+            Centre2d::BoxCentre => [
+                0.5 * f64::from(bb[0] + bb[2]) + vx,
+                0.5 * f64::from(bb[1] + bb[3]) + vy,
+            ],
+        };
         out.centroid_left_px = Some(centroid);
         out.bbox_left_px = Some(bb);
         let prior = match t.last_disp {
@@ -541,14 +672,26 @@ impl Engine {
         for k in (0..t.members.len()).step_by(step) {
             let i = usize::from(t.members[k]);
             let f = t.feats[i];
-            let guess_d = if f.disp.is_finite() { f.disp } else if let Some(d) = prior { d } else { continue };
+            let guess_d = if f.disp.is_finite() {
+                f.disp
+            } else if let Some(d) = prior {
+                d
+            } else {
+                continue;
+            };
             let guess = [f.pos[0] - guess_d, f.pos[1]];
-            let m = self.lk.track_point(&t.left[cur], &t.right[cur], f.pos, guess);
+            let m = self
+                .lk
+                .track_point(&t.left[cur], &t.right[cur], f.pos, guess);
             let d = match m {
                 Ok(q) if libm::fabsf(q[1] - f.pos[1]) <= EPIPOLAR_TOL_PX => f.pos[0] - q[0],
                 _ => f32::NAN,
             };
-            let d = if d >= self.d_min_px && d <= self.d_max_px { d } else { f32::NAN };
+            let d = if d >= self.d_min_px && d <= self.d_max_px {
+                d
+            } else {
+                f32::NAN
+            };
             t.feats[i].disp = d;
             if d.is_finite() {
                 t.disps.push(d);
@@ -635,7 +778,8 @@ impl Engine {
         let room = self.cfg.max_features - n;
         let border = self.cfg.lk_window_px / 2 + 2;
         let img: GrayView<'_> = t.left[cur].level(0);
-        self.detector.detect(&img, &t.prev_pts[..n], border, &mut t.new_pts);
+        self.detector
+            .detect(&img, &t.prev_pts[..n], border, &mut t.new_pts);
         let mut added = 0;
         for &p in t.new_pts.iter().take(room) {
             t.feats.push(Feature {
@@ -648,6 +792,18 @@ impl Engine {
         }
         added
     }
+}
+
+/// True when some pixel of the 3×3 neighbourhood of `p` (px) in `img` reaches `level`.
+fn has_support(img: &GrayView<'_>, p: [f32; 2], level: u8) -> bool {
+    let (x, y) = ((p[0] + 0.5) as usize, (p[1] + 0.5) as usize);
+    let (x0, x1) = (x.saturating_sub(1), (x + 1).min(img.width - 1));
+    let (y0, y1) = (y.saturating_sub(1), (y + 1).min(img.height - 1));
+    (y0..=y1).any(|yy| {
+        img.data[yy * img.width + x0..=yy * img.width + x1]
+            .iter()
+            .any(|&v| v >= level)
+    })
 }
 
 /// Sum of absolute differences of the (2h+1)² patches of `a` at (xa, y) and `b` at (xb, y).

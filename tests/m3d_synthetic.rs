@@ -1,0 +1,98 @@
+//! M3D on a synthetic stereo scene (textured square over a textured background): RGB frames and
+//! event windows, centre error against the scene's truth.
+#![allow(clippy::unwrap_used)]
+
+mod m3d_support;
+
+use m3d_support::{event_windows, Scene};
+use posestreamer_hal::camera::{FrameMeta, ImageFrame, PixelFormat};
+use posestreamer_tracker::m3d::{M3d, M3dConfig};
+
+fn stats(mut e: Vec<f64>) -> (f64, f64, usize) {
+    e.sort_by(f64::total_cmp);
+    let n = e.len();
+    (e[n / 2], e[(n * 95 / 100).min(n - 1)], n)
+}
+
+#[test]
+fn frames_centre_error_small() {
+    let scene = Scene::new(3, 6.0);
+    let c = scene.calib;
+    let (w, h) = (c.width as usize, c.height as usize);
+    let mut m3d = M3d::new(M3dConfig::default(), c).unwrap();
+    let (mut l, mut r, mut s) = (vec![0u8; w * h], vec![0u8; w * h], vec![0f32; w * h]);
+    let mut errs = Vec::new();
+    for k in 0..60u64 {
+        let t_us = k * 10_000;
+        scene.render_u8(t_us as f64 * 1e-6, &mut l, &mut r, &mut s);
+        let meta = FrameMeta {
+            width: c.width,
+            height: c.height,
+            stride: w,
+            format: PixelFormat::Gray8,
+            t_us,
+            exposure_us: 0,
+        };
+        let out = m3d.step_frames(
+            &ImageFrame::new(meta, &l).unwrap(),
+            &ImageFrame::new(meta, &r).unwrap(),
+        );
+        if k >= 3 {
+            let g = scene.centre_at(t_us as f64 * 1e-6);
+            if std::env::var_os("M3D_DEBUG").is_some() {
+                let gp = c.project(g).unwrap();
+                println!(
+                    "{k} {out:?} gt_uv={gp:?} gt_d={}",
+                    c.disparity_from_depth(g[2])
+                );
+            }
+            let p = out.centre_cam_m.expect("centre");
+            errs.push(((p.x - g[0]).powi(2) + (p.y - g[1]).powi(2) + (p.z - g[2]).powi(2)).sqrt());
+        }
+    }
+    let (med, p95, n) = stats(errs);
+    println!(
+        "frames: n={n} median={:.2} mm p95={:.2} mm",
+        med * 1e3,
+        p95 * 1e3
+    );
+    assert!(med < 0.01 && p95 < 0.03, "median {med} p95 {p95}");
+}
+
+#[test]
+fn events_centre_error_small() {
+    let scene = Scene::new(5, 6.0);
+    let windows = event_windows(&scene, 0, 2000, 150);
+    let mut m3d = M3d::new(M3dConfig::default(), scene.calib).unwrap();
+    let mut errs = Vec::new();
+    let mut missing = 0;
+    for (k, (t_us, el, er)) in windows.iter().enumerate() {
+        let out = m3d.step_events(el, er, *t_us);
+        if k >= 10 {
+            if std::env::var_os("M3D_DEBUG").is_some() {
+                let g = scene.centre_at(*t_us as f64 * 1e-6);
+                let gp = scene.calib.project(g).unwrap();
+                if let (Some(c), Some(p)) = (out.centroid_left_px, out.centre_cam_m) {
+                    println!("{k} ev={} n={} du={:.1} dv={:.1} dd={:.2} err=({:.1},{:.1},{:.1})mm bb={:?}", el.len(), out.cluster_len, c[0] - gp[0], c[1] - gp[1], out.disparity_px.unwrap() - scene.calib.disparity_from_depth(g[2]), (p.x-g[0])*1e3, (p.y-g[1])*1e3, (p.z-g[2])*1e3, out.bbox_left_px.unwrap());
+                }
+            }
+            match out.centre_cam_m {
+                Some(p) => {
+                    let g = scene.centre_at(*t_us as f64 * 1e-6);
+                    errs.push(
+                        ((p.x - g[0]).powi(2) + (p.y - g[1]).powi(2) + (p.z - g[2]).powi(2)).sqrt(),
+                    );
+                }
+                None => missing += 1,
+            }
+        }
+    }
+    let (med, p95, n) = stats(errs);
+    println!(
+        "events: n={n} missing={missing} median={:.2} mm p95={:.2} mm",
+        med * 1e3,
+        p95 * 1e3
+    );
+    assert!(missing * 10 < n, "{missing} windows without a centre");
+    assert!(med < 0.01 && p95 < 0.03, "median {med} p95 {p95}");
+}
