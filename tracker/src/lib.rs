@@ -18,4 +18,5 @@
 extern crate alloc;
 
 pub mod budget;
+pub mod m3d;
 pub mod symmetry;
