@@ -1,0 +1,601 @@
+//! CPU software rasterizer: renders a [`Mesh`] at a pose into a caller-owned region of interest.
+//!
+//! Outputs per pixel of the [`RenderTarget`]: z-buffer depth (metres along the camera's z), the id of
+//! the visible face (its normal is `mesh.normals()[id]`, object frame), and an edge map of silhouette
+//! and crease edges. It also returns [`EdgeSample`]s, points spaced along the visible projected edges,
+//! which the render-and-compare scorer and the refinement use (a sparse render).
+//!
+//! Conventions: the pose maps object to camera (`p_cam = R · p_obj + t`, metres); camera x right, y
+//! down, z forward; image pixel (0, 0) has its centre at (0, 0). The target covers image pixels
+//! `x0..x0 + width`, `y0..y0 + height` (its [`Roi`]). Triangles: edge functions on vertices snapped to
+//! 1/256 px, top-left fill rule, back faces culled, polygons clipped against the near plane and a
+//! guard band around the target. No allocation after construction.
+
+pub mod triangle;
+
+use alloc::vec::Vec;
+use core::fmt;
+
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use posestreamer_hal::StereoCalib;
+
+use crate::model::{Mesh, NO_FACE};
+use triangle::{ClipPlane, Polygon, ScreenVertex};
+
+/// Default near plane, metres.
+pub const DEFAULT_NEAR_M: f32 = 0.01;
+/// Guard band around the target, pixels: triangles are clipped this far outside it.
+pub const GUARD_BAND_PX: f32 = 4.0;
+/// Empty depth value.
+pub const EMPTY_DEPTH: f32 = f32::INFINITY;
+/// Edge-map value of a silhouette pixel.
+pub const EDGE_SILHOUETTE: u8 = 1;
+/// Edge-map value of a crease pixel (not on the silhouette).
+pub const EDGE_CREASE: u8 = 2;
+/// An edge sample is hidden when the z-buffer is nearer than its depth by more than this, metres.
+pub const EDGE_OCCLUSION_TOLERANCE_M: f32 = 0.002;
+
+/// Pinhole intrinsics, pixels (pixel (0, 0) centred at (0, 0)).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// Focal length x, pixels.
+    pub fx: f32,
+    /// Focal length y, pixels.
+    pub fy: f32,
+    /// Principal point x, pixels.
+    pub cx: f32,
+    /// Principal point y, pixels.
+    pub cy: f32,
+}
+
+impl Camera {
+    /// The (left) camera of a rectified calibration.
+    pub fn from_calib(calib: &StereoCalib) -> Self {
+        Self {
+            fx: calib.fx as f32,
+            fy: calib.fy as f32,
+            cx: calib.cx as f32,
+            cy: calib.cy as f32,
+        }
+    }
+
+    /// Projects a camera-frame point (metres) to image pixels; meaningful for z > 0.
+    pub fn project(&self, p: [f32; 3]) -> [f32; 2] {
+        [
+            self.fx * p[0] / p[2] + self.cx,
+            self.fy * p[1] / p[2] + self.cy,
+        ]
+    }
+}
+
+/// A rectangle of image pixels: columns `x0..x0 + width`, rows `y0..y0 + height` (may exceed the image).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Roi {
+    /// First column, image pixels.
+    pub x0: i32,
+    /// First row, image pixels.
+    pub y0: i32,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+}
+
+impl Roi {
+    /// A `size × size` square whose centre pixel is nearest to `(u, v)` (image pixels).
+    pub fn centred(u: f64, v: f64, size: u32) -> Self {
+        let half = (size / 2) as i32;
+        Self {
+            x0: libm::round(u) as i32 - half,
+            y0: libm::round(v) as i32 - half,
+            width: size,
+            height: size,
+        }
+    }
+
+    /// True when image pixel `(x, y)` lies in the rectangle.
+    pub fn contains(&self, x: i32, y: i32) -> bool {
+        x >= self.x0
+            && y >= self.y0
+            && (x - self.x0) < self.width as i32
+            && (y - self.y0) < self.height as i32
+    }
+}
+
+/// Why a render target cannot take a region.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RasterError {
+    /// The region is larger than the target's capacity.
+    RoiTooLarge {
+        /// Requested width × height, pixels.
+        requested: (u32, u32),
+        /// Capacity width × height, pixels.
+        capacity: (u32, u32),
+    },
+}
+
+impl fmt::Display for RasterError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::RoiTooLarge {
+                requested,
+                capacity,
+            } => write!(
+                f,
+                "render region {}x{} exceeds the target's {}x{}",
+                requested.0, requested.1, capacity.0, capacity.1
+            ),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for RasterError {}
+
+/// Caller-owned render buffers for a region of interest, sized once.
+#[derive(Clone, Debug)]
+pub struct RenderTarget {
+    roi: Roi,
+    capacity: (u32, u32),
+    depth: Vec<f32>,
+    face: Vec<u32>,
+    edges: Vec<u8>,
+}
+
+impl RenderTarget {
+    /// Buffers for regions up to `max_width × max_height` pixels; the region starts as that size at (0, 0).
+    pub fn new(max_width: u32, max_height: u32) -> Self {
+        let n = max_width as usize * max_height as usize;
+        Self {
+            roi: Roi {
+                x0: 0,
+                y0: 0,
+                width: max_width,
+                height: max_height,
+            },
+            capacity: (max_width, max_height),
+            depth: alloc::vec![EMPTY_DEPTH; n],
+            face: alloc::vec![NO_FACE; n],
+            edges: alloc::vec![0; n],
+        }
+    }
+
+    /// Moves / resizes the region (image pixels). Buffers are cleared by the next render.
+    pub fn set_roi(&mut self, roi: Roi) -> Result<(), RasterError> {
+        if roi.width > self.capacity.0
+            || roi.height > self.capacity.1
+            || (roi.width as usize * roi.height as usize)
+                > self.capacity.0 as usize * self.capacity.1 as usize
+        {
+            return Err(RasterError::RoiTooLarge {
+                requested: (roi.width, roi.height),
+                capacity: self.capacity,
+            });
+        }
+        self.roi = roi;
+        Ok(())
+    }
+
+    /// The region this target covers, image pixels.
+    pub fn roi(&self) -> Roi {
+        self.roi
+    }
+
+    fn len(&self) -> usize {
+        self.roi.width as usize * self.roi.height as usize
+    }
+
+    /// Clears depth, face ids and edges of the region.
+    pub fn clear(&mut self) {
+        let n = self.len();
+        self.depth[..n].fill(EMPTY_DEPTH);
+        self.face[..n].fill(NO_FACE);
+        self.edges[..n].fill(0);
+    }
+
+    /// Depth per pixel, metres along z ([`EMPTY_DEPTH`] where empty), row-major over the region.
+    pub fn depth(&self) -> &[f32] {
+        &self.depth[..self.len()]
+    }
+
+    /// Visible face id per pixel ([`NO_FACE`] where empty), row-major over the region.
+    pub fn face(&self) -> &[u32] {
+        &self.face[..self.len()]
+    }
+
+    /// Edge map per pixel: 0, [`EDGE_SILHOUETTE`] or [`EDGE_CREASE`], row-major over the region.
+    pub fn edges(&self) -> &[u8] {
+        &self.edges[..self.len()]
+    }
+
+    /// True when image pixel `(x, y)` is inside the region and covered by the object.
+    pub fn covered(&self, x: i32, y: i32) -> bool {
+        self.roi.contains(x, y)
+            && self.face
+                [((y - self.roi.y0) as u32 * self.roi.width + (x - self.roi.x0) as u32) as usize]
+                != NO_FACE
+    }
+
+    /// Depth at image pixel `(x, y)`, metres ([`EMPTY_DEPTH`] outside the region or object).
+    pub fn depth_at(&self, x: i32, y: i32) -> f32 {
+        if !self.roi.contains(x, y) {
+            return EMPTY_DEPTH;
+        }
+        self.depth[((y - self.roi.y0) as u32 * self.roi.width + (x - self.roi.x0) as u32) as usize]
+    }
+
+    /// Number of pixels covered by the object.
+    pub fn covered_count(&self) -> usize {
+        self.face().iter().filter(|&&f| f != NO_FACE).count()
+    }
+}
+
+/// A point on a visible projected model edge.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeSample {
+    /// The point in the object frame, metres.
+    pub p_obj: [f32; 3],
+    /// Its projection, image pixels.
+    pub uv: [f32; 2],
+    /// Unit normal of the projected edge, image plane.
+    pub normal: [f32; 2],
+    /// Depth, metres.
+    pub z: f32,
+    /// True on the silhouette, false on a crease seen from the front.
+    pub silhouette: bool,
+}
+
+/// What a render computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Passes {
+    /// Fill depth and face ids (needed for occlusion tests of edge samples and for masks).
+    pub fill: bool,
+    /// Draw the edge map.
+    pub edge_map: bool,
+    /// Produce edge samples.
+    pub samples: bool,
+}
+
+impl Passes {
+    /// Everything.
+    pub const ALL: Self = Self {
+        fill: true,
+        edge_map: true,
+        samples: true,
+    };
+    /// Fill and samples (what scoring needs).
+    pub const SCORE: Self = Self {
+        fill: true,
+        edge_map: false,
+        samples: true,
+    };
+    /// Samples only, visibility by face orientation (exact for convex objects).
+    pub const SAMPLES: Self = Self {
+        fill: false,
+        edge_map: false,
+        samples: true,
+    };
+}
+
+/// Counts from one render.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RenderStats {
+    /// Front-facing triangles rasterized (after clipping, fan pieces counted once per source triangle).
+    pub triangles: u32,
+    /// Pixels whose centre a triangle covered (before the depth test).
+    pub fragments: u32,
+    /// Edge samples produced.
+    pub samples: u32,
+    /// Visible edges that did not fit the sample capacity at the minimum spacing (sampled sparser).
+    pub sparse_edges: u32,
+}
+
+/// Renderer state sized for one mesh: camera-frame vertices, face orientations, edge samples.
+#[derive(Clone, Debug)]
+pub struct Rasterizer {
+    cam: Vec<[f32; 3]>,
+    front: Vec<bool>,
+    samples: Vec<EdgeSample>,
+    max_samples: usize,
+    /// Near plane, metres (> 0).
+    pub near_m: f32,
+    /// Spacing of edge samples along projected edges, pixels.
+    pub sample_spacing_px: f32,
+}
+
+impl Rasterizer {
+    /// State for meshes of up to `mesh`'s size, keeping at most `max_samples` edge samples.
+    pub fn new(mesh: &Mesh, max_samples: usize) -> Self {
+        Self {
+            cam: alloc::vec![[0.0; 3]; mesh.vertices().len()],
+            front: alloc::vec![false; mesh.faces().len()],
+            samples: Vec::with_capacity(max_samples),
+            max_samples,
+            near_m: DEFAULT_NEAR_M,
+            sample_spacing_px: 2.0,
+        }
+    }
+
+    /// The edge samples of the last render.
+    pub fn samples(&self) -> &[EdgeSample] {
+        &self.samples
+    }
+
+    /// Renders `mesh` at `pose` (object → camera) through `camera` into `target`.
+    ///
+    /// `mesh` must be the mesh given to [`Rasterizer::new`] or a smaller one; with a larger one the
+    /// render is empty.
+    pub fn render(
+        &mut self,
+        mesh: &Mesh,
+        pose: &Isometry3<f64>,
+        camera: &Camera,
+        target: &mut RenderTarget,
+        passes: Passes,
+    ) -> RenderStats {
+        let mut stats = RenderStats::default();
+        self.samples.clear();
+        if passes.fill || passes.edge_map {
+            target.clear();
+        }
+        if mesh.vertices().len() > self.cam.len() || mesh.faces().len() > self.front.len() {
+            return stats;
+        }
+        let r: Matrix3<f32> = pose.rotation.to_rotation_matrix().matrix().cast::<f32>();
+        let t: Vector3<f32> = pose.translation.vector.cast::<f32>();
+        for (c, p) in self.cam.iter_mut().zip(mesh.vertices()) {
+            let q = r * Vector3::new(p[0], p[1], p[2]) + t;
+            *c = [q.x, q.y, q.z];
+        }
+        let cam = &self.cam[..mesh.vertices().len()];
+        for ((front, f), n) in self.front.iter_mut().zip(mesh.faces()).zip(mesh.normals()) {
+            let nc = r * Vector3::new(n[0], n[1], n[2]);
+            let v0 = cam[f[0] as usize];
+            // Facing the camera (at the origin) when the normal points back towards it.
+            *front = (nc.x * v0[0] + nc.y * v0[1] + nc.z * v0[2]) < 0.0;
+        }
+        let roi = target.roi();
+        let planes = clip_planes(camera, roi, self.near_m);
+        if passes.fill {
+            for (fi, f) in mesh.faces().iter().enumerate() {
+                if !self.front[fi] {
+                    continue;
+                }
+                let [a, b, c] = f.map(|i| cam[i as usize]);
+                let mut poly = Polygon::triangle(a, b, c);
+                let all_inside = planes.iter().all(|pl| {
+                    [a, b, c]
+                        .iter()
+                        .all(|p| pl.n[0] * p[0] + pl.n[1] * p[1] + pl.n[2] * p[2] + pl.d >= 0.0)
+                });
+                if !all_inside {
+                    for pl in &planes {
+                        poly.clip(pl);
+                    }
+                    if poly.len < 3 {
+                        continue;
+                    }
+                }
+                stats.triangles += 1;
+                let mut sv = [ScreenVertex {
+                    x: 0,
+                    y: 0,
+                    inv_z: 0.0,
+                }; triangle::MAX_CLIPPED_VERTICES];
+                for (s, p) in sv.iter_mut().zip(&poly.v[..poly.len]) {
+                    let uv = camera.project(*p);
+                    *s = ScreenVertex::snap(
+                        uv[0] - roi.x0 as f32,
+                        uv[1] - roi.y0 as f32,
+                        1.0 / p[2],
+                    );
+                }
+                let w = roi.width;
+                let depth = &mut target.depth;
+                let face = &mut target.face;
+                for k in 1..poly.len - 1 {
+                    stats.fragments +=
+                        triangle::rasterize([sv[0], sv[k], sv[k + 1]], w, roi.height, |fr| {
+                            let i = (fr.y * w + fr.x) as usize;
+                            let z = 1.0 / fr.inv_z;
+                            if z < depth[i] {
+                                depth[i] = z;
+                                face[i] = fi as u32;
+                            }
+                        });
+                }
+            }
+        }
+        if passes.edge_map || passes.samples {
+            self.edges(mesh, camera, target, passes, &mut stats);
+        }
+        stats.samples = self.samples.len() as u32;
+        stats
+    }
+
+    /// Visible edges: silhouettes (one neighbour front-facing, the other not) and creases with a
+    /// front-facing neighbour, clipped to the near plane; drawn and / or sampled.
+    fn edges(
+        &mut self,
+        mesh: &Mesh,
+        camera: &Camera,
+        target: &mut RenderTarget,
+        passes: Passes,
+        stats: &mut RenderStats,
+    ) {
+        let roi = target.roi();
+        let occlusion = passes.fill;
+        // First pass: total visible projected length, to spread the sample budget.
+        let mut total_px = 0.0f32;
+        for_visible_edges(
+            mesh,
+            &self.front,
+            &self.cam,
+            self.near_m,
+            |_, a, b, _, _| {
+                let (pa, pb) = (camera.project(a), camera.project(b));
+                total_px += libm::hypotf(pb[0] - pa[0], pb[1] - pa[1]);
+            },
+        );
+        let mut spacing = self.sample_spacing_px.max(0.25);
+        if passes.samples && total_px / spacing > self.max_samples as f32 {
+            spacing = total_px / self.max_samples as f32;
+            stats.sparse_edges += 1;
+        }
+        let max_samples = self.max_samples;
+        let samples = &mut self.samples;
+        let verts = mesh.vertices();
+        for_visible_edges(
+            mesh,
+            &self.front,
+            &self.cam,
+            self.near_m,
+            |e, a, b, ta, silhouette| {
+                let (pa, pb) = (camera.project(a), camera.project(b));
+                let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
+                let len = libm::hypotf(dx, dy);
+                if !(len > 1e-6) || !len.is_finite() {
+                    return;
+                }
+                let normal = [-dy / len, dx / len];
+                let oa = verts[e.vertices[0] as usize];
+                let ob = verts[e.vertices[1] as usize];
+                // ta = (t at a, t at b) along the original object-frame edge.
+                let visible = |p: [f32; 3], uv: [f32; 2], target: &RenderTarget| {
+                    if !occlusion {
+                        return true;
+                    }
+                    let (x, y) = (libm::roundf(uv[0]) as i32, libm::roundf(uv[1]) as i32);
+                    let d = target.depth_at(x, y);
+                    !(d < p[2] - EDGE_OCCLUSION_TOLERANCE_M)
+                };
+                if passes.samples {
+                    let n = (libm::ceilf(len / spacing) as usize).max(1);
+                    for k in 0..n {
+                        if samples.len() >= max_samples {
+                            break;
+                        }
+                        let s = (k as f32 + 0.5) / n as f32;
+                        let p = lerp3(a, b, s);
+                        if p[2] <= 0.0 {
+                            continue;
+                        }
+                        let uv = camera.project(p);
+                        if !visible(p, uv, target) {
+                            continue;
+                        }
+                        let to = ta.0 + (ta.1 - ta.0) * s;
+                        samples.push(EdgeSample {
+                            p_obj: lerp3(oa, ob, to),
+                            uv,
+                            normal,
+                            z: p[2],
+                            silhouette,
+                        });
+                    }
+                }
+                if passes.edge_map {
+                    let n = (libm::ceilf(len * 2.0) as usize).max(1);
+                    for k in 0..=n {
+                        let s = k as f32 / n as f32;
+                        let p = lerp3(a, b, s);
+                        let uv = camera.project(p);
+                        let (x, y) = (libm::roundf(uv[0]) as i32, libm::roundf(uv[1]) as i32);
+                        if !roi.contains(x, y) || !visible(p, uv, target) {
+                            continue;
+                        }
+                        let i = ((y - roi.y0) as u32 * roi.width + (x - roi.x0) as u32) as usize;
+                        let v = if silhouette {
+                            EDGE_SILHOUETTE
+                        } else {
+                            EDGE_CREASE
+                        };
+                        if target.edges[i] == 0 || v == EDGE_SILHOUETTE {
+                            target.edges[i] = v;
+                        }
+                    }
+                }
+            },
+        );
+    }
+}
+
+fn lerp3(a: [f32; 3], b: [f32; 3], s: f32) -> [f32; 3] {
+    [
+        a[0] + (b[0] - a[0]) * s,
+        a[1] + (b[1] - a[1]) * s,
+        a[2] + (b[2] - a[2]) * s,
+    ]
+}
+
+/// Calls `f(edge, a_cam, b_cam, (t_a, t_b), silhouette)` for every visible edge clipped to z ≥ near,
+/// where `t_a, t_b` locate the clipped end points on the original edge.
+fn for_visible_edges<F>(mesh: &Mesh, front: &[bool], cam: &[[f32; 3]], near: f32, mut f: F)
+where
+    F: FnMut(&crate::model::MeshEdge, [f32; 3], [f32; 3], (f32, f32), bool),
+{
+    for e in mesh.edges() {
+        let f0 = front[e.faces[0] as usize];
+        let f1 = if e.faces[1] == NO_FACE {
+            !f0
+        } else {
+            front[e.faces[1] as usize]
+        };
+        let silhouette = f0 != f1;
+        if !(silhouette || (e.crease && f0 && f1)) {
+            continue;
+        }
+        let mut a = cam[e.vertices[0] as usize];
+        let mut b = cam[e.vertices[1] as usize];
+        let (mut ta, mut tb) = (0.0f32, 1.0f32);
+        if a[2] < near && b[2] < near {
+            continue;
+        }
+        if a[2] < near || b[2] < near {
+            let t = (near - a[2]) / (b[2] - a[2]);
+            let p = lerp3(a, b, t);
+            if a[2] < near {
+                a = p;
+                ta = t;
+            } else {
+                b = p;
+                tb = t;
+            }
+        }
+        f(e, a, b, (ta, tb), silhouette);
+    }
+}
+
+/// Near plane and guard-band side planes of the region, in camera space (`n · p + d ≥ 0` inside).
+fn clip_planes(camera: &Camera, roi: Roi, near: f32) -> [ClipPlane; 5] {
+    let g = GUARD_BAND_PX;
+    let left = camera.cx - roi.x0 as f32 + g; // u_roi >= -g  <=>  fx·x + left·z >= 0
+    let right = roi.width as f32 - 1.0 + g - camera.cx + roi.x0 as f32;
+    let top = camera.cy - roi.y0 as f32 + g;
+    let bottom = roi.height as f32 - 1.0 + g - camera.cy + roi.y0 as f32;
+    [
+        ClipPlane {
+            n: [0.0, 0.0, 1.0],
+            d: -near,
+        },
+        ClipPlane {
+            n: [camera.fx, 0.0, left],
+            d: 0.0,
+        },
+        ClipPlane {
+            n: [-camera.fx, 0.0, right],
+            d: 0.0,
+        },
+        ClipPlane {
+            n: [0.0, camera.fy, top],
+            d: 0.0,
+        },
+        ClipPlane {
+            n: [0.0, -camera.fy, bottom],
+            d: 0.0,
+        },
+    ]
+}
+
+#[cfg(test)]
+mod test;
