@@ -20,4 +20,5 @@ extern crate alloc;
 pub mod model;
 pub mod raster;
 pub mod rng;
+pub mod rpf;
 pub mod symmetry;

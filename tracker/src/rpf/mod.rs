@@ -1,0 +1,337 @@
+//! The Ray Pose Filter (paper §III-C): depth hypotheses along the camera ray through the object's
+//! centre, each rendered with the pivot rotation and scored against the observation; the best one is
+//! refined.
+//!
+//! One [`Rpf::step`]:
+//! 1. project the centre `C` (left camera frame, metres) to `(u, v)` with depth `d`;
+//! 2. draw `N` offsets `x_j ∈ [−1, 1]` from the configured distribution and form `d̂_j = d + β·x_j`
+//!    (β = the model's diameter), `Ĉ_j = d̂_j · K⁻¹ [u, v, 1]ᵀ = C · d̂_j / d`;
+//! 3. render each `(R̂, Ĉ_j)` into a `roi_px`² region around `(u, v)` and score it ([`Scorer`]);
+//! 4. confidence = softmax of the best score (temperature `softmax_temperature_px`), top-1;
+//! 5. refine ΔC and ΔR of the top-1 by at most `refine_iterations` Levenberg–Marquardt steps on the
+//!    observation's distance transform.
+//!
+//! All buffers are sized in [`Rpf::new`]; a step allocates nothing and its work is bounded by the
+//! configuration (hypotheses, region size, edge samples, iterations).
+
+pub mod observation;
+pub mod refine;
+pub mod score;
+
+use alloc::vec::Vec;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use posestreamer_hal::StereoCalib;
+
+use crate::model::Mesh;
+use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
+use crate::rng::Rng;
+pub use observation::{Observation, ObservationError};
+pub use score::{ChamferScorer, RenderView, Scorer};
+
+/// How the depth offsets `x ∈ [−1, 1]` of the hypotheses are drawn (`[tracker] rpf_distribution`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Distribution {
+    /// Uniform on [−1, 1] (the paper's).
+    #[default]
+    Uniform,
+    /// Normal, σ = [`GAUSSIAN_SIGMA`], truncated to [−1, 1] by redrawing.
+    Gaussian,
+    /// Laplace, scale [`LAPLACE_SCALE`], truncated to [−1, 1] by redrawing.
+    Laplace,
+    /// `2·Beta(BETA_SHAPE, BETA_SHAPE) − 1`.
+    Beta,
+    /// One uniform draw in each of N equal strata of [−1, 1].
+    Stratified,
+}
+
+/// σ of the gaussian offsets (in units of β).
+pub const GAUSSIAN_SIGMA: f64 = 0.5;
+/// Scale of the laplace offsets (in units of β).
+pub const LAPLACE_SCALE: f64 = 0.3;
+/// Both shape parameters of the beta offsets.
+pub const BETA_SHAPE: f64 = 2.0;
+/// Redraws of a truncated distribution before falling back to 0.
+const MAX_REDRAWS: usize = 16;
+/// Most hypotheses a filter can be configured with.
+pub const MAX_HYPOTHESES: usize = 1024;
+
+/// Configuration of the filter (the `[tracker] rpf_*` keys; others have defaults here).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RpfConfig {
+    /// Depth hypotheses per step (`rpf_hypotheses`, 1..=[`MAX_HYPOTHESES`]).
+    pub hypotheses: usize,
+    /// Offset distribution (`rpf_distribution`).
+    pub distribution: Distribution,
+    /// Side of the render region, pixels (`rpf_roi_px`).
+    pub roi_px: u32,
+    /// Refinement iteration cap (`rpf_refine_iterations`).
+    pub refine_iterations: u32,
+    /// Seed of the hypothesis sampler (`seed`).
+    pub seed: u64,
+    /// Also score the unperturbed depth `d` as hypothesis 0 (not in the paper; default on).
+    pub include_prior: bool,
+    /// β as a multiple of the model's diameter (the paper: 1).
+    pub beta_scale: f64,
+    /// Chamfer truncation, pixels.
+    pub truncation_px: f32,
+    /// Softmax temperature of the confidence, in score units (pixels).
+    pub softmax_temperature_px: f32,
+    /// Most edge samples per render.
+    pub max_edge_samples: usize,
+    /// Spacing of edge samples along projected edges, pixels.
+    pub sample_spacing_px: f32,
+}
+
+impl Default for RpfConfig {
+    fn default() -> Self {
+        Self {
+            hypotheses: 64,
+            distribution: Distribution::Uniform,
+            roi_px: 96,
+            refine_iterations: 8,
+            seed: 7,
+            include_prior: true,
+            beta_scale: 1.0,
+            truncation_px: score::DEFAULT_TRUNCATION_PX,
+            softmax_temperature_px: 0.5,
+            max_edge_samples: 256,
+            sample_spacing_px: 2.0,
+        }
+    }
+}
+
+/// Outcome of one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RpfResult {
+    /// Refined pose, object → left camera (`p_cam = R · p_obj + t`, metres).
+    pub pose: Isometry3<f64>,
+    /// Softmax weight of the best hypothesis among all, 0..=1.
+    pub confidence: f64,
+    /// Scorer's score of the refined pose (higher is better; the analytic scorer's unit is pixels).
+    pub score: f64,
+    /// Score of the best hypothesis before refinement.
+    pub hypothesis_score: f64,
+    /// Depth of the best hypothesis, metres.
+    pub hypothesis_depth_m: f64,
+    /// Index of the best hypothesis.
+    pub best_index: usize,
+    /// Refinement iterations run.
+    pub refine_iterations: u32,
+    /// Mean truncated chamfer distance at the refined pose, pixels.
+    pub mean_residual_px: f64,
+    /// False when the centre could not be used (behind the camera, not finite): `pose` is then the
+    /// input (`pivot`, `centre`) unchanged and `confidence` 0.
+    pub valid: bool,
+}
+
+/// The Ray Pose Filter, sized for one model, calibration and configuration.
+pub struct Rpf<S: Scorer = ChamferScorer> {
+    config: RpfConfig,
+    camera: Camera,
+    mesh: Mesh,
+    raster: Rasterizer,
+    target: RenderTarget,
+    scorer: S,
+    rng: Rng,
+    offsets: Vec<f64>,
+    scores: Vec<f32>,
+}
+
+impl Rpf<ChamferScorer> {
+    /// A filter with the analytic scorer (truncation from the config).
+    pub fn new(config: RpfConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
+        Self::with_scorer(
+            config,
+            calib,
+            mesh,
+            ChamferScorer::new(config.truncation_px),
+        )
+    }
+}
+
+impl<S: Scorer> Rpf<S> {
+    /// A filter with a custom scorer. `config.hypotheses` is clamped to 1..=[`MAX_HYPOTHESES`].
+    pub fn with_scorer(config: RpfConfig, calib: StereoCalib, mesh: &Mesh, scorer: S) -> Self {
+        let mut config = config;
+        config.hypotheses = config.hypotheses.clamp(1, MAX_HYPOTHESES);
+        config.roi_px = config.roi_px.max(1);
+        let mut raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
+        raster.sample_spacing_px = config.sample_spacing_px;
+        Self {
+            config,
+            camera: Camera::from_calib(&calib),
+            mesh: mesh.clone(),
+            raster,
+            target: RenderTarget::new(config.roi_px, config.roi_px),
+            scorer,
+            rng: Rng::new(config.seed),
+            offsets: alloc::vec![0.0; config.hypotheses],
+            scores: alloc::vec![0.0; config.hypotheses],
+        }
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &RpfConfig {
+        &self.config
+    }
+
+    /// The model.
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+
+    /// The scorer.
+    pub fn scorer_mut(&mut self) -> &mut S {
+        &mut self.scorer
+    }
+
+    /// The scores of the last step's hypotheses, in hypothesis order.
+    pub fn last_scores(&self) -> &[f32] {
+        &self.scores
+    }
+
+    /// The depth offsets (units of β) of the last step's hypotheses.
+    pub fn last_offsets(&self) -> &[f64] {
+        &self.offsets
+    }
+
+    fn draw_offsets(&mut self) {
+        let n = self.offsets.len();
+        for j in 0..n {
+            let x = match self.config.distribution {
+                Distribution::Uniform => self.rng.uniform_range(-1.0, 1.0),
+                Distribution::Stratified => {
+                    -1.0 + (2.0 * (j as f64 + self.rng.uniform())) / n as f64
+                }
+                Distribution::Beta => 2.0 * self.rng.beta(BETA_SHAPE, BETA_SHAPE) - 1.0,
+                Distribution::Gaussian | Distribution::Laplace => {
+                    let mut x = 0.0;
+                    for _ in 0..MAX_REDRAWS {
+                        let c = if self.config.distribution == Distribution::Gaussian {
+                            GAUSSIAN_SIGMA * self.rng.gaussian()
+                        } else {
+                            self.rng.laplace(LAPLACE_SCALE)
+                        };
+                        if (-1.0..=1.0).contains(&c) {
+                            x = c;
+                            break;
+                        }
+                    }
+                    x
+                }
+            };
+            self.offsets[j] = x;
+        }
+        if self.config.include_prior {
+            self.offsets[0] = 0.0;
+        }
+    }
+
+    /// Renders `pose` into the region and scores it.
+    fn score_pose(&mut self, obs: &Observation, pose: &Isometry3<f64>) -> f32 {
+        let stats = self.raster.render(
+            &self.mesh,
+            pose,
+            &self.camera,
+            &mut self.target,
+            Passes::SCORE,
+        );
+        let view = RenderView {
+            target: &self.target,
+            samples: self.raster.samples(),
+            stats,
+        };
+        self.scorer.score(&view, obs)
+    }
+
+    /// One filter step: hypotheses along the ray through `centre_cam_m` (left camera frame, metres)
+    /// with rotation `pivot` (object → camera), scored against `obs`, the best refined.
+    pub fn step(
+        &mut self,
+        obs: &Observation,
+        centre_cam_m: Vector3<f64>,
+        pivot: UnitQuaternion<f64>,
+    ) -> RpfResult {
+        let invalid = RpfResult {
+            pose: Isometry3::from_parts(Translation3::from(centre_cam_m), pivot),
+            confidence: 0.0,
+            score: f64::NEG_INFINITY,
+            hypothesis_score: f64::NEG_INFINITY,
+            hypothesis_depth_m: centre_cam_m.z,
+            best_index: 0,
+            refine_iterations: 0,
+            mean_residual_px: f64::from(self.config.truncation_px),
+            valid: false,
+        };
+        let d = centre_cam_m.z;
+        if !centre_cam_m.iter().all(|c| c.is_finite()) || d <= f64::from(self.raster.near_m) {
+            return invalid;
+        }
+        let u = f64::from(self.camera.fx) * centre_cam_m.x / d + f64::from(self.camera.cx);
+        let v = f64::from(self.camera.fy) * centre_cam_m.y / d + f64::from(self.camera.cy);
+        let roi = Roi::centred(u, v, self.config.roi_px);
+        if self.target.set_roi(roi).is_err() {
+            return invalid;
+        }
+        self.scorer.prepare(obs, roi);
+        self.draw_offsets();
+        let beta = self.config.beta_scale * self.mesh.diameter_m();
+        let near = f64::from(self.raster.near_m) + self.mesh.radius_m();
+        let mut best = (0usize, f32::NEG_INFINITY);
+        for j in 0..self.offsets.len() {
+            let dj = d + beta * self.offsets[j];
+            let s = if dj <= near {
+                f32::NEG_INFINITY
+            } else {
+                let pose =
+                    Isometry3::from_parts(Translation3::from(centre_cam_m * (dj / d)), pivot);
+                self.score_pose(obs, &pose)
+            };
+            self.scores[j] = s;
+            if s > best.1 {
+                best = (j, s);
+            }
+        }
+        if best.1 == f32::NEG_INFINITY {
+            return invalid;
+        }
+        // Softmax weight of the best, computed stably relative to it.
+        let temp = f64::from(self.config.softmax_temperature_px.max(1e-6));
+        let mut z = 0.0;
+        for &s in &self.scores {
+            if s > f32::NEG_INFINITY {
+                z += libm::exp((f64::from(s) - f64::from(best.1)) / temp);
+            }
+        }
+        let confidence = 1.0 / z;
+        let dj = d + beta * self.offsets[best.0];
+        let start = Isometry3::from_parts(Translation3::from(centre_cam_m * (dj / d)), pivot);
+        let refined = refine::refine(
+            &mut self.raster,
+            &mut self.target,
+            &self.mesh,
+            &self.camera,
+            obs,
+            start,
+            self.config.refine_iterations,
+            self.config.truncation_px,
+            Passes::SCORE,
+        );
+        let score = self.score_pose(obs, &refined.pose);
+        RpfResult {
+            pose: refined.pose,
+            confidence,
+            score: f64::from(score),
+            hypothesis_score: f64::from(best.1),
+            hypothesis_depth_m: dj,
+            best_index: best.0,
+            refine_iterations: refined.iterations,
+            mean_residual_px: refined.mean_residual_px,
+            valid: true,
+        }
+    }
+}
+
+#[cfg(test)]
+mod test;

@@ -1,0 +1,452 @@
+//! The observation RPF compares renders with: a binary edge map of the image (event pixels or frame
+//! gradient edges) and its Euclidean distance transform, both in image pixels.
+//!
+//! Buffers are sized for one image size at construction; setting a new observation allocates nothing.
+
+use alloc::vec::Vec;
+use core::fmt;
+
+use posestreamer_hal::{ImageFrame, PixelFormat};
+
+/// Distance stored where no edge exists anywhere in the image, pixels.
+pub const DT_NO_EDGE_PX: f32 = 1.0e4;
+/// Default: a pixel with at least this many events (either polarity, absolute count) is an edge.
+pub const DEFAULT_EVENT_MIN_COUNT: i16 = 1;
+/// Default Sobel gradient magnitude (|gx| + |gy| on 0..=255 luma, up to 2040) above which a
+/// non-maximum-suppressed pixel is an edge.
+pub const DEFAULT_FRAME_EDGE_THRESHOLD: f32 = 60.0;
+/// Large value standing for "infinitely far" in the squared-distance passes, px².
+const FAR_SQ: f32 = 1.0e10;
+
+/// Why an observation could not be set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObservationError {
+    /// The input's size differs from the size the observation was built for.
+    SizeMismatch {
+        /// Built for, width × height.
+        expected: (u32, u32),
+        /// Given, width × height.
+        got: (u32, u32),
+    },
+    /// The buffer holds fewer values than width × height.
+    BufferTooShort {
+        /// Values given.
+        len: usize,
+        /// Values needed.
+        needed: usize,
+    },
+}
+
+impl fmt::Display for ObservationError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::SizeMismatch { expected, got } => write!(
+                f,
+                "observation is {}x{} but the input is {}x{}",
+                expected.0, expected.1, got.0, got.1
+            ),
+            Self::BufferTooShort { len, needed } => {
+                write!(f, "input holds {len} values, {needed} needed")
+            }
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ObservationError {}
+
+/// Edge evidence of one image and its distance transform (image pixels, (0, 0) = top-left centre).
+#[derive(Clone, Debug)]
+pub struct Observation {
+    width: u32,
+    height: u32,
+    edges: Vec<u8>,
+    dt: Vec<f32>,
+    edge_count: usize,
+    // Scratch, sized at construction.
+    mag: Vec<f32>,
+    dir: Vec<u8>,
+    sq: Vec<f32>,
+    line_f: Vec<f32>,
+    line_d: Vec<f32>,
+    hull_v: Vec<i32>,
+    hull_z: Vec<f32>,
+    /// A pixel with `|count| >= event_min_count` events is an edge.
+    pub event_min_count: i16,
+    /// Gradient threshold for frame edges, see [`DEFAULT_FRAME_EDGE_THRESHOLD`].
+    pub frame_edge_threshold: f32,
+}
+
+impl Observation {
+    /// Buffers for `width × height` images; starts with no edges.
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = width as usize * height as usize;
+        let m = width.max(height) as usize + 1;
+        Self {
+            width,
+            height,
+            edges: alloc::vec![0; n],
+            dt: alloc::vec![DT_NO_EDGE_PX; n],
+            edge_count: 0,
+            mag: alloc::vec![0.0; n],
+            dir: alloc::vec![0; n],
+            sq: alloc::vec![0.0; n],
+            line_f: alloc::vec![0.0; m],
+            line_d: alloc::vec![0.0; m],
+            hull_v: alloc::vec![0; m],
+            hull_z: alloc::vec![0.0; m + 1],
+            event_min_count: DEFAULT_EVENT_MIN_COUNT,
+            frame_edge_threshold: DEFAULT_FRAME_EDGE_THRESHOLD,
+        }
+    }
+
+    /// Image width, pixels.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Image height, pixels.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The edge map, row-major, 1 = edge.
+    pub fn edges(&self) -> &[u8] {
+        &self.edges
+    }
+
+    /// Distance from each pixel to the nearest edge pixel, pixels, row-major.
+    pub fn distance(&self) -> &[f32] {
+        &self.dt
+    }
+
+    /// Number of edge pixels.
+    pub fn edge_count(&self) -> usize {
+        self.edge_count
+    }
+
+    fn check(&self, len: usize, width: u32, height: u32) -> Result<(), ObservationError> {
+        if (width, height) != (self.width, self.height) {
+            return Err(ObservationError::SizeMismatch {
+                expected: (self.width, self.height),
+                got: (width, height),
+            });
+        }
+        let needed = width as usize * height as usize;
+        if len < needed {
+            return Err(ObservationError::BufferTooShort { len, needed });
+        }
+        Ok(())
+    }
+
+    /// Edges from an event frame: signed per-pixel event counts, row-major `width × height`.
+    pub fn set_from_event_counts(
+        &mut self,
+        counts: &[i16],
+        width: u32,
+        height: u32,
+    ) -> Result<(), ObservationError> {
+        self.check(counts.len(), width, height)?;
+        let min = self.event_min_count.max(1);
+        for (e, &c) in self.edges.iter_mut().zip(counts) {
+            *e = u8::from(c.unsigned_abs() >= min.unsigned_abs());
+        }
+        self.update_distance();
+        Ok(())
+    }
+
+    /// Edges given directly (non-zero = edge), row-major `width × height`.
+    pub fn set_from_edges(
+        &mut self,
+        edges: &[u8],
+        width: u32,
+        height: u32,
+    ) -> Result<(), ObservationError> {
+        self.check(edges.len(), width, height)?;
+        for (e, &c) in self.edges.iter_mut().zip(edges) {
+            *e = u8::from(c != 0);
+        }
+        self.update_distance();
+        Ok(())
+    }
+
+    /// Edges from an RGB or grey frame: Sobel gradient, thinned by non-maximum suppression along the
+    /// gradient direction, thresholded at `frame_edge_threshold`.
+    pub fn set_from_frame(&mut self, frame: &ImageFrame<'_>) -> Result<(), ObservationError> {
+        let (w, h) = (frame.width(), frame.height());
+        self.check(w as usize * h as usize, w, h)?;
+        let (wu, hu) = (w as usize, h as usize);
+        // Luma into `sq` (reused as scratch before the distance transform).
+        for y in 0..h {
+            let row = frame.row(y);
+            let out = &mut self.sq[y as usize * wu..(y as usize + 1) * wu];
+            match frame.meta().format {
+                PixelFormat::Gray8 => {
+                    for (o, &p) in out.iter_mut().zip(row) {
+                        *o = f32::from(p);
+                    }
+                }
+                PixelFormat::Rgb8 => {
+                    for (o, p) in out.iter_mut().zip(row.chunks_exact(3)) {
+                        *o = 0.299 * f32::from(p[0])
+                            + 0.587 * f32::from(p[1])
+                            + 0.114 * f32::from(p[2]);
+                    }
+                }
+            }
+        }
+        self.mag.fill(0.0);
+        self.dir.fill(0);
+        let l = &self.sq;
+        for y in 1..hu.saturating_sub(1) {
+            for x in 1..wu.saturating_sub(1) {
+                let i = y * wu + x;
+                let gx = (l[i - wu + 1] + 2.0 * l[i + 1] + l[i + wu + 1])
+                    - (l[i - wu - 1] + 2.0 * l[i - 1] + l[i + wu - 1]);
+                let gy = (l[i + wu - 1] + 2.0 * l[i + wu] + l[i + wu + 1])
+                    - (l[i - wu - 1] + 2.0 * l[i - wu] + l[i - wu + 1]);
+                self.mag[i] = gx.abs() + gy.abs();
+                // Direction quantised to 0°, 45°, 90°, 135° (tan 22.5° ≈ 0.4142).
+                let (ax, ay) = (gx.abs(), gy.abs());
+                self.dir[i] = if ay <= 0.4142 * ax {
+                    0
+                } else if ax <= 0.4142 * ay {
+                    2
+                } else if (gx > 0.0) == (gy > 0.0) {
+                    1
+                } else {
+                    3
+                };
+            }
+        }
+        let t = self.frame_edge_threshold;
+        for y in 0..hu {
+            for x in 0..wu {
+                let i = y * wu + x;
+                let m = self.mag[i];
+                let mut edge = false;
+                if m >= t && x > 0 && y > 0 && x + 1 < wu && y + 1 < hu {
+                    let (a, b) = match self.dir[i] {
+                        0 => (self.mag[i - 1], self.mag[i + 1]),
+                        2 => (self.mag[i - wu], self.mag[i + wu]),
+                        1 => (self.mag[i - wu - 1], self.mag[i + wu + 1]),
+                        _ => (self.mag[i - wu + 1], self.mag[i + wu - 1]),
+                    };
+                    // Ties broken towards the lower index so a two-pixel plateau keeps one pixel.
+                    edge = m > a && m >= b;
+                }
+                self.edges[i] = u8::from(edge);
+            }
+        }
+        self.update_distance();
+        Ok(())
+    }
+
+    /// Recomputes the distance transform from the edge map (exact Euclidean, Felzenszwalb–Huttenlocher).
+    fn update_distance(&mut self) {
+        let (w, h) = (self.width as usize, self.height as usize);
+        self.edge_count = self.edges.iter().filter(|&&e| e != 0).count();
+        if self.edge_count == 0 {
+            self.dt.fill(DT_NO_EDGE_PX);
+            return;
+        }
+        for (s, &e) in self.sq.iter_mut().zip(&self.edges) {
+            *s = if e != 0 { 0.0 } else { FAR_SQ };
+        }
+        // Columns.
+        for x in 0..w {
+            for y in 0..h {
+                self.line_f[y] = self.sq[y * w + x];
+            }
+            edt_1d(
+                &self.line_f[..h],
+                &mut self.line_d[..h],
+                &mut self.hull_v,
+                &mut self.hull_z,
+            );
+            for y in 0..h {
+                self.sq[y * w + x] = self.line_d[y];
+            }
+        }
+        // Rows.
+        for y in 0..h {
+            self.line_f[..w].copy_from_slice(&self.sq[y * w..(y + 1) * w]);
+            edt_1d(
+                &self.line_f[..w],
+                &mut self.line_d[..w],
+                &mut self.hull_v,
+                &mut self.hull_z,
+            );
+            for (d, &s) in self.dt[y * w..(y + 1) * w]
+                .iter_mut()
+                .zip(&self.line_d[..w])
+            {
+                *d = libm::sqrtf(s).min(DT_NO_EDGE_PX);
+            }
+        }
+    }
+
+    /// Distance to the nearest edge at image point `(u, v)` (bilinear) and its gradient, pixels;
+    /// `None` outside the image.
+    pub fn sample(&self, u: f32, v: f32) -> Option<(f32, [f32; 2])> {
+        if !(u >= 0.0 && v >= 0.0) {
+            return None;
+        }
+        let (x0, y0) = (u as usize, v as usize);
+        let (w, h) = (self.width as usize, self.height as usize);
+        if x0 + 1 >= w || y0 + 1 >= h {
+            return None;
+        }
+        let (fx, fy) = (u - x0 as f32, v - y0 as f32);
+        let i = y0 * w + x0;
+        let (a, b, c, d) = (
+            self.dt[i],
+            self.dt[i + 1],
+            self.dt[i + w],
+            self.dt[i + w + 1],
+        );
+        let top = a + (b - a) * fx;
+        let bottom = c + (d - c) * fx;
+        let value = top + (bottom - top) * fy;
+        let gx = (b - a) * (1.0 - fy) + (d - c) * fy;
+        let gy = bottom - top;
+        Some((value, [gx, gy]))
+    }
+
+    /// Distance at pixel `(x, y)`, pixels; `None` outside the image.
+    pub fn distance_at(&self, x: i32, y: i32) -> Option<f32> {
+        if x < 0 || y < 0 || x as u32 >= self.width || y as u32 >= self.height {
+            return None;
+        }
+        Some(self.dt[y as usize * self.width as usize + x as usize])
+    }
+
+    /// True when pixel `(x, y)` is an edge (false outside the image).
+    pub fn is_edge(&self, x: i32, y: i32) -> bool {
+        x >= 0
+            && y >= 0
+            && (x as u32) < self.width
+            && (y as u32) < self.height
+            && self.edges[y as usize * self.width as usize + x as usize] != 0
+    }
+}
+
+/// 1-D squared distance transform of sampled function `f` (lower envelope of parabolas).
+fn edt_1d(f: &[f32], d: &mut [f32], v: &mut [i32], z: &mut [f32]) {
+    let n = f.len();
+    if n == 0 {
+        return;
+    }
+    let mut k = 0usize;
+    v[0] = 0;
+    z[0] = f32::NEG_INFINITY;
+    z[1] = f32::INFINITY;
+    for q in 1..n {
+        let qf = q as f32;
+        loop {
+            let p = v[k] as usize;
+            let pf = p as f32;
+            let s = ((f[q] + qf * qf) - (f[p] + pf * pf)) / (2.0 * (qf - pf));
+            if s <= z[k] && k > 0 {
+                k -= 1;
+                continue;
+            }
+            if s <= z[k] {
+                // k == 0 and the new parabola dominates everywhere: replace it.
+                v[0] = q as i32;
+                z[0] = f32::NEG_INFINITY;
+                z[1] = f32::INFINITY;
+                break;
+            }
+            k += 1;
+            v[k] = q as i32;
+            z[k] = s;
+            z[k + 1] = f32::INFINITY;
+            break;
+        }
+    }
+    k = 0;
+    for (q, dq) in d.iter_mut().enumerate() {
+        let qf = q as f32;
+        while z[k + 1] < qf {
+            k += 1;
+        }
+        let p = v[k] as usize;
+        let e = qf - p as f32;
+        *dq = e * e + f[p];
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use posestreamer_hal::FrameMeta;
+
+    #[test]
+    fn distance_transform_is_exact_euclidean() {
+        let (w, h) = (37u32, 23u32);
+        let pts: [(i32, i32); 4] = [(3, 4), (30, 20), (17, 11), (0, 22)];
+        let mut e = alloc::vec![0u8; (w * h) as usize];
+        for (x, y) in pts {
+            e[(y as u32 * w + x as u32) as usize] = 1;
+        }
+        let mut o = Observation::new(w, h);
+        o.set_from_edges(&e, w, h).unwrap();
+        assert_eq!(o.edge_count(), 4);
+        for y in 0..h as i32 {
+            for x in 0..w as i32 {
+                let want = pts
+                    .iter()
+                    .map(|&(px, py)| (((x - px).pow(2) + (y - py).pow(2)) as f32).sqrt())
+                    .fold(f32::INFINITY, f32::min);
+                let got = o.distance_at(x, y).unwrap();
+                assert!((got - want).abs() < 1e-3, "{x},{y}: {got} vs {want}");
+            }
+        }
+        let (v, g) = o.sample(5.0, 4.0).unwrap();
+        assert!((v - 2.0).abs() < 1e-5 && g[0] > 0.9);
+        assert!(o.sample(-1.0, 0.0).is_none() && o.sample(36.5, 0.0).is_none());
+    }
+
+    #[test]
+    fn frame_edges_are_thin_and_on_the_step() {
+        let (w, h) = (40u32, 30u32);
+        let mut px = alloc::vec![20u8; (w * h) as usize];
+        for y in 0..h {
+            for x in 20..w {
+                px[(y * w + x) as usize] = 200;
+            }
+        }
+        let meta = FrameMeta {
+            width: w,
+            height: h,
+            stride: w as usize,
+            format: PixelFormat::Gray8,
+            t_us: 0,
+            exposure_us: 0,
+        };
+        let frame = ImageFrame::new(meta, &px).unwrap();
+        let mut o = Observation::new(w, h);
+        o.set_from_frame(&frame).unwrap();
+        // One column of edge pixels at the step (x = 19 or 20), rows 1..h-1.
+        for y in 1..h as i32 - 1 {
+            let n = (0..w as i32).filter(|&x| o.is_edge(x, y)).count();
+            assert_eq!(n, 1, "row {y}");
+            assert!(o.is_edge(19, y) || o.is_edge(20, y));
+        }
+        assert_eq!(
+            o.set_from_event_counts(&[0; 10], 5, 2),
+            Err(ObservationError::SizeMismatch {
+                expected: (40, 30),
+                got: (5, 2)
+            })
+        );
+        assert_eq!(
+            o.set_from_event_counts(&[0; 10], 40, 30),
+            Err(ObservationError::BufferTooShort {
+                len: 10,
+                needed: 1200
+            })
+        );
+    }
+}

@@ -1,0 +1,204 @@
+//! Bounded Levenberg–Marquardt refinement of a pose on the observation's distance transform.
+//!
+//! Residual per model edge sample: the distance (pixels) from its projection to the nearest observed
+//! edge, Huber-weighted, samples beyond the truncation ignored. Update on the left, about the object's
+//! centre: `R ← exp(ω) R`, `t ← t + v` (camera frame), so rotation and translation stay decoupled.
+//! Each iteration renders once; the iteration count is capped by the caller.
+
+use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+
+use super::observation::Observation;
+use crate::model::Mesh;
+use crate::raster::{Camera, Passes, Rasterizer, RenderTarget};
+
+/// Huber threshold of the refinement residuals, pixels.
+pub const HUBER_PX: f32 = 2.0;
+/// Initial Levenberg–Marquardt damping (relative to the diagonal).
+const LM_LAMBDA_INITIAL: f64 = 1e-3;
+/// Steps smaller than this (radians / metres, max-norm) end the refinement.
+const LM_MIN_STEP: f64 = 1e-7;
+
+/// Result of [`refine`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Refined {
+    /// The refined pose, object → camera.
+    pub pose: Isometry3<f64>,
+    /// Mean robust cost at that pose (Huber of the truncated distance), pixels².
+    pub cost: f64,
+    /// Mean truncated distance of its samples, pixels.
+    pub mean_residual_px: f64,
+    /// Iterations run (renders after the first).
+    pub iterations: u32,
+}
+
+struct System {
+    h: Matrix6<f64>,
+    b: Vector6<f64>,
+    cost: f64,
+    mean_residual: f64,
+    n: usize,
+}
+
+fn huber(r: f32, k: f32) -> f64 {
+    let r = f64::from(r);
+    let k = f64::from(k);
+    if r <= k {
+        0.5 * r * r
+    } else {
+        k * (r - 0.5 * k)
+    }
+}
+
+/// Renders at `pose` and builds the normal equations.
+#[allow(clippy::too_many_arguments)]
+fn linearise(
+    raster: &mut Rasterizer,
+    target: &mut RenderTarget,
+    mesh: &Mesh,
+    camera: &Camera,
+    obs: &Observation,
+    pose: &Isometry3<f64>,
+    truncation_px: f32,
+    passes: Passes,
+) -> System {
+    raster.render(mesh, pose, camera, target, passes);
+    let r = pose.rotation.to_rotation_matrix().matrix().cast::<f32>();
+    let t = pose.translation.vector.cast::<f32>();
+    let mut h = Matrix6::<f64>::zeros();
+    let mut b = Vector6::<f64>::zeros();
+    let mut cost = 0.0;
+    let mut resid = 0.0;
+    let n = raster.samples().len();
+    for s in raster.samples() {
+        let q = r * Vector3::new(s.p_obj[0], s.p_obj[1], s.p_obj[2]);
+        let p = q + t;
+        let Some((d, g)) = obs.sample(s.uv[0], s.uv[1]) else {
+            cost += huber(truncation_px, HUBER_PX);
+            resid += f64::from(truncation_px);
+            continue;
+        };
+        let dc = d.min(truncation_px);
+        cost += huber(dc, HUBER_PX);
+        resid += f64::from(dc);
+        if d >= truncation_px || p.z <= 0.0 {
+            continue;
+        }
+        let w = if d <= HUBER_PX { 1.0 } else { HUBER_PX / d };
+        let iz = 1.0 / p.z;
+        // d(residual)/d(p_cam) = ∇DT · ∂π/∂p.
+        let jp = Vector3::new(
+            g[0] * camera.fx * iz,
+            g[1] * camera.fy * iz,
+            -(g[0] * camera.fx * p.x + g[1] * camera.fy * p.y) * iz * iz,
+        );
+        let jw = q.cross(&jp);
+        let j = Vector6::new(
+            f64::from(jw.x),
+            f64::from(jw.y),
+            f64::from(jw.z),
+            f64::from(jp.x),
+            f64::from(jp.y),
+            f64::from(jp.z),
+        );
+        let wf = f64::from(w);
+        h += (j * j.transpose()) * wf;
+        b += j * (wf * f64::from(d));
+    }
+    let nf = n.max(1) as f64;
+    System {
+        h,
+        b,
+        cost: if n == 0 {
+            huber(truncation_px, HUBER_PX)
+        } else {
+            cost / nf
+        },
+        mean_residual: if n == 0 {
+            f64::from(truncation_px)
+        } else {
+            resid / nf
+        },
+        n,
+    }
+}
+
+fn apply(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
+    let w = Vector3::new(delta[0], delta[1], delta[2]);
+    let v = Vector3::new(delta[3], delta[4], delta[5]);
+    let rot = UnitQuaternion::from_scaled_axis(w) * pose.rotation;
+    Isometry3::from_parts(Translation3::from(pose.translation.vector + v), rot)
+}
+
+/// Refines `pose` (object → camera) for at most `iterations` Levenberg–Marquardt steps.
+#[allow(clippy::too_many_arguments)]
+pub fn refine(
+    raster: &mut Rasterizer,
+    target: &mut RenderTarget,
+    mesh: &Mesh,
+    camera: &Camera,
+    obs: &Observation,
+    pose: Isometry3<f64>,
+    iterations: u32,
+    truncation_px: f32,
+    passes: Passes,
+) -> Refined {
+    let mut pose = pose;
+    let mut cur = linearise(
+        raster,
+        target,
+        mesh,
+        camera,
+        obs,
+        &pose,
+        truncation_px,
+        passes,
+    );
+    let mut lambda = LM_LAMBDA_INITIAL;
+    let mut done = 0;
+    for _ in 0..iterations {
+        if cur.n < 6 {
+            break;
+        }
+        done += 1;
+        let mut a = cur.h;
+        let ridge = 1e-12 * (cur.h.trace() + 1.0);
+        for k in 0..6 {
+            a[(k, k)] += lambda * cur.h[(k, k)] + ridge;
+        }
+        let Some(chol) = a.cholesky() else {
+            lambda *= 10.0;
+            continue;
+        };
+        let delta = -chol.solve(&cur.b);
+        if !delta.iter().all(|x| x.is_finite()) {
+            break;
+        }
+        let cand_pose = apply(&pose, &delta);
+        let cand = linearise(
+            raster,
+            target,
+            mesh,
+            camera,
+            obs,
+            &cand_pose,
+            truncation_px,
+            passes,
+        );
+        if cand.cost < cur.cost {
+            pose = cand_pose;
+            cur = cand;
+            lambda = (lambda * 0.25).max(1e-7);
+        } else {
+            lambda *= 8.0;
+        }
+        if delta.amax() < LM_MIN_STEP {
+            break;
+        }
+    }
+    Refined {
+        pose,
+        cost: cur.cost,
+        mean_residual_px: cur.mean_residual,
+        iterations: done,
+    }
+}

@@ -1,0 +1,151 @@
+//! Scoring a render against the observation: the [`Scorer`] trait (a learned scorer can implement it
+//! later) and the analytic default, [`ChamferScorer`].
+
+use alloc::vec::Vec;
+
+use super::observation::Observation;
+use crate::raster::{EdgeSample, RenderStats, RenderTarget, Roi};
+
+/// What a scorer sees of one rendered hypothesis.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderView<'a> {
+    /// Depth, face ids and edge map of the region of interest.
+    pub target: &'a RenderTarget,
+    /// Points along the visible projected model edges (image pixels).
+    pub samples: &'a [EdgeSample],
+    /// Counts from the render.
+    pub stats: RenderStats,
+}
+
+/// Scores rendered hypotheses against an observation; higher is better.
+pub trait Scorer {
+    /// Called once per step before the hypotheses of region `roi` are scored (for per-step caches).
+    fn prepare(&mut self, obs: &Observation, roi: Roi) {
+        let _ = (obs, roi);
+    }
+
+    /// The score of one render; higher is better, comparable between the renders of one step.
+    fn score(&mut self, render: &RenderView<'_>, obs: &Observation) -> f32;
+}
+
+impl<T: Scorer + ?Sized> Scorer for &mut T {
+    fn prepare(&mut self, obs: &Observation, roi: Roi) {
+        T::prepare(self, obs, roi);
+    }
+    fn score(&mut self, render: &RenderView<'_>, obs: &Observation) -> f32 {
+        T::score(self, render, obs)
+    }
+}
+
+/// Default truncation of chamfer distances, pixels.
+pub const DEFAULT_TRUNCATION_PX: f32 = 8.0;
+/// Default weight of the region term, in units of the truncation distance.
+pub const DEFAULT_REGION_WEIGHT: f32 = 1.0;
+/// Default distance within which an observed edge pixel counts as explained by the mask, pixels.
+pub const DEFAULT_REGION_TOLERANCE_PX: i32 = 2;
+/// Most observed edge pixels of the region kept for the region term (subsampled beyond).
+pub const MAX_REGION_POINTS: usize = 512;
+
+/// Analytic render-and-compare score, in pixels (negated, so higher is better):
+///
+/// `score = −( mean_i min(DT(uv_i), τ) + w · τ · unexplained )`
+///
+/// where `DT` is the observation's distance transform at each model edge sample, `τ` the truncation
+/// and `unexplained` the share of observed edge pixels in the region farther than the tolerance from
+/// the rendered object mask (it stops smaller, farther hypotheses from matching inner edges).
+#[derive(Clone, Debug)]
+pub struct ChamferScorer {
+    /// Chamfer distances are capped at this, pixels.
+    pub truncation_px: f32,
+    /// Weight of the region term (× truncation).
+    pub region_weight: f32,
+    /// An observed edge pixel within this many pixels of the mask is explained.
+    pub region_tolerance_px: i32,
+    points: Vec<[i32; 2]>,
+}
+
+impl Default for ChamferScorer {
+    fn default() -> Self {
+        Self::new(DEFAULT_TRUNCATION_PX)
+    }
+}
+
+impl ChamferScorer {
+    /// A scorer with truncation `truncation_px` and default region settings.
+    pub fn new(truncation_px: f32) -> Self {
+        Self {
+            truncation_px,
+            region_weight: DEFAULT_REGION_WEIGHT,
+            region_tolerance_px: DEFAULT_REGION_TOLERANCE_PX,
+            points: Vec::with_capacity(MAX_REGION_POINTS),
+        }
+    }
+
+    /// Mean truncated chamfer distance of the samples, pixels (τ when there are none).
+    pub fn chamfer(&self, samples: &[EdgeSample], obs: &Observation) -> f32 {
+        let tau = self.truncation_px;
+        if samples.is_empty() {
+            return tau;
+        }
+        let mut sum = 0.0f32;
+        for s in samples {
+            let d = obs
+                .distance_at(libm::roundf(s.uv[0]) as i32, libm::roundf(s.uv[1]) as i32)
+                .unwrap_or(tau);
+            sum += d.min(tau);
+        }
+        sum / samples.len() as f32
+    }
+
+    /// Share (0..=1) of the prepared observed edge pixels not explained by the rendered mask.
+    pub fn unexplained(&self, target: &RenderTarget) -> f32 {
+        if self.points.is_empty() {
+            return 0.0;
+        }
+        let t = self.region_tolerance_px;
+        let mut miss = 0usize;
+        for &[x, y] in &self.points {
+            let hit = target.covered(x, y)
+                || target.covered(x - t, y)
+                || target.covered(x + t, y)
+                || target.covered(x, y - t)
+                || target.covered(x, y + t);
+            miss += usize::from(!hit);
+        }
+        miss as f32 / self.points.len() as f32
+    }
+}
+
+impl Scorer for ChamferScorer {
+    fn prepare(&mut self, obs: &Observation, roi: Roi) {
+        self.points.clear();
+        let x_lo = roi.x0.max(0);
+        let y_lo = roi.y0.max(0);
+        let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
+        let y_hi = (roi.y0 + roi.height as i32).min(obs.height() as i32);
+        let mut count = 0usize;
+        for y in y_lo..y_hi {
+            for x in x_lo..x_hi {
+                count += usize::from(obs.is_edge(x, y));
+            }
+        }
+        let stride = count.div_ceil(MAX_REGION_POINTS).max(1);
+        let mut k = 0usize;
+        for y in y_lo..y_hi {
+            for x in x_lo..x_hi {
+                if obs.is_edge(x, y) {
+                    if k % stride == 0 && self.points.len() < MAX_REGION_POINTS {
+                        self.points.push([x, y]);
+                    }
+                    k += 1;
+                }
+            }
+        }
+    }
+
+    fn score(&mut self, render: &RenderView<'_>, obs: &Observation) -> f32 {
+        let chamfer = self.chamfer(render.samples, obs);
+        let region = self.unexplained(render.target);
+        -(chamfer + self.region_weight * self.truncation_px * region)
+    }
+}

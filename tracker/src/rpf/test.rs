@@ -1,0 +1,109 @@
+//! RPF on synthetic observations made with the rasterizer itself.
+
+use super::*;
+use crate::symmetry::{Symmetry, SymmetryGroup};
+
+pub(crate) const CALIB: StereoCalib = StereoCalib {
+    width: 346,
+    height: 260,
+    fx: 300.0,
+    fy: 300.0,
+    cx: 172.5,
+    cy: 129.5,
+    baseline_m: 0.1,
+};
+
+/// The edge map of `mesh` at `pose` over the whole image.
+pub(crate) fn synthetic_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
+    let mut t = RenderTarget::new(CALIB.width, CALIB.height);
+    let mut r = Rasterizer::new(mesh, 64);
+    r.render(mesh, pose, &Camera::from_calib(&CALIB), &mut t, Passes::ALL);
+    let mut o = Observation::new(CALIB.width, CALIB.height);
+    o.set_from_edges(t.edges(), CALIB.width, CALIB.height)
+        .unwrap();
+    o
+}
+
+pub(crate) fn true_pose() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(0.02, -0.01, 0.45),
+        UnitQuaternion::from_euler_angles(0.4, -0.6, 0.3),
+    )
+}
+
+#[test]
+fn recovers_depth_from_a_centre_moved_along_the_ray() {
+    let mesh = Mesh::cube(0.057);
+    let truth = true_pose();
+    let obs = synthetic_observation(&mesh, &truth);
+    for dist in [
+        Distribution::Uniform,
+        Distribution::Gaussian,
+        Distribution::Laplace,
+        Distribution::Beta,
+        Distribution::Stratified,
+    ] {
+        let config = RpfConfig {
+            distribution: dist,
+            include_prior: false,
+            ..RpfConfig::default()
+        };
+        let mut rpf = Rpf::new(config, CALIB, &mesh);
+        let c = truth.translation.vector;
+        let moved = c * ((c.norm() + 0.03) / c.norm());
+        let r = rpf.step(&obs, moved, truth.rotation);
+        assert!(r.valid);
+        let err = (r.pose.translation.vector - c).norm();
+        assert!(err < 0.005, "{dist:?}: centre error {err} m ({r:?})");
+        assert!(r.confidence > 0.0 && r.confidence <= 1.0);
+        assert!(rpf.last_offsets().iter().all(|x| (-1.0..=1.0).contains(x)));
+    }
+}
+
+#[test]
+fn refines_a_ten_degree_rotation_error() {
+    let mesh = Mesh::cube(0.057);
+    let truth = true_pose();
+    let obs = synthetic_observation(&mesh, &truth);
+    let g = SymmetryGroup::new(Symmetry::Cube);
+    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
+    for axis in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
+        let pivot = UnitQuaternion::from_axis_angle(&axis, 10f64.to_radians()) * truth.rotation;
+        let r = rpf.step(&obs, truth.translation.vector, pivot);
+        let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+        let et = (r.pose.translation.vector - truth.translation.vector).norm();
+        assert!(e < 2.0 && et < 0.005, "axis {axis:?}: {e}° {et} m");
+    }
+}
+
+#[test]
+fn invalid_centres_are_reported_not_panicked() {
+    let mesh = Mesh::cube(0.057);
+    let obs = Observation::new(CALIB.width, CALIB.height);
+    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
+    for c in [
+        Vector3::new(0.0, 0.0, -1.0),
+        Vector3::new(f64::NAN, 0.0, 1.0),
+        Vector3::new(0.0, 0.0, 0.0),
+    ] {
+        assert!(!rpf.step(&obs, c, UnitQuaternion::identity()).valid);
+    }
+    // An empty observation still gives a (meaningless) valid result without panicking.
+    let r = rpf.step(
+        &obs,
+        Vector3::new(5.0, 0.0, 0.5),
+        UnitQuaternion::identity(),
+    );
+    assert!(r.valid && r.pose.translation.vector.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn same_seed_same_result() {
+    let mesh = Mesh::cube(0.057);
+    let truth = true_pose();
+    let obs = synthetic_observation(&mesh, &truth);
+    let c = truth.translation.vector * 1.05;
+    let a = Rpf::new(RpfConfig::default(), CALIB, &mesh).step(&obs, c, truth.rotation);
+    let b = Rpf::new(RpfConfig::default(), CALIB, &mesh).step(&obs, c, truth.rotation);
+    assert_eq!(a, b);
+}
