@@ -17,6 +17,7 @@
 // Buffers are sized once at construction (`alloc`); the per-step loop never allocates (tests count it).
 extern crate alloc;
 
+pub mod init;
 pub mod model;
 pub mod raster;
 pub mod rng;

@@ -334,4 +334,4 @@ impl<S: Scorer> Rpf<S> {
 }
 
 #[cfg(test)]
-mod test;
+pub(crate) mod test;

@@ -1,0 +1,322 @@
+//! Initialisation of an unseen object's pose: a global rotation search seeded by the 3D centre.
+//!
+//! A uniform grid of rotations over SO(3) (super-Fibonacci spirals, Alexa 2022) is reduced to one
+//! representative per symmetry class (the grid points nearest the identity among their equivalents:
+//! about `rotation_samples / |G|` remain). Each is rendered at the given centre and scored; the best
+//! `refine_top_k` are refined (rotation and centre) by Levenberg–Marquardt and the best refined pose
+//! wins. [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
+
+use alloc::vec::Vec;
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use posestreamer_hal::StereoCalib;
+
+use crate::model::Mesh;
+use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
+use crate::rpf::refine::refine;
+use crate::rpf::score::{ChamferScorer, RenderView, Scorer, DEFAULT_TRUNCATION_PX};
+use crate::rpf::Observation;
+use crate::symmetry::SymmetryGroup;
+
+/// The constant ψ of super-Fibonacci spirals: the real root of ψ⁴ = ψ + 4.
+const SUPER_FIBONACCI_PSI: f64 = 1.533_751_168_755_204_3;
+/// Most refined candidates.
+pub const MAX_TOP_K: usize = 32;
+
+/// Configuration of the initial search.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InitConfig {
+    /// Grid size over all of SO(3), before the symmetry reduction (`[tracker] init_rotation_samples`).
+    pub rotation_samples: usize,
+    /// Best grid candidates refined (1..=[`MAX_TOP_K`]).
+    pub refine_top_k: usize,
+    /// Refinement iteration cap per candidate.
+    pub refine_iterations: u32,
+    /// Render region side, pixels (the object should fit: ≥ ~1.5× its projected diameter).
+    pub roi_px: u32,
+    /// Chamfer truncation, pixels.
+    pub truncation_px: f32,
+    /// Most edge samples per render.
+    pub max_edge_samples: usize,
+}
+
+impl Default for InitConfig {
+    fn default() -> Self {
+        Self {
+            rotation_samples: 4608,
+            refine_top_k: 8,
+            refine_iterations: 20,
+            roi_px: 128,
+            truncation_px: DEFAULT_TRUNCATION_PX,
+            max_edge_samples: 256,
+        }
+    }
+}
+
+/// The initial pose found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InitResult {
+    /// Pose, object → left camera (metres).
+    pub pose: Isometry3<f64>,
+    /// Scorer's score of the pose (higher is better).
+    pub score: f64,
+    /// Score of the runner-up refined candidate that is not symmetric-equivalent (−∞ if none).
+    pub runner_up_score: f64,
+    /// Grid rotations scored.
+    pub candidates: usize,
+    /// False when the centre was unusable (behind the camera or not finite).
+    pub valid: bool,
+}
+
+/// `n` rotations spread uniformly over SO(3) (super-Fibonacci spiral), deterministic.
+pub fn rotation_grid(n: usize) -> impl Iterator<Item = UnitQuaternion<f64>> {
+    let phi = core::f64::consts::SQRT_2;
+    let nf = n as f64;
+    (0..n).map(move |i| {
+        let s = i as f64 + 0.5;
+        let r = libm::sqrt(s / nf);
+        let big_r = libm::sqrt(1.0 - s / nf);
+        let alpha = core::f64::consts::TAU * s / phi;
+        let beta = core::f64::consts::TAU * s / SUPER_FIBONACCI_PSI;
+        UnitQuaternion::from_quaternion(Quaternion::new(
+            big_r * libm::cos(beta),
+            r * libm::sin(alpha),
+            r * libm::cos(alpha),
+            big_r * libm::sin(beta),
+        ))
+    })
+}
+
+/// The global search, sized for one model and calibration.
+pub struct Initialiser<S: Scorer = ChamferScorer> {
+    config: InitConfig,
+    camera: Camera,
+    mesh: Mesh,
+    group: SymmetryGroup,
+    rotations: Vec<UnitQuaternion<f64>>,
+    raster: Rasterizer,
+    target: RenderTarget,
+    scorer: S,
+    top: Vec<(f32, usize)>,
+}
+
+impl Initialiser<ChamferScorer> {
+    /// A search with the analytic scorer.
+    pub fn new(config: InitConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
+        Self::with_scorer(
+            config,
+            calib,
+            mesh,
+            ChamferScorer::new(config.truncation_px),
+        )
+    }
+}
+
+impl<S: Scorer> Initialiser<S> {
+    /// A search with a custom scorer.
+    pub fn with_scorer(config: InitConfig, calib: StereoCalib, mesh: &Mesh, scorer: S) -> Self {
+        let mut config = config;
+        config.refine_top_k = config.refine_top_k.clamp(1, MAX_TOP_K);
+        config.roi_px = config.roi_px.max(1);
+        let group = SymmetryGroup::new(mesh.symmetry());
+        let rotations: Vec<UnitQuaternion<f64>> = rotation_grid(config.rotation_samples.max(1))
+            .filter(|q| {
+                // Keep the representative nearest the identity among q's equivalents.
+                let w = q.w.abs();
+                group
+                    .rotations()
+                    .iter()
+                    .all(|s| (q * s).w.abs() <= w + 1e-12)
+            })
+            .collect();
+        Self {
+            config,
+            camera: Camera::from_calib(&calib),
+            mesh: mesh.clone(),
+            group,
+            rotations,
+            raster: Rasterizer::new(mesh, config.max_edge_samples.max(1)),
+            target: RenderTarget::new(config.roi_px, config.roi_px),
+            scorer,
+            top: Vec::with_capacity(MAX_TOP_K),
+        }
+    }
+
+    /// The grid rotations searched (one per symmetry class).
+    pub fn rotations(&self) -> &[UnitQuaternion<f64>] {
+        &self.rotations
+    }
+
+    fn score_pose(&mut self, obs: &Observation, pose: &Isometry3<f64>) -> f32 {
+        let stats = self.raster.render(
+            &self.mesh,
+            pose,
+            &self.camera,
+            &mut self.target,
+            Passes::SCORE,
+        );
+        let view = RenderView {
+            target: &self.target,
+            samples: self.raster.samples(),
+            stats,
+        };
+        self.scorer.score(&view, obs)
+    }
+
+    /// Searches the rotation at centre `centre_cam_m` (left camera frame, metres) that best explains `obs`.
+    pub fn initialise(&mut self, obs: &Observation, centre_cam_m: Vector3<f64>) -> InitResult {
+        let mut result = InitResult {
+            pose: Isometry3::from_parts(
+                Translation3::from(centre_cam_m),
+                UnitQuaternion::identity(),
+            ),
+            score: f64::NEG_INFINITY,
+            runner_up_score: f64::NEG_INFINITY,
+            candidates: 0,
+            valid: false,
+        };
+        let d = centre_cam_m.z;
+        if !centre_cam_m.iter().all(|c| c.is_finite()) || d <= f64::from(self.raster.near_m) {
+            return result;
+        }
+        let u = f64::from(self.camera.fx) * centre_cam_m.x / d + f64::from(self.camera.cx);
+        let v = f64::from(self.camera.fy) * centre_cam_m.y / d + f64::from(self.camera.cy);
+        let roi = Roi::centred(u, v, self.config.roi_px);
+        if self.target.set_roi(roi).is_err() {
+            return result;
+        }
+        self.scorer.prepare(obs, roi);
+        self.top.clear();
+        let k = self.config.refine_top_k;
+        let translation = Translation3::from(centre_cam_m);
+        for i in 0..self.rotations.len() {
+            let pose = Isometry3::from_parts(translation, self.rotations[i]);
+            let s = self.score_pose(obs, &pose);
+            // Keep the k best, sorted descending, in fixed capacity.
+            if self.top.len() < k || s > self.top[self.top.len() - 1].0 {
+                if self.top.len() == k {
+                    self.top.pop();
+                }
+                let at = self
+                    .top
+                    .iter()
+                    .position(|&(t, _)| s > t)
+                    .unwrap_or(self.top.len());
+                self.top.insert(at, (s, i));
+            }
+        }
+        result.candidates = self.rotations.len();
+        let mut best: Option<(f32, Isometry3<f64>)> = None;
+        let mut runner: f32 = f32::NEG_INFINITY;
+        for n in 0..self.top.len() {
+            let start = Isometry3::from_parts(translation, self.rotations[self.top[n].1]);
+            let refined = refine(
+                &mut self.raster,
+                &mut self.target,
+                &self.mesh,
+                &self.camera,
+                obs,
+                start,
+                self.config.refine_iterations,
+                self.config.truncation_px,
+                Passes::SCORE,
+            );
+            let s = self.score_pose(obs, &refined.pose);
+            match best {
+                Some((bs, bp)) if s <= bs => {
+                    if self.group.angle(&refined.pose.rotation, &bp.rotation) > 0.1 {
+                        runner = runner.max(s);
+                    }
+                }
+                Some((bs, bp)) => {
+                    if self.group.angle(&refined.pose.rotation, &bp.rotation) > 0.1 {
+                        runner = runner.max(bs);
+                    }
+                    best = Some((s, refined.pose));
+                }
+                None => best = Some((s, refined.pose)),
+            }
+        }
+        if let Some((s, pose)) = best {
+            result.pose = pose;
+            result.score = f64::from(s);
+            result.runner_up_score = f64::from(runner);
+            result.valid = true;
+        }
+        result
+    }
+}
+
+/// One-shot convenience: builds an [`Initialiser`] (allocates) and runs it.
+pub fn initialise(
+    config: InitConfig,
+    calib: StereoCalib,
+    mesh: &Mesh,
+    obs: &Observation,
+    centre_cam_m: Vector3<f64>,
+) -> InitResult {
+    Initialiser::new(config, calib, mesh).initialise(obs, centre_cam_m)
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::rpf::test::{synthetic_observation, true_pose, CALIB};
+    use crate::symmetry::Symmetry;
+
+    #[test]
+    fn grid_is_uniform_and_reduced_by_symmetry() {
+        let mesh = Mesh::cube(0.057);
+        let init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+        let n = init.rotations().len();
+        assert!((150..=240).contains(&n), "{n} of 4608 / 24 = 192 kept");
+        // Every random rotation is within 15° of a grid rotation (measured 13.1°) (modulo symmetry).
+        let g = SymmetryGroup::new(Symmetry::Cube);
+        let mut rng = crate::rng::Rng::new(3);
+        let mut worst = 0.0f64;
+        for _ in 0..200 {
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(
+                rng.gaussian(),
+                rng.gaussian(),
+                rng.gaussian(),
+                rng.gaussian(),
+            ));
+            let near = init
+                .rotations()
+                .iter()
+                .map(|r| g.angle(r, &q))
+                .fold(f64::INFINITY, f64::min);
+            worst = worst.max(near);
+        }
+        assert!(
+            worst.to_degrees() < 15.0,
+            "covering radius {}°",
+            worst.to_degrees()
+        );
+    }
+
+    #[test]
+    fn finds_the_rotation_of_a_synthetic_cube() {
+        let mesh = Mesh::cube(0.057);
+        let g = SymmetryGroup::new(Symmetry::Cube);
+        for k in 0..4 {
+            let mut truth = true_pose();
+            truth.rotation = UnitQuaternion::from_euler_angles(
+                0.7 * k as f64,
+                1.1 - 0.5 * k as f64,
+                0.2 + k as f64,
+            );
+            let obs = synthetic_observation(&mesh, &truth);
+            let r = initialise(
+                InitConfig::default(),
+                CALIB,
+                &mesh,
+                &obs,
+                truth.translation.vector,
+            );
+            let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+            let et = (r.pose.translation.vector - truth.translation.vector).norm();
+            assert!(r.valid && e < 2.0 && et < 0.003, "case {k}: {e}° {et} m");
+        }
+    }
+}
