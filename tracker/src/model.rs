@@ -126,7 +126,8 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
 
 fn dist2(a: [f32; 3], b: [f32; 3]) -> f64 {
     let d = sub(a, b);
-    f64::from(d[0]).powi(2) + f64::from(d[1]).powi(2) + f64::from(d[2]).powi(2)
+    let (x, y, z) = (f64::from(d[0]), f64::from(d[1]), f64::from(d[2]));
+    x * x + y * y + z * z
 }
 
 impl Mesh {

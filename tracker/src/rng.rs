@@ -1,10 +1,10 @@
-//! The tracker's seeded random number generator: PCG32 (XSH-RR) seeded through SplitMix64, with the
+//! The tracker's seeded random number generator: PCG32 (XSH-RR) seeded through `SplitMix64`, with the
 //! few distributions the tracker samples (uniform, gaussian, laplace, beta).
 //!
 //! Same seed => same sequence on every platform (integer state, `libm` math), so tracker runs are
 //! bit-reproducible.
 
-/// SplitMix64 step: advances `state` and returns the next 64-bit output (used to expand seeds).
+/// `SplitMix64` step: advances `state` and returns the next 64-bit output (used to expand seeds).
 pub fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
     let mut z = *state;
@@ -99,7 +99,7 @@ impl Rng {
 
     /// Gamma(shape, 1) by Marsaglia–Tsang (shape > 0; shape < 1 boosted by `U^(1/shape)`).
     pub fn gamma(&mut self, shape: f64) -> f64 {
-        if !(shape > 0.0) || !shape.is_finite() {
+        if shape.is_nan() || shape <= 0.0 || !shape.is_finite() {
             return 0.0;
         }
         if shape < 1.0 {

@@ -364,7 +364,7 @@ pub fn parse_ply(bytes: &[u8]) -> Result<MeshData, MeshError> {
                 if let (Some(r), Some(g), Some(b)) = (ir, ig, ib) {
                     let f = e.props[r].ty.is_float();
                     let c = [vals[r], vals[g], vals[b]].map(|v| colour_byte(v, f));
-                    fcol.extend(std::iter::repeat_n(c, m.triangles.len() - before));
+                    fcol.extend(std::iter::repeat(c).take(m.triangles.len() - before));
                 }
                 face_at.push(at);
             }

@@ -454,7 +454,7 @@ impl Rasterizer {
                 let (pa, pb) = (camera.project(a), camera.project(b));
                 let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
                 let len = libm::hypotf(dx, dy);
-                if !(len > 1e-6) || !len.is_finite() {
+                if len.is_nan() || len <= 1e-6 || !len.is_finite() {
                     return;
                 }
                 let normal = [-dy / len, dx / len];
@@ -467,7 +467,7 @@ impl Rasterizer {
                     }
                     let (x, y) = (libm::roundf(uv[0]) as i32, libm::roundf(uv[1]) as i32);
                     let d = target.depth_at(x, y);
-                    !(d < p[2] - EDGE_OCCLUSION_TOLERANCE_M)
+                    d.is_nan() || d >= p[2] - EDGE_OCCLUSION_TOLERANCE_M
                 };
                 if passes.samples {
                     let n = (libm::ceilf(len / spacing) as usize).max(1);

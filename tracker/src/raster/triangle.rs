@@ -276,7 +276,7 @@ mod test {
         fn shared_edges_have_no_gaps_and_no_double_writes(
             cx in 8.0f32..24.0, cy in 8.0f32..24.0,
             radii in proptest::collection::vec(3.0f32..14.0, 3..12),
-            phase in 0.0f32..6.28,
+            phase in 0.0f32..core::f32::consts::TAU,
             ix in -0.3f32..0.3, iy in -0.3f32..0.3,
         ) {
             const W: u32 = 40;
