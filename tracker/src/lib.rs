@@ -19,4 +19,9 @@ extern crate alloc;
 
 pub mod budget;
 pub mod m3d;
+pub mod init;
+pub mod model;
+pub mod raster;
+pub mod rng;
+pub mod rpf;
 pub mod symmetry;
