@@ -17,4 +17,5 @@
 // Buffers are sized once at construction (`alloc`); the per-step loop never allocates (tests count it).
 extern crate alloc;
 
+pub mod amq;
 pub mod symmetry;
