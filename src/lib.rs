@@ -3,4 +3,5 @@
 
 pub mod cli;
 pub mod cmd;
+pub mod metrics;
 pub mod profile;
