@@ -1,4 +1,4 @@
-//! Evaluation metrics of `DESIGN.md` §5: ADD, ADD-S, ADD(S)@0.1d, e_p, e_r, Proj@5pix, Switch, speed bins.
+//! Evaluation metrics of `DESIGN.md` §5: ADD, ADD-S, ADD(S)@0.1d, `e_p`, `e_r`, Proj@5pix, Switch, speed bins.
 //!
 //! Poses are `Isometry3<f64>` mapping object to left-camera coordinates (`p_cam = R · p_obj + t`, metres).
 //! Pure functions on slices; nothing here reads files.
@@ -185,7 +185,7 @@ fn face_samples(v: &[Vector3<f64>], tris: &[[u32; 3]], n: usize) -> Vec<Vector3<
         total += 0.5 * (b - a).cross(&(c - a)).norm();
         cumulative.push(total);
     }
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return Vec::new();
     }
     // R2 sequence constants (1/g, 1/g² with g the plastic number).
@@ -263,12 +263,12 @@ pub fn add_s(model: &Model, est: &Isometry3<f64>, gt: &Isometry3<f64>) -> f64 {
     )
 }
 
-/// e_p: distance between the estimated and the true translation, cm.
+/// `e_p`: distance between the estimated and the true translation, cm.
 pub fn translation_error_cm(est: &Isometry3<f64>, gt: &Isometry3<f64>) -> f64 {
     (est.translation.vector - gt.translation.vector).norm() * 100.0
 }
 
-/// e_r: geodesic angle between the rotations, minimum over the object's symmetries, degrees.
+/// `e_r`: geodesic angle between the rotations, minimum over the object's symmetries, degrees.
 pub fn rotation_error_deg(
     est: &UnitQuaternion<f64>,
     gt: &UnitQuaternion<f64>,
@@ -327,7 +327,7 @@ pub fn projected_speed_px_s(
             n += 1;
         }
     }
-    if n == 0 || !(dt_s > 0.0) {
+    if n == 0 || dt_s.is_nan() || dt_s <= 0.0 {
         0.0
     } else {
         sum / n as f64 / dt_s
