@@ -1,0 +1,352 @@
+//! Markdown tables in the paper's layouts, rendered from plain structs.
+//!
+//! Percentages with one decimal, errors as `mean (σ)`; a value that is not a number (an empty bin)
+//! prints as `–`.
+
+use std::fmt::Write;
+
+use crate::metrics::{BinMetrics, EvalReport};
+
+/// Formats `v` with `decimals` decimals, or `–` when it is not finite.
+pub fn num(v: f64, decimals: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.decimals$}")
+    } else {
+        "–".to_string()
+    }
+}
+
+/// `mean (σ)` with one decimal.
+pub fn mean_sigma(mean: f64, sigma: f64) -> String {
+    if mean.is_finite() {
+        format!("{} ({})", num(mean, 1), num(sigma, 1))
+    } else {
+        "–".to_string()
+    }
+}
+
+fn row(cells: &[String]) -> String {
+    let mut s = String::from("|");
+    for c in cells {
+        s.push(' ');
+        s.push_str(c);
+        s.push_str(" |");
+    }
+    s.push('\n');
+    s
+}
+
+fn header(cells: &[&str]) -> String {
+    let owned: Vec<String> = cells.iter().map(|c| (*c).to_string()).collect();
+    let mut s = row(&owned);
+    s.push_str(&row(&vec!["---".to_string(); cells.len()]));
+    s
+}
+
+/// Every metric of an evaluation, one row per metric, one column per speed bin plus overall.
+pub fn eval_table(r: &EvalReport) -> String {
+    let bins: [(&str, &BinMetrics); 5] = [
+        ("Regular", &r.regular),
+        ("Medium", &r.medium),
+        ("Faster", &r.faster),
+        ("Extreme", &r.extreme),
+        ("Overall", &r.overall),
+    ];
+    let mut cols = vec!["metric"];
+    cols.extend(bins.iter().map(|(n, _)| *n));
+    let mut s = header(&cols);
+    let line = |name: &str, f: &dyn Fn(&BinMetrics) -> String| {
+        let mut cells = vec![name.to_string()];
+        cells.extend(bins.iter().map(|(_, b)| f(b)));
+        row(&cells)
+    };
+    s.push_str(&line("instants", &|b| b.count.to_string()));
+    s.push_str(&line("no estimate", &|b| b.missing.to_string()));
+    s.push_str(&line("ADD(S)@0.1d %", &|b| num(b.add_or_s_pct, 1)));
+    s.push_str(&line("ADD@0.1d %", &|b| num(b.add_pct, 1)));
+    s.push_str(&line("ADD-S@0.1d %", &|b| num(b.add_s_pct, 1)));
+    s.push_str(&line("e_p (σ) cm", &|b| {
+        mean_sigma(b.ep_cm_mean, b.ep_cm_std)
+    }));
+    s.push_str(&line("e_r (σ) deg", &|b| {
+        mean_sigma(b.er_deg_mean, b.er_deg_std)
+    }));
+    s.push_str(&line("Proj@5pix %", &|b| num(b.proj5_pct, 1)));
+    s.push_str(&line("Switch", &|b| b.switch.to_string()));
+    s
+}
+
+/// One speed bin's cell group of Table II.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Table2Cell {
+    /// ADD(S)@0.1d, %.
+    pub add_or_s_pct: f64,
+    /// Mean translation error, cm.
+    pub ep_cm_mean: f64,
+    /// Its σ, cm.
+    pub ep_cm_std: f64,
+    /// Mean rotation error, degrees.
+    pub er_deg_mean: f64,
+    /// Its σ, degrees.
+    pub er_deg_std: f64,
+}
+
+impl From<&BinMetrics> for Table2Cell {
+    fn from(b: &BinMetrics) -> Self {
+        Self {
+            add_or_s_pct: b.add_or_s_pct,
+            ep_cm_mean: b.ep_cm_mean,
+            ep_cm_std: b.ep_cm_std,
+            er_deg_mean: b.er_deg_mean,
+            er_deg_std: b.er_deg_std,
+        }
+    }
+}
+
+/// One row of Table II: a method on a scene, per speed bin.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table2Row {
+    /// Scene name (`a`, `b`, `c`, an object name).
+    pub scene: String,
+    /// Method name (`Baseline`, `Ours`).
+    pub method: String,
+    /// Regular, Medium, Faster.
+    pub bins: [Table2Cell; 3],
+    /// Our Extreme column (v ≥ 1000 px/s).
+    pub extreme: Table2Cell,
+}
+
+impl Table2Row {
+    /// A row from an evaluation report.
+    pub fn from_report(scene: &str, method: &str, r: &EvalReport) -> Self {
+        Self {
+            scene: scene.to_string(),
+            method: method.to_string(),
+            bins: [(&r.regular).into(), (&r.medium).into(), (&r.faster).into()],
+            extreme: (&r.extreme).into(),
+        }
+    }
+}
+
+/// Table II: ADD(S), `e_p` (σ) cm, `e_r` (σ) deg per scene × Regular / Medium / Faster, plus Extreme.
+pub fn table2(rows: &[Table2Row]) -> String {
+    let mut s = header(&[
+        "Scene",
+        "Method",
+        "Regular ADD(S)",
+        "Regular e_p (σ) cm",
+        "Regular e_r (σ) deg",
+        "Medium ADD(S)",
+        "Medium e_p (σ) cm",
+        "Medium e_r (σ) deg",
+        "Faster ADD(S)",
+        "Faster e_p (σ) cm",
+        "Faster e_r (σ) deg",
+        "Extreme ADD(S)",
+        "Extreme e_p (σ) cm",
+        "Extreme e_r (σ) deg",
+    ]);
+    for r in rows {
+        let mut cells = vec![r.scene.clone(), r.method.clone()];
+        for c in r.bins.iter().chain(core::iter::once(&r.extreme)) {
+            cells.push(num(c.add_or_s_pct, 1));
+            cells.push(mean_sigma(c.ep_cm_mean, c.ep_cm_std));
+            cells.push(mean_sigma(c.er_deg_mean, c.er_deg_std));
+        }
+        s.push_str(&row(&cells));
+    }
+    s
+}
+
+/// One row of the AMQ length ablation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AmqAblationRow {
+    /// Queue length N.
+    pub n: usize,
+    /// ADD(S)@0.1d, %.
+    pub add_or_s_pct: f64,
+    /// Mean rotation error, degrees.
+    pub er_deg_mean: f64,
+    /// Its σ, degrees.
+    pub er_deg_std: f64,
+    /// Switches (a count, or a mean over sequences).
+    pub switch: f64,
+    /// Tracker steps per second.
+    pub fps: f64,
+}
+
+/// The AMQ length ablation (paper Table III): N, ADD(S), `e_r` (σ), Switch, FPS.
+pub fn amq_ablation(rows: &[AmqAblationRow]) -> String {
+    let mut s = header(&["N", "ADD(S) ↑", "e_r (σ) deg", "Switch ↓", "FPS ↑"]);
+    for r in rows {
+        s.push_str(&row(&[
+            r.n.to_string(),
+            num(r.add_or_s_pct, 1),
+            mean_sigma(r.er_deg_mean, r.er_deg_std),
+            num(r.switch, 1),
+            num(r.fps, 0),
+        ]));
+    }
+    s
+}
+
+/// One row of the cumulative ablation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CumulativeRow {
+    /// Setting (`Baseline`, `+ M3D`, `+ AMQ`, `+ RPF`).
+    pub setting: String,
+    /// ADD@0.1d, %.
+    pub add_pct: f64,
+    /// ADD(S)@0.1d, %.
+    pub add_or_s_pct: f64,
+    /// Proj@5pix, %.
+    pub proj5_pct: f64,
+    /// Switches.
+    pub switch: f64,
+    /// Tracker steps per second.
+    pub fps: f64,
+}
+
+/// The cumulative ablation (paper Table IV) with the paper's `= Total` row (last minus first).
+pub fn cumulative_ablation(rows: &[CumulativeRow]) -> String {
+    let mut s = header(&[
+        "Setting",
+        "ADD ↑",
+        "ADD(S) ↑",
+        "Proj@5pix ↑",
+        "Switch ↓",
+        "FPS ↑",
+    ]);
+    for r in rows {
+        s.push_str(&row(&[
+            r.setting.clone(),
+            num(r.add_pct, 1),
+            num(r.add_or_s_pct, 1),
+            num(r.proj5_pct, 1),
+            num(r.switch, 1),
+            num(r.fps, 0),
+        ]));
+    }
+    if let (Some(a), Some(b)) = (rows.first(), rows.last()) {
+        if rows.len() > 1 {
+            let d = |x: f64, y: f64, dec: usize| {
+                let v = y - x;
+                if v.is_finite() {
+                    format!("{v:+.dec$}")
+                } else {
+                    "–".to_string()
+                }
+            };
+            s.push_str(&row(&[
+                "= Total".to_string(),
+                d(a.add_pct, b.add_pct, 1),
+                d(a.add_or_s_pct, b.add_or_s_pct, 1),
+                d(a.proj5_pct, b.proj5_pct, 1),
+                d(a.switch, b.switch, 1),
+                d(a.fps, b.fps, 0),
+            ]));
+        }
+    }
+    s
+}
+
+/// One row of the RPF sampling distribution ablation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RpfDistributionRow {
+    /// Distribution (`uniform`, `gaussian`, `laplace`, `beta`).
+    pub distribution: String,
+    /// ADD@0.1d, %.
+    pub add_pct: f64,
+    /// ADD(S)@0.1d, %.
+    pub add_or_s_pct: f64,
+    /// Mean translation error, cm.
+    pub ep_cm_mean: f64,
+    /// Mean rotation error, degrees.
+    pub er_deg_mean: f64,
+}
+
+/// The RPF depth-sampling distribution ablation (paper Fig. 4's table).
+pub fn rpf_distribution_ablation(rows: &[RpfDistributionRow]) -> String {
+    let mut s = header(&["Distribution", "ADD ↑", "ADD(S) ↑", "e_p cm", "e_r deg"]);
+    for r in rows {
+        s.push_str(&row(&[
+            r.distribution.clone(),
+            num(r.add_pct, 1),
+            num(r.add_or_s_pct, 1),
+            num(r.ep_cm_mean, 2),
+            num(r.er_deg_mean, 2),
+        ]));
+    }
+    s
+}
+
+/// Timing of one pipeline stage, µs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StageTiming {
+    /// Stage name (`events`, `m3d`, `amq`, `rpf`, `step`).
+    pub stage: String,
+    /// Median, µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// Maximum, µs.
+    pub max_us: f64,
+}
+
+/// The runtime summary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Runtime {
+    /// Per-stage timings.
+    pub stages: Vec<StageTiming>,
+    /// Tracker steps per second on one core.
+    pub steps_per_s: f64,
+    /// Initialisation time, ms.
+    pub init_ms: f64,
+}
+
+/// The runtime table: per-stage p50 / p99 / max µs, then steps/s and initialisation time.
+pub fn runtime(r: &Runtime) -> String {
+    let mut s = header(&["Stage", "p50 µs", "p99 µs", "max µs", "p99 / p50"]);
+    for t in &r.stages {
+        s.push_str(&row(&[
+            t.stage.clone(),
+            num(t.p50_us, 1),
+            num(t.p99_us, 1),
+            num(t.max_us, 1),
+            num(t.p99_us / t.p50_us, 2),
+        ]));
+    }
+    let _ = write!(
+        s,
+        "\nSteps/s (one core): {}; initialisation: {} ms\n",
+        num(r.steps_per_s, 0),
+        num(r.init_ms, 1)
+    );
+    s
+}
+
+/// The p-th percentile (0..=100, nearest rank) of `samples`; NaN when empty.
+pub fn percentile(samples: &[f64], p: f64) -> f64 {
+    let mut v: Vec<f64> = samples.iter().copied().filter(|x| !x.is_nan()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = (p.clamp(0.0, 100.0) / 100.0 * v.len() as f64).ceil() as usize;
+    v[rank.clamp(1, v.len()) - 1]
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    #[test]
+    fn percentile_nearest_rank() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&v, 50.0), 50.0);
+        assert_eq!(percentile(&v, 99.0), 99.0);
+        assert_eq!(percentile(&v, 100.0), 100.0);
+        assert_eq!(percentile(&v, 0.0), 1.0);
+        assert!(percentile(&[], 50.0).is_nan());
+    }
+}
