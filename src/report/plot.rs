@@ -26,6 +26,10 @@ pub const PALETTE: [[u8; 3]; 6] = [
 const MARGIN_LEFT: f32 = 64.0;
 const MARGIN_RIGHT: f32 = 16.0;
 const MARGIN_TOP: f32 = 30.0;
+/// Bar charts put their legend in one row under the title.
+const MARGIN_TOP_BARS: f32 = 46.0;
+/// Head-room above the tallest bar for its value label, fraction of the axis.
+const BAR_LABEL_HEADROOM: f64 = 0.06;
 const MARGIN_BOTTOM: f32 = 44.0;
 const TICK_PX: f32 = 4.0;
 const TARGET_TICKS: usize = 6;
@@ -299,12 +303,12 @@ fn draw_legend(pixmap: &mut Pixmap, f: &Frame, entries: &[(&str, [u8; 3])]) {
     }
 }
 
-fn frame_for(width: u32, height: u32, x: (f64, f64), y: (f64, f64)) -> Frame {
+fn frame_for(width: u32, height: u32, top: f32, x: (f64, f64), y: (f64, f64)) -> Frame {
     Frame {
         left: MARGIN_LEFT,
-        top: MARGIN_TOP,
+        top,
         w: width as f32 - MARGIN_LEFT - MARGIN_RIGHT,
-        h: height as f32 - MARGIN_TOP - MARGIN_BOTTOM,
+        h: height as f32 - top - MARGIN_BOTTOM,
         x0: x.0,
         x1: x.1,
         y0: y.0,
@@ -336,7 +340,7 @@ pub fn render_line_plot(plot: &LinePlot, width: u32, height: u32) -> Result<Pixm
     };
     let (y0, y1) = padded_range(yl, yh);
     let (y0, y1) = (y0, y1 + 0.05 * (y1 - y0));
-    let f = frame_for(width, height, (x0, x1), (y0, y1));
+    let f = frame_for(width, height, MARGIN_TOP, (x0, x1), (y0, y1));
     draw_axes(
         &mut pixmap,
         &f,
@@ -404,7 +408,13 @@ pub fn render_bar_plot(plot: &BarPlot, width: u32, height: u32) -> Result<Pixmap
         .filter(|m| m.is_finite() && *m > 0.0)
         .unwrap_or(if data_max > 0.0 { data_max * 1.1 } else { 1.0 });
     let n_groups = plot.groups.len().max(1);
-    let f = frame_for(width, height, (0.0, n_groups as f64), (0.0, top));
+    let f = frame_for(
+        width,
+        height,
+        MARGIN_TOP_BARS,
+        (0.0, n_groups as f64),
+        (0.0, top * (1.0 + BAR_LABEL_HEADROOM)),
+    );
     draw_axes(&mut pixmap, &f, &plot.title, "", &plot.y_label, false);
     let group_w = f.w / n_groups as f32;
     let n_series = plot.series.len().max(1) as f32;
@@ -456,8 +466,23 @@ pub fn render_bar_plot(plot: &BarPlot, width: u32, height: u32) -> Result<Pixmap
         .iter()
         .map(|s| (s.name.as_str(), s.color))
         .collect();
-    draw_legend(&mut pixmap, &f, &entries);
+    draw_legend_row(&mut pixmap, &f, &entries);
     Ok(pixmap)
+}
+
+/// A legend in one row, right-aligned above the plot area.
+fn draw_legend_row(pixmap: &mut Pixmap, f: &Frame, entries: &[(&str, [u8; 3])]) {
+    let widths: Vec<f32> = entries
+        .iter()
+        .map(|(n, _)| text_width(n, 1) as f32 + 30.0)
+        .collect();
+    let mut x = f.left + f.w - widths.iter().sum::<f32>();
+    let y = f.top - GLYPH_H as f32 - 8.0;
+    for ((name, c), w) in entries.iter().zip(widths) {
+        fill(pixmap, x, y + 1.0, 14.0, GLYPH_H as f32 - 2.0, &paint(*c));
+        draw_text(pixmap, x + 18.0, y, name, 1, color([0, 0, 0]), false);
+        x += w;
+    }
 }
 
 /// The PNG bytes of `pixmap`.
