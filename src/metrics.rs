@@ -9,6 +9,12 @@
 //! cumulative area, barycentric coordinates from the R2 low-discrepancy sequence). ADD-S is exact: the
 //! closest model point is found with a k-d tree built once over the model points in the object frame.
 //! The speed of an instant uses the vertices only (the same capped subset).
+//!
+//! Scoring rules: an instant without an estimate (before the first one) counts as a failure in every
+//! percentage and is left out of the means; it also breaks the chain of Switch pairs. A stale estimate
+//! (the same pose matched to two frames while the truth turns) is scored as it is, so a tracker that
+//! stops emitting is penalised. Extreme (v ≥ 1000 px/s) is a subset of Faster; `overall` holds every
+//! instant. To pool several sequences, concatenate their `frames` and call [`BinMetrics::from_frames`].
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use posestreamer_hal::StereoCalib;

@@ -133,7 +133,7 @@ pub fn run(args: EvalArgs) -> Result<(), CmdError> {
         .unwrap_or_else(|| seq_dir.join("left").join("frames.csv"));
     let at_frames = if frames_path.exists() {
         let times = read_frame_times(&frames_path)?;
-        Some(score_at_frames(&input, &times)?)
+        Some(score_at_frames(&input, &times).map_err(|e| format!("{}: {e}", args.gt.display()))?)
     } else if args.frames.is_some() || !args.all {
         return Err(EvalError::Missing {
             what: "RGB frame times",
@@ -145,7 +145,7 @@ pub fn run(args: EvalArgs) -> Result<(), CmdError> {
         None
     };
     let all = if args.all {
-        Some(score_all(&input)?)
+        Some(score_all(&input).map_err(|e| format!("{}: {e}", args.gt.display()))?)
     } else {
         None
     };
