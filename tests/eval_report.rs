@@ -291,3 +291,59 @@ fn bar_plot_bar_heights_follow_the_values() {
         Err(PlotError::Size { .. })
     ));
 }
+
+#[test]
+fn helpers_turn_an_eval_report_into_plot_series() {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    use posestreamer::metrics::{score_at_frames, EvalInput, Model, TimedPose};
+    use posestreamer::report::{bin_bar_series, frame_series, SPEED_BIN_NAMES};
+    use posestreamer_tracker::symmetry::Symmetry;
+
+    let model = Model::from_mesh(
+        &[[-0.05, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0]],
+        &[[0, 1, 2]],
+    )
+    .unwrap();
+    let at =
+        |x: f64| Isometry3::from_parts(Translation3::new(x, 0.0, 1.0), UnitQuaternion::identity());
+    let gt: Vec<TimedPose> = (0..=4)
+        .map(|k| TimedPose {
+            t_us: k * 100_000,
+            pose: at(0.0),
+        })
+        .collect();
+    let est: Vec<TimedPose> = (0..=4)
+        .map(|k| TimedPose {
+            t_us: k * 100_000,
+            pose: at(0.015 * k as f64),
+        })
+        .collect();
+    let calib = posestreamer_hal::StereoCalib {
+        width: 320,
+        height: 240,
+        fx: 300.0,
+        fy: 300.0,
+        cx: 159.5,
+        cy: 119.5,
+        baseline_m: 0.1,
+    };
+    let input = EvalInput {
+        model: &model,
+        gt: &gt,
+        est: &est,
+        calib: &calib,
+        symmetry: Symmetry::None,
+    };
+    let r = score_at_frames(&input, &[0, 100_000, 200_000, 300_000, 400_000]).unwrap();
+    let s = frame_series("Ours", PALETTE[0], &r.frames, |f| f.ep_cm);
+    assert_eq!(s.points.len(), 5);
+    for (k, (t, ep)) in s.points.iter().enumerate() {
+        assert!((t - 0.1 * k as f64).abs() < 1e-12);
+        assert!((ep - 1.5 * k as f64).abs() < 1e-9, "{ep}");
+    }
+    let b = bin_bar_series("Ours", PALETTE[1], &r);
+    assert_eq!(b.values.len(), SPEED_BIN_NAMES.len());
+    // Static truth: all in Regular; diameter 0.1 m → threshold 1 cm: offsets 0 (pass), 1.5, 3, 4.5, 6 cm.
+    assert!((b.values[0] - 20.0).abs() < 1e-9, "{:?}", b.values);
+    assert!(b.values[1].is_nan() && b.values[3].is_nan());
+}

@@ -13,6 +13,10 @@
 //! current estimate, `α = 0` the newest entry; `N = 0` always returns the current estimate. Without a
 //! current estimate the oldest entry is the start value.
 //!
+//! In the tracker loop (M3D → `pivot` → RPF → `push` of the refined rotation) there is no new rotation
+//! before RPF: pass the initial hypothesis `H(C)` while the queue is empty (first frame, after a
+//! re-initialisation) and `None` afterwards, or a motion-predicted rotation if one is available.
+//!
 //! # Blend modes
 //! - [`AmqBlend::Euler`] is the paper's: every rotation becomes Euler angles (`E⁻¹`, nalgebra's
 //!   roll-pitch-yaw, `R = Rz(yaw)·Ry(pitch)·Rx(roll)`), the angles are blended component-wise and mapped
