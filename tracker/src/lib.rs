@@ -18,4 +18,9 @@
 extern crate alloc;
 
 pub mod amq;
+pub mod init;
+pub mod model;
+pub mod raster;
+pub mod rng;
+pub mod rpf;
 pub mod symmetry;
