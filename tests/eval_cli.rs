@@ -145,7 +145,7 @@ fn errors_name_the_file_and_line() {
     let (ok, _, err) = run(base("broken.obj"));
     assert!(!ok);
     assert!(
-        err.contains("broken.obj:3:") && err.contains("out of range"),
+        err.contains("broken.obj: OBJ mesh, line 3") && err.contains("out of range"),
         "{err}"
     );
 

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use super::CmdError;
 use crate::metrics::{score_all, score_at_frames, EvalInput, EvalReport, Model, TimedPose};
 use crate::report::table::eval_table;
+use posestreamer_drivers::mesh::{load_mesh, MeshData, MeshError};
 use posestreamer_drivers::tum::read_tum;
 use posestreamer_hal::StereoCalib;
 use posestreamer_tracker::symmetry::Symmetry;
@@ -19,7 +20,7 @@ pub struct EvalArgs {
     /// Estimated trajectory, TUM.
     #[arg(long)]
     pub est: PathBuf,
-    /// Object mesh in metres (OBJ).
+    /// Object mesh in metres (OBJ, PLY or STL).
     #[arg(long)]
     pub model: PathBuf,
     /// Object symmetry; default: `symmetry` of the sequence's `sequence.toml`, else none.
@@ -102,8 +103,8 @@ pub fn run(args: EvalArgs) -> Result<(), CmdError> {
         .iter()
         .map(TimedPose::from_tum)
         .collect();
-    let (positions, triangles) = load_model(&args.model)?;
-    let model = Model::from_mesh(&positions, &triangles)
+    let mesh = load_model(&args.model)?;
+    let model = Model::from_mesh(&mesh.positions, &mesh.triangles)
         .map_err(|e| format!("{}: {e}", args.model.display()))?;
     let symmetry = match args.symmetry {
         Some(s) => s.into(),
@@ -327,84 +328,10 @@ fn sequence_symmetry(path: &Path) -> Result<Symmetry, EvalError> {
     }
 }
 
-/// Vertex positions (metres) and triangles of a mesh file.
-type MeshParts = (Vec<[f32; 3]>, Vec<[u32; 3]>);
-
-/// Reads a mesh for the metrics.
-// Stop-gap until `posestreamer_drivers::mesh::load_mesh` lands (branch `rpf`): OBJ `v` and `f` lines only.
-fn load_model(path: &Path) -> Result<MeshParts, EvalError> {
-    let file = path.display().to_string();
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    if ext != "obj" {
-        return Err(EvalError::Parse {
-            file,
-            line: 0,
-            message: format!("mesh format {ext:?} is not read yet: give an OBJ file"),
-        });
-    }
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    parse_obj(&text, &file)
-}
-
-fn parse_obj(text: &str, file: &str) -> Result<MeshParts, EvalError> {
-    let mut v: Vec<[f32; 3]> = Vec::new();
-    let mut tris: Vec<[u32; 3]> = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let err = |message: String| EvalError::Parse {
-            file: file.into(),
-            line: i + 1,
-            message,
-        };
-        let mut f = line.split_ascii_whitespace();
-        match f.next() {
-            Some("v") => {
-                let mut p = [0.0f32; 3];
-                for c in &mut p {
-                    let s = f.next().ok_or_else(|| err("vertex needs x y z".into()))?;
-                    *c = s
-                        .parse()
-                        .ok()
-                        .filter(|x: &f32| x.is_finite())
-                        .ok_or_else(|| err(format!("bad coordinate {s:?}")))?;
-                }
-                v.push(p);
-            }
-            Some("f") => {
-                let mut idx: Vec<u32> = Vec::new();
-                for s in f {
-                    let first = s.split('/').next().unwrap_or("");
-                    let k: i64 = first
-                        .parse()
-                        .map_err(|_| err(format!("bad face index {s:?}")))?;
-                    let n = v.len() as i64;
-                    let abs = if k < 0 { n + k } else { k - 1 };
-                    if abs < 0 || abs >= n {
-                        return Err(err(format!(
-                            "face index {k} out of range (1..={n} vertices so far)"
-                        )));
-                    }
-                    idx.push(abs as u32);
-                }
-                if idx.len() < 3 {
-                    return Err(err("a face needs at least 3 vertices".into()));
-                }
-                for k in 1..idx.len() - 1 {
-                    tris.push([idx[0], idx[k], idx[k + 1]]);
-                }
-            }
-            _ => {}
-        }
-    }
-    if v.is_empty() {
-        return Err(EvalError::Parse {
-            file: file.into(),
-            line: 0,
-            message: "no vertices (`v x y z` lines)".into(),
-        });
-    }
-    Ok((v, tris))
+/// Reads the mesh with `posestreamer_drivers::mesh::load_mesh` (OBJ, PLY, STL); errors name the file.
+fn load_model(path: &Path) -> Result<MeshData, CmdError> {
+    load_mesh(path).map_err(|e| match e {
+        MeshError::Io { .. } | MeshError::UnknownFormat { .. } => e.into(),
+        other => format!("{}: {other}", path.display()).into(),
+    })
 }
