@@ -3,4 +3,6 @@
 
 pub mod cli;
 pub mod cmd;
+pub mod metrics;
 pub mod profile;
+pub mod report;

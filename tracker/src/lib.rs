@@ -19,6 +19,7 @@ extern crate alloc;
 
 pub mod budget;
 pub mod m3d;
+pub mod amq;
 pub mod init;
 pub mod model;
 pub mod raster;
