@@ -23,6 +23,9 @@ pub enum Command {
     Config(cmd::config::ConfigCommand),
     /// Compare an estimated trajectory with the ground truth: every metric per speed bin, JSON.
     Eval(cmd::eval::EvalArgs),
+    /// Run the simulated benchmark (scenes a, b, c and non-cube objects; Baseline vs PoseStreamer;
+    /// the paper's ablations) and write results/bench.md, bench.json and plots. Build with --release.
+    Bench(cmd::bench::BenchArgs),
 }
 
 /// Parses the arguments, runs the job and maps its error to a message and a non-zero exit code.
@@ -31,6 +34,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Config(c) => cmd::config::run(c),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::Bench(a) => cmd::bench::run_bench(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

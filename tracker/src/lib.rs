@@ -17,11 +17,12 @@
 // Buffers are sized once at construction (`alloc`); the per-step loop never allocates (tests count it).
 extern crate alloc;
 
-pub mod budget;
-pub mod m3d;
 pub mod amq;
+pub mod budget;
 pub mod init;
+pub mod m3d;
 pub mod model;
+pub mod pipeline;
 pub mod raster;
 pub mod rng;
 pub mod rpf;

@@ -1,0 +1,221 @@
+//! The simulated benchmark: generates the MoCapCube6D-style sequences once, runs tracker
+//! configurations on them, scores every run with [`crate::metrics`] and keeps the timings.
+//!
+//! Only this module (and `eval`) touches the truth: the tracker is fed the recorded sensor data, the
+//! calibration and the model, nothing else.
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use posestreamer_drivers::mesh::MeshData;
+use posestreamer_hal::{Clock, PoseFlags, PoseSample, StereoCalib};
+use posestreamer_sim::{SceneKind, SimConfig, SimRig};
+use posestreamer_tracker::budget::{Stage, STAGE_COUNT};
+use posestreamer_tracker::model::Mesh;
+use posestreamer_tracker::pipeline::{Tracker, TrackerConfig};
+use posestreamer_tracker::symmetry::Symmetry;
+
+use crate::metrics::{score_at_frames, EvalInput, EvalReport, Model, TimedPose};
+use crate::recording::Recording;
+use crate::runner::Runner;
+
+/// One benchmark sequence: sensor data in memory plus what scoring needs.
+pub struct BenchSequence {
+    /// Display name (`a`, `b`, `c`, or `<scene>/<object>`).
+    pub name: String,
+    /// The recorded sensor data (all the tracker gets, with `calib` and `mesh`).
+    pub recording: Recording,
+    /// Calibration.
+    pub calib: StereoCalib,
+    /// The object mesh (metres).
+    pub mesh: MeshData,
+    /// The object's symmetry.
+    pub symmetry: Symmetry,
+    /// Ground truth on the simulator's grid (scoring only).
+    pub truth: Vec<TimedPose>,
+    /// RGB frame times, µs (the scoring instants).
+    pub frame_times: Vec<u64>,
+    /// Speed-bin counts of the truth, as the simulator computed them.
+    pub bin_counts: [u64; 4],
+    /// Seconds spent generating.
+    pub generation_s: f64,
+}
+
+/// Why a benchmark step failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// The simulator refused its configuration or failed.
+    #[error("simulator: {0}")]
+    Sim(String),
+    /// The model could not be used.
+    #[error("model: {0}")]
+    Model(String),
+    /// The tracker could not be built.
+    #[error("tracker: {0}")]
+    Tracker(String),
+    /// Feeding the tracker failed.
+    #[error(transparent)]
+    Run(#[from] crate::runner::RunError),
+    /// Recording the simulated streams failed.
+    #[error(transparent)]
+    Record(#[from] crate::recording::RecordError),
+    /// Scoring failed.
+    #[error("metrics: {0}")]
+    Metrics(String),
+}
+
+/// Generates a sequence of `scene` (optionally with another object than the cube).
+pub fn generate(
+    name: &str,
+    scene: SceneKind,
+    seed: u64,
+    seconds: f64,
+    object: Option<(MeshData, Symmetry)>,
+    progress: impl FnMut(u64),
+) -> Result<BenchSequence, BenchError> {
+    let t0 = std::time::Instant::now();
+    let mut cfg = SimConfig::new(scene, seed).with_seconds(seconds);
+    let symmetry = match object {
+        Some((mesh, sym)) => {
+            cfg = cfg.with_object(mesh);
+            sym
+        }
+        None => Symmetry::Cube,
+    };
+    let rig = SimRig::new(cfg).map_err(|e| BenchError::Sim(e.to_string()))?;
+    let calib = rig.calib();
+    let mesh = rig.model().clone();
+    let (frames, left, right, truth) = rig.split();
+    let counts = truth.speed_bin_counts();
+    let recording = Recording::record(frames, left, right, progress)?;
+    let truth_poses = truth
+        .truth_times()
+        .iter()
+        .map(|&t| {
+            let (r, p) = truth.pose_at(t);
+            TimedPose { t_us: t, pose: Isometry3::from_parts(Translation3::from(p), r) }
+        })
+        .collect();
+    Ok(BenchSequence {
+        name: name.to_string(),
+        frame_times: recording.frame_times(),
+        recording,
+        calib,
+        mesh,
+        symmetry,
+        truth: truth_poses,
+        bin_counts: [counts.regular, counts.medium, counts.faster, counts.extreme],
+        generation_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The outcome of one tracker configuration on one sequence.
+pub struct RunResult {
+    /// Scores at the RGB frame times.
+    pub report: EvalReport,
+    /// Every emitted estimate (lost ones excluded).
+    pub estimates: Vec<TimedPose>,
+    /// Steps run.
+    pub steps: u64,
+    /// Wall time inside `Tracker::step`, seconds (one core).
+    pub track_s: f64,
+    /// Per-step stage durations, µs.
+    pub stage_us: Vec<[u32; STAGE_COUNT]>,
+    /// Per-step total durations of tracking steps (initialisation steps excluded), µs.
+    pub step_us: Vec<u32>,
+    /// Durations of the initialisation steps, µs.
+    pub init_us: Vec<u32>,
+    /// Re-initialisations after the first.
+    pub reinits: u32,
+    /// Steps with any budget overrun.
+    pub overruns: u64,
+}
+
+impl RunResult {
+    /// Tracker steps per second of tracker time.
+    pub fn steps_per_s(&self) -> f64 {
+        if self.track_s > 0.0 {
+            self.steps as f64 / self.track_s
+        } else {
+            0.0
+        }
+    }
+}
+
+/// A clock that counts the time spent in the tracker (µs since creation).
+struct TimingClock(std::time::Instant);
+
+impl Clock for TimingClock {
+    fn now_us(&mut self) -> u64 {
+        u64::try_from(self.0.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+}
+
+/// The pose of a sample as an isometry.
+pub fn sample_pose(s: &PoseSample) -> Isometry3<f64> {
+    let [w, x, y, z] = s.orientation_wxyz;
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+    Isometry3::from_parts(Translation3::new(s.position_m[0], s.position_m[1], s.position_m[2]), q)
+}
+
+/// Runs `config` on `seq` and scores it.
+pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, BenchError> {
+    let mesh = Mesh::from_triangles(&seq.mesh.positions, &seq.mesh.triangles, seq.symmetry)
+        .map_err(|e| BenchError::Model(format!("{e:?}")))?;
+    let mut tracker = Tracker::new(config, seq.calib, &mesh).map_err(|e| BenchError::Tracker(e.to_string()))?;
+    let (frames, left, right) = seq.recording.sources();
+    let events = config.modules.events;
+    let mut runner = Runner::new(
+        frames,
+        left,
+        right,
+        u64::from(WINDOW_US),
+        config.m3d.event_window_max_events,
+        0,
+    )
+    .with_modalities(events, true);
+    let mut clock = TimingClock(std::time::Instant::now());
+    let (mut stage_us, mut step_us, mut init_us, mut estimates) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut busy_us = 0u64;
+    while let Some(out) = runner.step(&mut tracker, &mut clock)? {
+        busy_us += u64::from(out.timing.step_us);
+        stage_us.push(out.timing.stage_us);
+        if out.initialised {
+            init_us.push(out.timing.step_us);
+        } else {
+            step_us.push(out.timing.step_us);
+        }
+        if !out.sample.flags.contains(PoseFlags::LOST) {
+            estimates.push(TimedPose { t_us: out.sample.t_us, pose: sample_pose(&out.sample) });
+        }
+    }
+    let model = Model::from_mesh(&seq.mesh.positions, &seq.mesh.triangles)
+        .map_err(|e| BenchError::Metrics(e.to_string()))?;
+    let input = EvalInput {
+        model: &model,
+        gt: &seq.truth,
+        est: &estimates,
+        calib: &seq.calib,
+        symmetry: seq.symmetry,
+    };
+    let report = score_at_frames(&input, &seq.frame_times)
+        .map_err(|e| BenchError::Metrics(e.to_string()))?;
+    Ok(RunResult {
+        report,
+        estimates,
+        steps: tracker.steps(),
+        track_s: busy_us as f64 * 1e-6,
+        stage_us,
+        step_us,
+        init_us,
+        reinits: tracker.reinit_count().saturating_sub(1),
+        overruns: tracker.overruns().any,
+    })
+}
+
+/// Event window of the benchmark runs, µs (the default profile's).
+pub const WINDOW_US: u32 = 2000;
+
+/// Names of the stages as printed, in [`Stage::ALL`] order.
+pub fn stage_names() -> [&'static str; STAGE_COUNT] {
+    Stage::ALL.map(Stage::name)
+}

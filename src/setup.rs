@@ -1,0 +1,86 @@
+//! Turns a validated board profile into the tracker's configuration, and the std clock the tracker's
+//! stage timings use.
+
+use posestreamer_tracker::amq::AmqBlend;
+use posestreamer_tracker::budget::{Budgets, OverrunPolicy};
+use posestreamer_tracker::pipeline::TrackerConfig;
+use posestreamer_tracker::rpf::Distribution;
+
+use crate::profile::{self, Profile};
+
+/// The tracker configuration a profile describes (every `[tracker]` and `[budget]` key).
+pub fn tracker_config(p: &Profile) -> TrackerConfig {
+    let t = &p.tracker;
+    let mut c = TrackerConfig::default();
+    let m = &mut c.m3d;
+    m.max_features = t.max_features as usize;
+    m.min_features = t.min_features as usize;
+    m.feature_min_distance_px = t.feature_min_distance_px as f32;
+    m.pyramid_levels = t.pyramid_levels as usize;
+    m.lk_window_px = t.lk_window_px as usize;
+    m.lk_iterations = t.lk_iterations;
+    m.lk_epsilon_px = t.lk_epsilon_px as f32;
+    m.lk_fb_threshold_px = t.lk_fb_threshold_px as f32;
+    m.cluster_lambda = t.cluster_lambda as f32;
+    m.cluster_tau = t.cluster_tau as f32;
+    m.depth_min_m = t.depth_min_m;
+    m.depth_max_m = t.depth_max_m;
+    m.event_window_max_events = t.event_window_max_events as usize;
+    m.stereo_max_points = m.stereo_max_points.min(m.max_features);
+    c.rpf.hypotheses = t.rpf_hypotheses as usize;
+    c.rpf.distribution = match t.rpf_distribution {
+        profile::RpfDistribution::Uniform => Distribution::Uniform,
+        profile::RpfDistribution::Gaussian => Distribution::Gaussian,
+        profile::RpfDistribution::Laplace => Distribution::Laplace,
+        profile::RpfDistribution::Beta => Distribution::Beta,
+        profile::RpfDistribution::Stratified => Distribution::Stratified,
+    };
+    c.rpf.roi_px = t.rpf_roi_px;
+    c.rpf.refine_iterations = t.rpf_refine_iterations;
+    c.rpf.seed = t.seed;
+    c.init.rotation_samples = t.init_rotation_samples as usize;
+    c.amq_len = t.amq_len as usize;
+    c.amq_alpha = t.amq_alpha;
+    c.amq_blend = match t.amq_blend {
+        profile::AmqBlend::Manifold => AmqBlend::Manifold,
+        profile::AmqBlend::Euler => AmqBlend::Euler,
+    };
+    c.rpf_every_k = t.rpf_every_k;
+    c.lost_min_confidence = t.lost_min_confidence;
+    c.lost_max_jump_m = t.lost_max_jump_m;
+    let b = &p.budget;
+    c.budgets = Budgets {
+        stage_us: [b.events_us, b.m3d_us, b.amq_us, b.rpf_us],
+        step_us: b.step_us,
+        policy: match b.policy {
+            profile::OverrunPolicy::Report => OverrunPolicy::Report,
+            profile::OverrunPolicy::Degrade => OverrunPolicy::Degrade,
+        },
+    };
+    c
+}
+
+/// A monotonic clock in µs since its creation, from `std::time::Instant`.
+#[derive(Clone, Copy, Debug)]
+pub struct StdClock {
+    origin: std::time::Instant,
+}
+
+impl StdClock {
+    /// A clock whose zero is now.
+    pub fn new() -> Self {
+        Self { origin: std::time::Instant::now() }
+    }
+}
+
+impl Default for StdClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl posestreamer_hal::Clock for StdClock {
+    fn now_us(&mut self) -> u64 {
+        u64::try_from(self.origin.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+}

@@ -1,0 +1,471 @@
+//! The end-to-end tracker: one [`Tracker::step`] per event window runs M3D → AMQ → RPF → AMQ update
+//! and returns a pose sample with confidence and flags.
+//!
+//! Per step (full configuration):
+//! 1. **events**: the left and right event windows are accumulated by M3D into event frames, and the
+//!    left one becomes RPF's observation (edges where events fired recently: the object's moving edges,
+//!    not the static background);
+//! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
+//!    pair is due, M3D also runs on it (the event centre wins when both exist, it is newer);
+//! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction;
+//! 4. **rpf**: depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
+//! 5. the refined rotation goes into the AMQ.
+//!
+//! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
+//! initialisation (flag `REINITIALISED`). A track whose refined pose stays unexplained by the
+//! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
+//! centre.
+//!
+//! The paper's Baseline is a configuration ([`Modules::BASELINE`]): RGB frames only, no events, no M3D,
+//! no AMQ, no ray hypotheses — frame-to-frame refinement from the last pose (it is still initialised
+//! by the same global search, from one M3D centre measured on the first frames).
+//!
+//! Time: every stage is timed with the caller's clock against the budgets ([`crate::budget`]). With
+//! [`OverrunPolicy::Report`] the poses never depend on timing; with [`OverrunPolicy::Degrade`] a step
+//! that overran makes the next step skip RPF's hypotheses (refinement from the pivot only) and, if the
+//! overrun was in RPF, RPF altogether — the output then depends on the clock.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use posestreamer_hal::{Clock, Event, ImageFrame, PoseFlags, PoseSample, StereoCalib};
+
+use crate::amq::{Amq, AmqBlend, AmqError};
+use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, StepTiming};
+use crate::init::{InitConfig, Initialiser};
+use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
+use crate::model::Mesh;
+use crate::rpf::{Observation, Rpf, RpfConfig, RpfResult};
+
+/// Which modules run (the cumulative ablation of the paper's Table IV).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Modules {
+    /// Event windows drive the steps and feed M3D and the observation; off = RGB frames only.
+    pub events: bool,
+    /// M3D's centre is measured every step; off = the last pose's centre.
+    pub m3d: bool,
+    /// The pivot comes from the AMQ; off = the last pose's rotation.
+    pub amq: bool,
+    /// RPF samples depth hypotheses along the ray; off = refinement of the pivot pose only.
+    pub rpf: bool,
+}
+
+impl Modules {
+    /// Everything on: PoseStreamer.
+    pub const FULL: Self = Self {
+        events: true,
+        m3d: true,
+        amq: true,
+        rpf: true,
+    };
+    /// The paper's Baseline: RGB frames only, frame-to-frame refinement from the last pose.
+    pub const BASELINE: Self = Self {
+        events: false,
+        m3d: false,
+        amq: false,
+        rpf: false,
+    };
+}
+
+/// Everything the tracker needs besides calibration and model.
+#[derive(Clone, Copy, Debug)]
+pub struct TrackerConfig {
+    /// M3D parameters.
+    pub m3d: M3dConfig,
+    /// RPF parameters.
+    pub rpf: RpfConfig,
+    /// Initial global search parameters.
+    pub init: InitConfig,
+    /// AMQ length N (0..=8).
+    pub amq_len: usize,
+    /// AMQ decay weight α (0..=1).
+    pub amq_alpha: f64,
+    /// AMQ blend mode.
+    pub amq_blend: AmqBlend,
+    /// Run RPF every k-th step (1 = every step); in between the pose is the pivot at M3D's centre.
+    pub rpf_every_k: u32,
+    /// Time budgets and the overrun policy.
+    pub budgets: Budgets,
+    /// Below this RPF confidence a step counts as unexplained (0..=1).
+    pub lost_min_confidence: f64,
+    /// A refined centre that moves more than this in one step means the track is lost, metres.
+    pub lost_max_jump_m: f64,
+    /// Which modules run.
+    pub modules: Modules,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            m3d: M3dConfig::default(),
+            rpf: RpfConfig::default(),
+            init: InitConfig::default(),
+            amq_len: 4,
+            amq_alpha: 0.5,
+            amq_blend: AmqBlend::Manifold,
+            rpf_every_k: 1,
+            budgets: Budgets::default(),
+            lost_min_confidence: 0.2,
+            lost_max_jump_m: 0.1,
+            modules: Modules::FULL,
+        }
+    }
+}
+
+/// Why a tracker could not be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TrackerError {
+    /// The M3D configuration or calibration is invalid.
+    M3d(M3dError),
+    /// The AMQ configuration is invalid.
+    Amq(AmqError),
+}
+
+impl core::fmt::Display for TrackerError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::M3d(e) => write!(f, "m3d: {e}"),
+            Self::Amq(e) => write!(f, "amq: {e}"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for TrackerError {}
+
+/// One step's input: the event windows of both cameras and, when one is due, a stereo RGB pair.
+#[derive(Clone, Copy, Debug)]
+pub struct StepInput<'a> {
+    /// End of the event window (exclusive), µs: the sensor time of the newest data.
+    pub t_us: u64,
+    /// Left camera events of the window, time ordered.
+    pub events_left: &'a [Event],
+    /// Right camera events of the window, time ordered.
+    pub events_right: &'a [Event],
+    /// A stereo RGB pair whose mid-exposure lies in this window, if any.
+    pub frames: Option<(ImageFrame<'a>, ImageFrame<'a>)>,
+}
+
+/// What one step produced.
+#[derive(Clone, Copy, Debug)]
+pub struct StepOutput {
+    /// The pose (object → left camera) with confidence and flags; `t_us` = newest data used.
+    pub sample: PoseSample,
+    /// Stage timings of this step.
+    pub timing: StepTiming,
+    /// M3D's measurement (default when M3D did not run).
+    pub m3d: M3dOutput,
+    /// True when the global initialisation ran on this step.
+    pub initialised: bool,
+    /// RPF's result when it ran on this step.
+    pub rpf: Option<RpfResult>,
+}
+
+/// Consecutive unexplained steps after which the track is declared lost.
+pub const LOST_AFTER_STEPS: u32 = 25;
+/// Mean chamfer residual above which a refined pose counts as unexplained, in units of the truncation.
+pub const LOST_RESIDUAL_FRACTION: f64 = 0.6;
+/// Fewest observed edge pixels for RPF to run; below, the pose is held (nothing to compare with).
+pub const MIN_OBSERVED_EDGES: usize = 24;
+/// Fewest observed edge pixels for the global initialisation to run.
+pub const MIN_INIT_EDGES: usize = 200;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum TrackState {
+    /// No pose yet (or lost): waiting for a centre to initialise from.
+    Searching,
+    /// Tracking from `pose`.
+    Tracking,
+}
+
+/// The tracker, sized for one calibration, model and configuration at construction.
+pub struct Tracker {
+    config: TrackerConfig,
+    calib: StereoCalib,
+    m3d: M3d,
+    amq: Amq,
+    rpf: Rpf,
+    refine_only: Rpf,
+    init: Initialiser,
+    obs: Observation,
+    state: TrackState,
+    pose: Isometry3<f64>,
+    /// Rotation per step of the last two refined poses (constant-rate prediction).
+    rate: UnitQuaternion<f64>,
+    /// Translation per step.
+    velocity: Vector3<f64>,
+    unexplained: u32,
+    steps: u64,
+    counters: OverrunCounters,
+    degrade_next: Option<Stage>,
+    confidence: f64,
+    reinit_count: u32,
+}
+
+impl Tracker {
+    /// Builds a tracker; every buffer is allocated here, none in [`Tracker::step`].
+    pub fn new(
+        config: TrackerConfig,
+        calib: StereoCalib,
+        mesh: &Mesh,
+    ) -> Result<Self, TrackerError> {
+        let mut m3d_config = config.m3d;
+        // Features lie on the visible surface; the centre is about one inscribed radius behind it.
+        m3d_config.centre_depth_offset_m = 0.5 * mesh.radius_m() * core::f64::consts::FRAC_1_SQRT_2;
+        let m3d = M3d::new(m3d_config, calib).map_err(TrackerError::M3d)?;
+        let amq = Amq::new(
+            config.amq_len,
+            config.amq_alpha,
+            config.amq_blend,
+            mesh.symmetry(),
+        )
+        .map_err(TrackerError::Amq)?;
+        let rpf = Rpf::new(config.rpf, calib, mesh);
+        let refine_only = Rpf::new(
+            RpfConfig {
+                hypotheses: 1,
+                include_prior: true,
+                ..config.rpf
+            },
+            calib,
+            mesh,
+        );
+        let init = Initialiser::new(config.init, calib, mesh);
+        let obs = Observation::new(calib.width, calib.height);
+        Ok(Self {
+            config,
+            calib,
+            m3d,
+            amq,
+            rpf,
+            refine_only,
+            init,
+            obs,
+            state: TrackState::Searching,
+            pose: Isometry3::identity(),
+            rate: UnitQuaternion::identity(),
+            velocity: Vector3::zeros(),
+            unexplained: 0,
+            steps: 0,
+            counters: OverrunCounters::default(),
+            degrade_next: None,
+            confidence: 0.0,
+            reinit_count: 0,
+        })
+    }
+
+    /// The configuration.
+    pub const fn config(&self) -> &TrackerConfig {
+        &self.config
+    }
+
+    /// Overruns counted since construction.
+    pub const fn overruns(&self) -> &OverrunCounters {
+        &self.counters
+    }
+
+    /// Steps run since construction.
+    pub const fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// How many times the tracker (re-)initialised.
+    pub const fn reinit_count(&self) -> u32 {
+        self.reinit_count
+    }
+
+    /// The current RPF observation (edge map and distance transform), for overlays.
+    pub const fn observation(&self) -> &Observation {
+        &self.obs
+    }
+
+    /// One step; see the module docs. `clock` only times the stages.
+    pub fn step<C: Clock>(&mut self, input: &StepInput<'_>, clock: &mut C) -> StepOutput {
+        let mut sc = StepClock::start(clock, self.config.budgets);
+        let modules = self.config.modules;
+        let searching = self.state == TrackState::Searching;
+        let mut out_m3d = M3dOutput::default();
+        let mut flags = PoseFlags::empty();
+        let mut initialised = false;
+        let mut rpf_out: Option<RpfResult> = None;
+        let degrade = self.degrade_next.take();
+
+        // Events and M3D. M3D also runs while searching, whatever the modules: it gives the centre
+        // the initialisation starts from.
+        sc.begin();
+        let mut have_obs = false;
+        if modules.events {
+            out_m3d = self
+                .m3d
+                .step_events(input.events_left, input.events_right, input.t_us);
+            let view = self.m3d.event_frame(Side::Left);
+            have_obs = self
+                .obs
+                .set_from_edges(view.image, self.calib.width, self.calib.height)
+                .is_ok();
+        }
+        sc.end(Stage::Events);
+        sc.begin();
+        if let Some((left, right)) = &input.frames {
+            if modules.m3d || searching || !modules.events {
+                let f = self.m3d.step_frames(left, right);
+                if out_m3d.centre_cam_m.is_none() {
+                    out_m3d = f;
+                }
+            }
+            if !modules.events {
+                have_obs = self.obs.set_from_frame(left).is_ok();
+            }
+        }
+        sc.end(Stage::M3d);
+
+        let centre = out_m3d.centre_cam_m;
+        let result = if searching {
+            match centre {
+                Some(c) if have_obs && self.obs.edge_count() >= MIN_INIT_EDGES => {
+                    sc.begin();
+                    let r = self.init.initialise(&self.obs, c);
+                    sc.end(Stage::Rpf);
+                    if r.valid {
+                        self.pose = r.pose;
+                        self.rate = UnitQuaternion::identity();
+                        self.velocity = Vector3::zeros();
+                        self.amq.clear();
+                        self.amq.push(r.pose.rotation);
+                        self.state = TrackState::Tracking;
+                        self.unexplained = 0;
+                        self.confidence = 1.0;
+                        self.reinit_count += 1;
+                        initialised = true;
+                        flags.insert(PoseFlags::REINITIALISED);
+                    }
+                    None
+                }
+                _ => None,
+            }
+        } else {
+            // AMQ: pivot from the history, seeded with a constant-rate prediction.
+            sc.begin();
+            let predicted = self.rate * self.pose.rotation;
+            let pivot = if modules.amq {
+                self.amq.pivot(Some(&predicted)).unwrap_or(predicted)
+            } else {
+                self.pose.rotation
+            };
+            sc.end(Stage::Amq);
+
+            let predicted_centre = self.pose.translation.vector + self.velocity;
+            let centre_in = if modules.m3d {
+                centre.unwrap_or(predicted_centre)
+            } else {
+                self.pose.translation.vector
+            };
+            let due = self.steps % u64::from(self.config.rpf_every_k.max(1)) == 0;
+            let skip_rpf = degrade == Some(Stage::Rpf);
+            let enough = have_obs && self.obs.edge_count() >= MIN_OBSERVED_EDGES;
+            sc.begin();
+            if due && enough && !skip_rpf {
+                let hypotheses = modules.rpf && degrade.is_none();
+                let filter = if hypotheses {
+                    &mut self.rpf
+                } else {
+                    &mut self.refine_only
+                };
+                rpf_out = Some(filter.step(&self.obs, centre_in, pivot));
+            }
+            sc.end(Stage::Rpf);
+            Some(rpf_out.unwrap_or_else(|| hold(centre_in, pivot)))
+        };
+
+        if let Some(r) = result {
+            self.update_track(&r, rpf_out.is_some());
+        }
+        if self.state == TrackState::Tracking && !initialised {
+            flags.insert(PoseFlags::TRACKING);
+        }
+        if self.state == TrackState::Searching {
+            flags.insert(PoseFlags::LOST);
+        }
+
+        let timing = sc.finish(&mut self.counters);
+        if timing.overran() {
+            flags.insert(PoseFlags::BUDGET_OVERRUN);
+            if self.config.budgets.policy == OverrunPolicy::Degrade {
+                let rpf_over = timing.overrun_mask & (1 << Stage::Rpf.index()) != 0;
+                self.degrade_next = Some(if rpf_over { Stage::Rpf } else { Stage::M3d });
+            }
+        }
+        self.steps += 1;
+
+        let q = self.pose.rotation;
+        let t = self.pose.translation.vector;
+        let sample = PoseSample {
+            t_us: input.t_us,
+            position_m: [t.x, t.y, t.z],
+            orientation_wxyz: [q.w, q.i, q.j, q.k],
+            confidence: if self.state == TrackState::Tracking {
+                self.confidence as f32
+            } else {
+                0.0
+            },
+            flags,
+        };
+        StepOutput {
+            sample,
+            timing,
+            m3d: out_m3d,
+            initialised,
+            rpf: rpf_out,
+        }
+    }
+
+    /// Takes the step's refined (or held) pose, updates the motion model, the AMQ and the lost test.
+    fn update_track(&mut self, r: &RpfResult, refined: bool) {
+        let jump = (r.pose.translation.vector - self.pose.translation.vector).norm();
+        if !r.pose.translation.vector.iter().all(|c| c.is_finite())
+            || jump > self.config.lost_max_jump_m
+        {
+            self.lose();
+            return;
+        }
+        if refined {
+            let unexplained = !r.valid
+                || r.mean_residual_px
+                    > LOST_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
+            self.unexplained = if unexplained { self.unexplained + 1 } else { 0 };
+            if self.unexplained >= LOST_AFTER_STEPS {
+                self.lose();
+                return;
+            }
+            self.confidence = r.confidence.max(if unexplained {
+                0.0
+            } else {
+                self.config.lost_min_confidence
+            });
+            self.rate = r.pose.rotation * self.pose.rotation.inverse();
+            self.velocity = r.pose.translation.vector - self.pose.translation.vector;
+            self.amq.push(r.pose.rotation);
+        }
+        self.pose = r.pose;
+    }
+
+    fn lose(&mut self) {
+        self.state = TrackState::Searching;
+        self.unexplained = 0;
+        self.confidence = 0.0;
+        self.amq.clear();
+    }
+}
+
+/// The pose held when RPF does not run: the pivot at the centre.
+fn hold(centre: Vector3<f64>, pivot: UnitQuaternion<f64>) -> RpfResult {
+    RpfResult {
+        pose: Isometry3::from_parts(Translation3::from(centre), pivot),
+        confidence: 0.0,
+        score: 0.0,
+        hypothesis_score: 0.0,
+        hypothesis_depth_m: centre.z,
+        best_index: 0,
+        refine_iterations: 0,
+        mean_residual_px: 0.0,
+        valid: true,
+    }
+}
