@@ -2,6 +2,9 @@
 //! (`tum`), and, as they land, sequence replay, pose sinks over UDP and serial and their wire codecs.
 
 pub mod events;
+pub mod frame;
 pub mod mesh;
+pub mod sink;
 pub mod timefmt;
 pub mod tum;
+pub mod wire;
