@@ -190,6 +190,12 @@ impl QueuedSink {
         })
     }
 
+    /// Sets the native sequence number the next pose that passes the rate limit gets (it starts
+    /// at 0 and wraps at 2³²).
+    pub fn set_next_sequence(&mut self, sequence: u32) {
+        self.sequence = sequence;
+    }
+
     /// The counters now.
     pub fn stats(&self) -> SinkStats {
         self.counters.snapshot()
