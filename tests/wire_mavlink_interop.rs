@@ -1,4 +1,4 @@
-//! pymavlink decodes our ODOMETRY, VISION_POSITION_ESTIMATE and ATT_POS_MOCAP, sent through the real
+//! pymavlink decodes our `ODOMETRY`, `VISION_POSITION_ESTIMATE` and `ATT_POS_MOCAP`, sent through the real
 //! sink (camera → world transform, rate limit, queue) over UDP on loopback and over a socat pty
 //! pair, and every field matches the world-frame pose the test started from.
 
@@ -97,8 +97,8 @@ fn check_q(what: &str, q: &Value, c: &Case) {
     let got: Vec<f64> = q.as_array().unwrap().iter().map(num).collect();
     let dot: f64 = got.iter().zip(c.q_world).map(|(a, b)| a * b).sum();
     let s = dot.signum();
-    for k in 0..4 {
-        assert_close(&format!("{what}.q[{k}]"), got[k], s * c.q_world[k], 2e-6);
+    for (k, (g, w)) in got.iter().zip(c.q_world).enumerate() {
+        assert_close(&format!("{what}.q[{k}]"), *g, s * w, 2e-6);
     }
     assert!(got[0] >= 0.0, "{what}: w < 0 ({got:?})");
 }

@@ -1,5 +1,5 @@
-//! An independent Python decoder of the native frame (`tests/py/native_peer.py`: struct + zlib.crc32
-//! + its own COBS decoder) reads what the real sink sends over UDP on loopback and over a socat pty
+//! An independent Python decoder of the native frame (`tests/py/native_peer.py`: struct, zlib.crc32
+//! and its own COBS decoder) reads what the real sink sends over UDP on loopback and over a socat pty
 //! pair, and every field matches: flags (with the sticky bits of a rate-limited pose), the wrapping
 //! sequence number, time, the transformed position and quaternion, confidence, latency, CRC.
 
