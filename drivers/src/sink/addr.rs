@@ -173,6 +173,19 @@ mod test {
         );
     }
 
+    proptest::proptest! {
+        #[test]
+        fn parse_never_panics(s in "\\PC{0,40}", tail in "[a-z0-9:/?=&\\[\\]]{0,24}") {
+            let _ = SinkAddr::parse(&s);
+            for scheme in ["udp://", "serial://"] {
+                if let Ok(a) = SinkAddr::parse(&format!("{scheme}{tail}")) {
+                    // What parses prints back to an address that parses to the same thing.
+                    proptest::prop_assert_eq!(SinkAddr::parse(&a.to_string()), Ok(a));
+                }
+            }
+        }
+    }
+
     #[test]
     fn display_round_trips() {
         for s in [

@@ -458,6 +458,23 @@ mod test {
         }
     }
 
+    proptest::proptest! {
+        #[test]
+        fn parse_never_panics_and_accepts_only_valid(data in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..80)) {
+            if let Ok(f) = Frame::new_checked(&data[..]) {
+                if let Ok(r) = FrameRepr::parse(&f) {
+                    proptest::prop_assert_eq!(&r.to_bytes()[..60], &data[..60]);
+                }
+            }
+        }
+
+        #[test]
+        fn emit_parse_round_trip(seq in proptest::prelude::any::<u32>(), t in proptest::prelude::any::<u64>(), flags in 0u16..16, lat in proptest::prelude::any::<u32>()) {
+            let r = FrameRepr { flags: PoseFlags(flags), sequence: seq, t_us: t, latency_us: lat, ..sample() };
+            proptest::prop_assert_eq!(FrameRepr::parse(&Frame::new_unchecked(&r.to_bytes()[..])), Ok(r));
+        }
+    }
+
     #[test]
     fn serial_framing_is_cobs_then_zero() {
         let repr = sample();
