@@ -16,6 +16,12 @@ pub fn root() -> PathBuf {
 
 /// The peers' python (creating the venv once); panics with the reason if it cannot.
 pub fn peer_python() -> PathBuf {
+    // Once per test binary: tests run in parallel and must not create the venv concurrently.
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(make_peer_python).clone()
+}
+
+fn make_peer_python() -> PathBuf {
     let out = Command::new(root().join("scripts/py-peers"))
         .stderr(Stdio::inherit())
         .output()

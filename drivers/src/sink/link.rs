@@ -114,6 +114,10 @@ impl Link for UdpLink {
 }
 
 /// A serial port that is reopened when it goes away (unplugged adapter, restarted peer).
+///
+/// A write that fails with anything but a timeout closes the handle; the next send after
+/// [`REOPEN_INTERVAL`] tries to open the same path again (counted in `reconnects` when it works).
+/// While the port is away, poses fail and count as `errors`.
 pub struct SerialLink {
     path: String,
     baud: u32,
@@ -182,9 +186,16 @@ impl Link for SerialLink {
         };
         let r = port.write_all(message).and_then(|()| port.flush());
         if let Err(e) = r {
-            // Drop the handle: the device may be gone; the next send tries to reopen it.
-            self.port = None;
-            self.last_attempt = Instant::now();
+            // A timeout means a slow or absent reader, not a lost device: keep the port (the
+            // receiver resynchronises on the next 0x00 / MAVLink start byte). Anything else may
+            // mean the device is gone: drop the handle; a later send tries to reopen it.
+            if !matches!(
+                e.kind(),
+                io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted
+            ) {
+                self.port = None;
+                self.last_attempt = Instant::now();
+            }
             return Err(e);
         }
         Ok(())

@@ -76,7 +76,8 @@ pub struct SinkStats {
     pub dropped: u64,
     /// Poses skipped by the rate limit (by design, not lost).
     pub rate_limited: u64,
-    /// Poses whose write failed (link error, port gone).
+    /// Poses whose write failed (link error or timeout, or the serial port away and not yet
+    /// reopened).
     pub errors: u64,
     /// Times a serial port that went away was reopened.
     pub reconnects: u64,

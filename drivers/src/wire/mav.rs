@@ -65,6 +65,30 @@ impl MessageSet {
         att_pos_mocap: false,
     };
 
+    /// Parses a comma-separated list of `odometry`, `vision_position_estimate` (or `vision`),
+    /// `att_pos_mocap` (or `mocap`), or `all`; the error holds the first unknown word (or the
+    /// whole list when it names no message).
+    pub fn parse(list: &str) -> Result<Self, String> {
+        let mut set = Self {
+            odometry: false,
+            vision_position_estimate: false,
+            att_pos_mocap: false,
+        };
+        for word in list.split(',').map(str::trim).filter(|w| !w.is_empty()) {
+            match word.to_ascii_lowercase().as_str() {
+                "odometry" => set.odometry = true,
+                "vision_position_estimate" | "vision" => set.vision_position_estimate = true,
+                "att_pos_mocap" | "mocap" => set.att_pos_mocap = true,
+                "all" => set = Self::ALL,
+                _ => return Err(word.to_owned()),
+            }
+        }
+        if set.kinds().next().is_none() {
+            return Err(list.to_owned());
+        }
+        Ok(set)
+    }
+
     /// The enabled kinds, in sending order.
     pub fn kinds(self) -> impl Iterator<Item = MessageKind> {
         [
@@ -303,6 +327,22 @@ mod test {
             panic!("{m:?}")
         };
         assert_eq!((a.q, a.x, a.time_usec), ([0.5; 4], 0.5, 1_234_567));
+    }
+
+    #[test]
+    fn message_sets_parse() {
+        assert_eq!(MessageSet::parse("odometry"), Ok(MessageSet::ODOMETRY));
+        assert_eq!(MessageSet::parse("all"), Ok(MessageSet::ALL));
+        assert_eq!(
+            MessageSet::parse("Vision, mocap"),
+            Ok(MessageSet {
+                odometry: false,
+                vision_position_estimate: true,
+                att_pos_mocap: true
+            })
+        );
+        assert_eq!(MessageSet::parse("odometry,gps"), Err("gps".into()));
+        assert_eq!(MessageSet::parse(" , "), Err(" , ".into()));
     }
 
     #[test]
