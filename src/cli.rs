@@ -21,6 +21,8 @@ pub enum Command {
     /// Validate and print board profiles.
     #[command(subcommand)]
     Config(cmd::config::ConfigCommand),
+    /// Generate a simulated stereo RGB + event sequence directory (scenes a, b, c) with ground truth.
+    Sim(cmd::sim::SimArgs),
 }
 
 /// Parses the arguments, runs the job and maps its error to a message and a non-zero exit code.
@@ -28,6 +30,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Config(c) => cmd::config::run(c),
+        Command::Sim(a) => cmd::sim::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,5 +3,6 @@
 
 pub mod events;
 pub mod mesh;
+pub mod seq;
 pub mod timefmt;
 pub mod tum;

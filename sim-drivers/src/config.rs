@@ -216,16 +216,18 @@ impl Default for SpinParams {
     }
 }
 
-/// Scene b: a damped pendulum (kinematic model with the large-amplitude frequency).
+/// Scene b: a damped pendulum (kinematic model with the large-amplitude frequency) whose twisted
+/// string unwinds after release, so the object also spins about the string, back and forth.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PendulumParams {
-    /// Where the string hangs from, left camera frame, metres.
+    /// Where the string hangs from, left camera frame, metres (default: midway between the cameras,
+    /// so the object stays in both views).
     pub pivot_m: [f64; 3],
     /// String length to the object's centre, metres.
     pub length_m: f64,
     /// Release angle from the vertical, rad.
     pub amplitude_rad: f64,
-    /// Amplitude decay rate, 1/s (amplitude · exp(−damping · t)).
+    /// Decay rate of the swing and the twist, 1/s (amplitude · exp(−damping · t)).
     pub damping_per_s: f64,
     /// Swing plane azimuth about the vertical: 0 = parallel to the image plane, rad.
     pub swing_azimuth_rad: f64,
@@ -233,21 +235,28 @@ pub struct PendulumParams {
     pub gravity_m_s2: f64,
     /// The object is held at the release angle until this time, s.
     pub release_s: f64,
-    /// Spin about the string after release, rad/s.
+    /// Twist of the string at release, rad: the object turns about the string by
+    /// `twist · (1 − exp(−damping·τ) · cos(2π τ / twist_period))` after release.
+    pub twist_rad: f64,
+    /// Period of the torsional oscillation, s.
+    pub twist_period_s: f64,
+    /// Steady spin about the string after release, rad/s.
     pub spin_rad_s: f64,
 }
 
 impl Default for PendulumParams {
     fn default() -> Self {
         Self {
-            pivot_m: [0.0, -0.17, 0.42],
+            pivot_m: [0.05, -0.17, 0.45],
             length_m: 0.2,
-            amplitude_rad: 1.3,
-            damping_per_s: 0.04,
-            swing_azimuth_rad: 0.15,
+            amplitude_rad: 0.9,
+            damping_per_s: 0.3,
+            swing_azimuth_rad: 0.0,
             gravity_m_s2: 9.81,
             release_s: 0.3,
-            spin_rad_s: 0.6,
+            twist_rad: 18.0,
+            twist_period_s: 1.1,
+            spin_rad_s: 0.0,
         }
     }
 }
@@ -544,6 +553,7 @@ impl SimConfig {
                 check("motion.damping_per_s", p.damping_per_s, 0.0, 100.0)?;
                 check("motion.gravity_m_s2", p.gravity_m_s2, 1e-3, 1e3)?;
                 check("motion.release_s", p.release_s, 0.0, 1e5)?;
+                check("motion.twist_period_s", p.twist_period_s, 1e-3, 1e5)?;
             }
             MotionParams::Linear(l) => {
                 let q = l.orientation_wxyz;

@@ -15,6 +15,7 @@
 //! `rig` (the hal sources and the truth), `speed` (speed bins).
 
 pub mod config;
+pub mod export;
 mod eye;
 pub mod motion;
 mod raster;
@@ -28,6 +29,7 @@ pub use config::{
     DamageParams, EventParams, LightingParams, LinearParams, MotionParams, PendulumParams,
     RenderParams, RgbParams, SceneKind, SimConfig, SpinParams, TruthParams, DEFAULT_CALIB,
 };
+pub use export::{write_sequence, ExportError, ExportSummary};
 pub use eye::EyeStats;
 pub use motion::{Motion, Pose};
 pub use rig::{to_sample, Eye, GroundTruth, SimEvents, SimFrames, SimRig};

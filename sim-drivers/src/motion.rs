@@ -145,8 +145,11 @@ impl Motion {
                 let dir = h * phi.sin() + down * phi.cos();
                 let [px, py, pz] = p.pivot_m;
                 let centre = Vector3::new(px, py, pz) + dir * p.length_m;
-                let spin =
-                    UnitQuaternion::from_axis_angle(&Unit::new_unchecked(down), p.spin_rad_s * tau);
+                let w_t = core::f64::consts::TAU / p.twist_period_s;
+                let twist = p.twist_rad
+                    * (1.0 - (-p.damping_per_s * tau).exp() * (w_t * tau).cos())
+                    + p.spin_rad_s * tau;
+                let spin = UnitQuaternion::from_axis_angle(&Unit::new_unchecked(down), twist);
                 let r = UnitQuaternion::from_axis_angle(&swing_axis, phi) * spin * rest;
                 (r, centre)
             }
