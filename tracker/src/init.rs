@@ -38,6 +38,8 @@ pub struct InitConfig {
     pub truncation_px: f32,
     /// Most edge samples per render.
     pub max_edge_samples: usize,
+    /// Image pixels per mask pixel (see `RpfConfig::mask_scale`).
+    pub mask_scale: u32,
 }
 
 impl Default for InitConfig {
@@ -49,6 +51,7 @@ impl Default for InitConfig {
             roi_px: 128,
             truncation_px: DEFAULT_TRUNCATION_PX,
             max_edge_samples: 256,
+            mask_scale: 2,
         }
     }
 }
@@ -103,12 +106,9 @@ pub struct Initialiser<S: Scorer = ChamferScorer> {
 impl Initialiser<ChamferScorer> {
     /// A search with the analytic scorer.
     pub fn new(config: InitConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
-        Self::with_scorer(
-            config,
-            calib,
-            mesh,
-            ChamferScorer::new(config.truncation_px),
-        )
+        let mut scorer = ChamferScorer::new(config.truncation_px);
+        scorer.scale = config.mask_scale.max(1);
+        Self::with_scorer(config, calib, mesh, scorer)
     }
 }
 
@@ -136,7 +136,7 @@ impl<S: Scorer> Initialiser<S> {
             group,
             rotations,
             raster: Rasterizer::new(mesh, config.max_edge_samples.max(1)),
-            target: RenderTarget::new(config.roi_px, config.roi_px),
+            target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
             scorer,
             top: Vec::with_capacity(MAX_TOP_K),
         }

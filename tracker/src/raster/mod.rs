@@ -1,6 +1,7 @@
 //! CPU software rasterizer: renders a [`Mesh`] at a pose into a caller-owned region of interest.
 //!
-//! Outputs per pixel of the [`RenderTarget`]: z-buffer depth (metres along the camera's z), the id of
+//! Outputs per pixel of the [`RenderTarget`]: a z-buffer (stored as inverse depth, 1/metres along the
+//! camera's z, 0 = empty; [`RenderTarget::depth_at`] gives metres), the id of
 //! the visible face (its normal is `mesh.normals()[id]`, object frame), and an edge map of silhouette
 //! and crease edges. It also returns [`EdgeSample`]s, points spaced along the visible projected edges,
 //! which the render-and-compare scorer and the refinement use (a sparse render).
@@ -137,16 +138,28 @@ impl std::error::Error for RasterError {}
 pub struct RenderTarget {
     roi: Roi,
     capacity: (u32, u32),
-    depth: Vec<f32>,
+    /// Image pixels per buffer pixel along x and y (1 = full resolution).
+    scale: u32,
+    inv_depth: Vec<f32>,
     face: Vec<u32>,
     edges: Vec<u8>,
+    /// Rectangle (region pixels, inclusive) written since the last clear; `None` when clean.
+    dirty: Option<[u32; 4]>,
 }
 
 impl RenderTarget {
     /// Buffers for regions up to `max_width × max_height` pixels; the region starts as that size at (0, 0).
     pub fn new(max_width: u32, max_height: u32) -> Self {
-        let n = max_width as usize * max_height as usize;
+        Self::with_scale(max_width, max_height, 1)
+    }
+
+    /// Like [`RenderTarget::new`], but each buffer pixel covers `scale × scale` image pixels (a coarse
+    /// mask and z-buffer, e.g. for scoring many hypotheses; edge samples stay at full precision).
+    pub fn with_scale(max_width: u32, max_height: u32, scale: u32) -> Self {
+        let scale = scale.max(1);
+        let n = max_width.div_ceil(scale) as usize * max_height.div_ceil(scale) as usize;
         Self {
+            scale,
             roi: Roi {
                 x0: 0,
                 y0: 0,
@@ -154,9 +167,10 @@ impl RenderTarget {
                 height: max_height,
             },
             capacity: (max_width, max_height),
-            depth: alloc::vec![EMPTY_DEPTH; n],
+            inv_depth: alloc::vec![0.0; n],
             face: alloc::vec![NO_FACE; n],
             edges: alloc::vec![0; n],
+            dirty: None,
         }
     }
 
@@ -164,13 +178,24 @@ impl RenderTarget {
     pub fn set_roi(&mut self, roi: Roi) -> Result<(), RasterError> {
         if roi.width > self.capacity.0
             || roi.height > self.capacity.1
-            || (roi.width as usize * roi.height as usize)
-                > self.capacity.0 as usize * self.capacity.1 as usize
+            || roi.width.div_ceil(self.scale) as usize * roi.height.div_ceil(self.scale) as usize
+                > self.inv_depth.len()
         {
             return Err(RasterError::RoiTooLarge {
                 requested: (roi.width, roi.height),
                 capacity: self.capacity,
             });
+        }
+        if (
+            roi.width.div_ceil(self.scale),
+            roi.height.div_ceil(self.scale),
+        ) != self.buffer_size()
+        {
+            // A new shape re-lays the buffers: everything is dirty.
+            self.inv_depth.fill(0.0);
+            self.face.fill(NO_FACE);
+            self.edges.fill(0);
+            self.dirty = None;
         }
         self.roi = roi;
         Ok(())
@@ -181,50 +206,84 @@ impl RenderTarget {
         self.roi
     }
 
+    /// Image pixels per buffer pixel.
+    pub fn scale(&self) -> u32 {
+        self.scale
+    }
+
+    /// Buffer width and height, buffer pixels (the region's size divided by the scale, rounded up).
+    pub fn buffer_size(&self) -> (u32, u32) {
+        (
+            self.roi.width.div_ceil(self.scale),
+            self.roi.height.div_ceil(self.scale),
+        )
+    }
+
     fn len(&self) -> usize {
-        self.roi.width as usize * self.roi.height as usize
+        let (w, h) = self.buffer_size();
+        w as usize * h as usize
     }
 
-    /// Clears depth, face ids and edges of the region.
+    /// Buffer index of image pixel `(x, y)`, or `None` outside the region.
+    fn index(&self, x: i32, y: i32) -> Option<usize> {
+        if !self.roi.contains(x, y) {
+            return None;
+        }
+        let s = self.scale;
+        let bw = self.roi.width.div_ceil(s);
+        Some((((y - self.roi.y0) as u32 / s) * bw + (x - self.roi.x0) as u32 / s) as usize)
+    }
+
+    /// Clears depth, face ids and edges of the region (only the part the last render touched).
     pub fn clear(&mut self) {
-        let n = self.len();
-        self.depth[..n].fill(EMPTY_DEPTH);
-        self.face[..n].fill(NO_FACE);
-        self.edges[..n].fill(0);
+        let Some([x0, y0, x1, y1]) = self.dirty.take() else {
+            return;
+        };
+        let w = self.buffer_size().0 as usize;
+        for y in y0 as usize..=y1 as usize {
+            let r = y * w + x0 as usize..=y * w + x1 as usize;
+            self.inv_depth[r.clone()].fill(0.0);
+            self.face[r.clone()].fill(NO_FACE);
+            self.edges[r].fill(0);
+        }
     }
 
-    /// Depth per pixel, metres along z ([`EMPTY_DEPTH`] where empty), row-major over the region.
-    pub fn depth(&self) -> &[f32] {
-        &self.depth[..self.len()]
+    fn mark(&mut self, x: u32, y: u32) {
+        self.dirty = Some(match self.dirty {
+            None => [x, y, x, y],
+            Some([a, b, c, d]) => [a.min(x), b.min(y), c.max(x), d.max(y)],
+        });
     }
 
-    /// Visible face id per pixel ([`NO_FACE`] where empty), row-major over the region.
+    /// Inverse depth per buffer pixel, 1/metres along z (0 where empty), row-major over the region.
+    pub fn inv_depth(&self) -> &[f32] {
+        &self.inv_depth[..self.len()]
+    }
+
+    /// Visible face id per buffer pixel ([`NO_FACE`] where empty), row-major over the region.
     pub fn face(&self) -> &[u32] {
         &self.face[..self.len()]
     }
 
-    /// Edge map per pixel: 0, [`EDGE_SILHOUETTE`] or [`EDGE_CREASE`], row-major over the region.
+    /// Edge map per buffer pixel: 0, [`EDGE_SILHOUETTE`] or [`EDGE_CREASE`], row-major over the region.
     pub fn edges(&self) -> &[u8] {
         &self.edges[..self.len()]
     }
 
     /// True when image pixel `(x, y)` is inside the region and covered by the object.
     pub fn covered(&self, x: i32, y: i32) -> bool {
-        self.roi.contains(x, y)
-            && self.face
-                [((y - self.roi.y0) as u32 * self.roi.width + (x - self.roi.x0) as u32) as usize]
-                != NO_FACE
+        self.index(x, y).is_some_and(|i| self.face[i] != NO_FACE)
     }
 
     /// Depth at image pixel `(x, y)`, metres ([`EMPTY_DEPTH`] outside the region or object).
     pub fn depth_at(&self, x: i32, y: i32) -> f32 {
-        if !self.roi.contains(x, y) {
-            return EMPTY_DEPTH;
+        match self.index(x, y) {
+            Some(i) if self.inv_depth[i] > 0.0 => 1.0 / self.inv_depth[i],
+            _ => EMPTY_DEPTH,
         }
-        self.depth[((y - self.roi.y0) as u32 * self.roi.width + (x - self.roi.x0) as u32) as usize]
     }
 
-    /// Number of pixels covered by the object.
+    /// Number of buffer pixels covered by the object.
     pub fn covered_count(&self) -> usize {
         self.face().iter().filter(|&&f| f != NO_FACE).count()
     }
@@ -356,6 +415,11 @@ impl Rasterizer {
         }
         let roi = target.roi();
         let planes = clip_planes(camera, roi, self.near_m);
+        // Buffer pixel (i, j) is centred on image pixel x0 + s·i + (s − 1)/2.
+        let scale = target.scale();
+        let inv_scale = 1.0 / scale as f32;
+        let offset = (scale as f32 - 1.0) * 0.5;
+        let (bw, bh) = target.buffer_size();
         if passes.fill {
             for (fi, f) in mesh.faces().iter().enumerate() {
                 if !self.front[fi] {
@@ -385,25 +449,41 @@ impl Rasterizer {
                 for (s, p) in sv.iter_mut().zip(&poly.v[..poly.len]) {
                     let uv = camera.project(*p);
                     *s = ScreenVertex::snap(
-                        uv[0] - roi.x0 as f32,
-                        uv[1] - roi.y0 as f32,
+                        (uv[0] - roi.x0 as f32 - offset) * inv_scale,
+                        (uv[1] - roi.y0 as f32 - offset) * inv_scale,
                         1.0 / p[2],
                     );
                 }
-                let w = roi.width;
-                let depth = &mut target.depth;
+                let (w, bh) = (bw, bh);
+                let inv_depth = &mut target.inv_depth;
                 let face = &mut target.face;
                 for k in 1..poly.len - 1 {
                     stats.fragments +=
-                        triangle::rasterize([sv[0], sv[k], sv[k + 1]], w, roi.height, |fr| {
+                        triangle::rasterize([sv[0], sv[k], sv[k + 1]], w, bh, |fr| {
                             let i = (fr.y * w + fr.x) as usize;
-                            let z = 1.0 / fr.inv_z;
-                            if z < depth[i] {
-                                depth[i] = z;
+                            if fr.inv_z > inv_depth[i] {
+                                inv_depth[i] = fr.inv_z;
                                 face[i] = fi as u32;
                             }
                         });
                 }
+                // Mark the polygon's pixel bounding box, clamped to the region.
+                let one = triangle::SUBPIXEL_ONE;
+                let (mut bx0, mut by0, mut bx1, mut by1) = (i64::MAX, i64::MAX, i64::MIN, i64::MIN);
+                for v in &sv[..poly.len] {
+                    bx0 = bx0.min(v.x.div_euclid(one));
+                    by0 = by0.min(v.y.div_euclid(one));
+                    bx1 = bx1.max(v.x.div_euclid(one) + 1);
+                    by1 = by1.max(v.y.div_euclid(one) + 1);
+                }
+                let bbox = [
+                    bx0.clamp(0, i64::from(w) - 1) as u32,
+                    by0.clamp(0, i64::from(bh) - 1) as u32,
+                    bx1.clamp(0, i64::from(w) - 1) as u32,
+                    by1.clamp(0, i64::from(bh) - 1) as u32,
+                ];
+                target.mark(bbox[0], bbox[1]);
+                target.mark(bbox[2], bbox[3]);
             }
         }
         if passes.edge_map || passes.samples {
@@ -465,7 +545,7 @@ impl Rasterizer {
                     if !occlusion {
                         return true;
                     }
-                    let (x, y) = (libm::roundf(uv[0]) as i32, libm::roundf(uv[1]) as i32);
+                    let (x, y) = (round_px(uv[0]), round_px(uv[1]));
                     let d = target.depth_at(x, y);
                     d.is_nan() || d >= p[2] - EDGE_OCCLUSION_TOLERANCE_M
                 };
@@ -500,7 +580,7 @@ impl Rasterizer {
                         let s = k as f32 / n as f32;
                         let p = lerp3(a, b, s);
                         let uv = camera.project(p);
-                        let (x, y) = (libm::roundf(uv[0]) as i32, libm::roundf(uv[1]) as i32);
+                        let (x, y) = (round_px(uv[0]), round_px(uv[1]));
                         if !roi.contains(x, y) || !visible(p, uv, target) {
                             continue;
                         }
@@ -517,6 +597,18 @@ impl Rasterizer {
                 }
             },
         );
+    }
+}
+
+/// Nearest integer pixel of a coordinate (halves round up), saturating; NaN gives 0.
+/// Faster than `libm::roundf`, which is a software routine in `no_std` builds.
+pub fn round_px(x: f32) -> i32 {
+    let t = x + 0.5;
+    let i = t as i32;
+    if (i as f32) > t {
+        i - 1
+    } else {
+        i
     }
 }
 

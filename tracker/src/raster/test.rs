@@ -101,7 +101,7 @@ fn cube_face_area_matches_the_projected_polygon_and_depth_the_ray_plane_intersec
                     1.0,
                 );
                 let z = d / n.dot(&dir);
-                worst = worst.max((f64::from(t.depth()[i]) - z).abs());
+                worst = worst.max((1.0 / f64::from(t.inv_depth()[i]) - z).abs());
             }
         }
         assert!(worst < 1e-4, "face {k}: depth error {worst} m");
@@ -134,8 +134,14 @@ fn rendering_twice_gives_identical_buffers() {
     assert_eq!(sa, sb);
     assert_eq!(samples_a, r.samples());
     assert_eq!(
-        a.depth().iter().map(|d| d.to_bits()).collect::<Vec<_>>(),
-        b.depth().iter().map(|d| d.to_bits()).collect::<Vec<_>>()
+        a.inv_depth()
+            .iter()
+            .map(|d| d.to_bits())
+            .collect::<Vec<_>>(),
+        b.inv_depth()
+            .iter()
+            .map(|d| d.to_bits())
+            .collect::<Vec<_>>()
     );
     assert_eq!(a.face(), b.face());
     assert_eq!(a.edges(), b.edges());
@@ -170,7 +176,10 @@ fn meshes_behind_or_through_the_camera_render_without_panic() {
     );
     assert!(s.triangles > 0 && s.samples > 0);
     assert!(t.covered_count() > 10_000, "{}", t.covered_count());
-    assert!(t.depth().iter().all(|d| *d >= DEFAULT_NEAR_M - 1e-6));
+    assert!(t
+        .inv_depth()
+        .iter()
+        .all(|w| *w <= 1.0 / DEFAULT_NEAR_M * 1.001));
     // The camera inside the cube: every face is a back face.
     r.render(
         &mesh,

@@ -30,10 +30,21 @@ impl ScreenVertex {
     pub fn snap(x_px: f32, y_px: f32, inv_z: f32) -> Self {
         let s = SUBPIXEL_ONE as f32;
         Self {
-            x: libm::roundf(x_px * s) as i64,
-            y: libm::roundf(y_px * s) as i64,
+            x: round_i64(x_px * s),
+            y: round_i64(y_px * s),
             inv_z,
         }
+    }
+}
+
+/// Nearest integer (halves up), saturating; NaN gives 0.
+fn round_i64(x: f32) -> i64 {
+    let t = f64::from(x) + 0.5;
+    let i = t as i64;
+    if (i as f64) > t {
+        i - 1
+    } else {
+        i
     }
 }
 
@@ -112,26 +123,62 @@ pub fn rasterize<F: FnMut(Fragment)>(
         f64::from(p1.inv_z),
         f64::from(p2.inv_z),
     );
+    // 1/z is affine in screen space: its step per pixel along x.
+    let dz_dx =
+        ((e0.a as f64) * z0 + (e1.a as f64) * z1 + (e2.a as f64) * z2) * inv_area * one as f64;
     let mut count = 0u32;
+    let width_px = x_hi - x_lo + 1;
+    let inv_step = |a: i64| if a == 0 { 0.0 } else { 1.0 / (a * one) as f64 };
+    let inv_steps = [inv_step(e0.a), inv_step(e1.a), inv_step(e2.a)];
     for y in y_lo..=y_hi {
-        let (mut w0, mut w1, mut w2) = (e0.row_start, e1.row_start, e2.row_start);
-        for x in x_lo..=x_hi {
-            if (w0 | w1 | w2) >= 0 {
-                // Undo the bias (at most 1 unit of 2^-16 px²) for the weights.
-                let l0 = (w0 as f64) * inv_area;
-                let l1 = (w1 as f64) * inv_area;
-                let l2 = 1.0 - l0 - l1;
-                let inv_z = (l0 * z0 + l1 * z1 + l2 * z2) as f32;
-                f(Fragment {
-                    x: x as u32,
-                    y: y as u32,
-                    inv_z,
-                });
-                count += 1;
+        // The covered span of this row, exactly: each edge's w(k) = w + a·one·k ≥ 0. The bound
+        // is estimated in floating point and then corrected with exact integer tests.
+        let (mut k_lo, mut k_hi) = (0i64, width_px - 1);
+        for (e, inv) in [
+            (&e0, inv_steps[0]),
+            (&e1, inv_steps[1]),
+            (&e2, inv_steps[2]),
+        ] {
+            let step = e.a * one;
+            let w = e.row_start;
+            if step > 0 {
+                let est = -(w as f64) * inv;
+                let mut k = est.clamp(0.0, width_px as f64) as i64;
+                while k < width_px && w + step * k < 0 {
+                    k += 1;
+                }
+                while k > 0 && w + step * (k - 1) >= 0 {
+                    k -= 1;
+                }
+                k_lo = k_lo.max(k);
+            } else if step < 0 {
+                let est = -(w as f64) * inv;
+                let mut k = est.clamp(-1.0, (width_px - 1) as f64) as i64;
+                while k >= 0 && w + step * k < 0 {
+                    k -= 1;
+                }
+                while k < width_px - 1 && w + step * (k + 1) >= 0 {
+                    k += 1;
+                }
+                k_hi = k_hi.min(k);
+            } else if w < 0 {
+                k_hi = -1;
             }
-            w0 += e0.a * one;
-            w1 += e1.a * one;
-            w2 += e2.a * one;
+        }
+        if k_lo <= k_hi {
+            let w0 = e0.row_start + e0.a * one * k_lo;
+            let w1 = e1.row_start + e1.a * one * k_lo;
+            let w2 = e2.row_start + e2.a * one * k_lo;
+            let mut inv_z = ((w0 as f64) * z0 + (w1 as f64) * z1 + (w2 as f64) * z2) * inv_area;
+            for k in k_lo..=k_hi {
+                f(Fragment {
+                    x: (x_lo + k) as u32,
+                    y: y as u32,
+                    inv_z: inv_z as f32,
+                });
+                inv_z += dz_dx;
+            }
+            count += (k_hi - k_lo + 1) as u32;
         }
         e0.row_start += e0.b * one;
         e1.row_start += e1.b * one;

@@ -81,6 +81,9 @@ pub struct RpfConfig {
     pub max_edge_samples: usize,
     /// Spacing of edge samples along projected edges, pixels.
     pub sample_spacing_px: f32,
+    /// Image pixels per pixel of the hypotheses' mask / z-buffer (1 = full resolution; 2 is about
+    /// four times cheaper and is what the region term and occlusion tests need).
+    pub mask_scale: u32,
 }
 
 impl Default for RpfConfig {
@@ -97,6 +100,7 @@ impl Default for RpfConfig {
             softmax_temperature_px: 0.5,
             max_edge_samples: 256,
             sample_spacing_px: 2.0,
+            mask_scale: 2,
         }
     }
 }
@@ -141,12 +145,9 @@ pub struct Rpf<S: Scorer = ChamferScorer> {
 impl Rpf<ChamferScorer> {
     /// A filter with the analytic scorer (truncation from the config).
     pub fn new(config: RpfConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
-        Self::with_scorer(
-            config,
-            calib,
-            mesh,
-            ChamferScorer::new(config.truncation_px),
-        )
+        let mut scorer = ChamferScorer::new(config.truncation_px);
+        scorer.scale = config.mask_scale.max(1);
+        Self::with_scorer(config, calib, mesh, scorer)
     }
 }
 
@@ -163,7 +164,7 @@ impl<S: Scorer> Rpf<S> {
             camera: Camera::from_calib(&calib),
             mesh: mesh.clone(),
             raster,
-            target: RenderTarget::new(config.roi_px, config.roi_px),
+            target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
             scorer,
             rng: Rng::new(config.seed),
             offsets: alloc::vec![0.0; config.hypotheses],

@@ -250,22 +250,39 @@ impl Observation {
             self.dt.fill(DT_NO_EDGE_PX);
             return;
         }
-        for (s, &e) in self.sq.iter_mut().zip(&self.edges) {
-            *s = if e != 0 { 0.0 } else { FAR_SQ };
-        }
-        // Columns.
-        for x in 0..w {
-            for y in 0..h {
-                self.line_f[y] = self.sq[y * w + x];
+        // Columns, for a binary image: distance to the nearest edge above or below, by two
+        // row-major scans (cache friendly), squared into `sq` (FAR_SQ where a column has none).
+        const NONE: i32 = i32::MIN / 2;
+        let last = &mut self.hull_v[..w];
+        last.fill(NONE);
+        for y in 0..h {
+            let row = y * w;
+            for x in 0..w {
+                if self.edges[row + x] != 0 {
+                    last[x] = y as i32;
+                }
+                self.sq[row + x] = if last[x] == NONE {
+                    FAR_SQ
+                } else {
+                    let d = (y as i32 - last[x]) as f32;
+                    d * d
+                };
             }
-            edt_1d(
-                &self.line_f[..h],
-                &mut self.line_d[..h],
-                &mut self.hull_v,
-                &mut self.hull_z,
-            );
-            for y in 0..h {
-                self.sq[y * w + x] = self.line_d[y];
+        }
+        last.fill(NONE);
+        for y in (0..h).rev() {
+            let row = y * w;
+            for x in 0..w {
+                if self.edges[row + x] != 0 {
+                    last[x] = y as i32;
+                }
+                if last[x] != NONE {
+                    let d = (last[x] - y as i32) as f32;
+                    let d2 = d * d;
+                    if d2 < self.sq[row + x] {
+                        self.sq[row + x] = d2;
+                    }
+                }
             }
         }
         // Rows.
@@ -331,41 +348,45 @@ impl Observation {
     }
 }
 
-/// 1-D squared distance transform of sampled function `f` (lower envelope of parabolas).
+/// 1-D squared distance transform of sampled function `f` (lower envelope of the parabolas of the
+/// finite samples; all [`FAR_SQ`] gives all [`FAR_SQ`]).
 fn edt_1d(f: &[f32], d: &mut [f32], v: &mut [i32], z: &mut [f32]) {
     let n = f.len();
-    if n == 0 {
-        return;
-    }
-    let mut k = 0usize;
-    v[0] = 0;
-    z[0] = f32::NEG_INFINITY;
-    z[1] = f32::INFINITY;
-    for q in 1..n {
+    let mut k: isize = -1;
+    for q in 0..n {
+        if f[q] >= FAR_SQ {
+            continue;
+        }
+        if k < 0 {
+            k = 0;
+            v[0] = q as i32;
+            z[0] = f32::NEG_INFINITY;
+            z[1] = f32::INFINITY;
+            continue;
+        }
         let qf = q as f32;
         loop {
-            let p = v[k] as usize;
+            let ku = k as usize;
+            let p = v[ku] as usize;
             let pf = p as f32;
             let s = ((f[q] + qf * qf) - (f[p] + pf * pf)) / (2.0 * (qf - pf));
-            if s <= z[k] && k > 0 {
+            if s <= z[ku] && ku > 0 {
                 k -= 1;
                 continue;
             }
-            if s <= z[k] {
-                // k == 0 and the new parabola dominates everywhere: replace it.
-                v[0] = q as i32;
-                z[0] = f32::NEG_INFINITY;
-                z[1] = f32::INFINITY;
-                break;
-            }
-            k += 1;
-            v[k] = q as i32;
-            z[k] = s;
-            z[k + 1] = f32::INFINITY;
+            let ku = ku + 1;
+            v[ku] = q as i32;
+            z[ku] = s;
+            z[ku + 1] = f32::INFINITY;
+            k = ku as isize;
             break;
         }
     }
-    k = 0;
+    if k < 0 {
+        d.fill(FAR_SQ);
+        return;
+    }
+    let mut k = 0usize;
     for (q, dq) in d.iter_mut().enumerate() {
         let qf = q as f32;
         while z[k + 1] < qf {

@@ -4,7 +4,8 @@
 use alloc::vec::Vec;
 
 use super::observation::Observation;
-use crate::raster::{EdgeSample, RenderStats, RenderTarget, Roi};
+use crate::model::NO_FACE;
+use crate::raster::{round_px, EdgeSample, RenderStats, RenderTarget, Roi};
 
 /// What a scorer sees of one rendered hypothesis.
 #[derive(Clone, Copy, Debug)]
@@ -61,7 +62,12 @@ pub struct ChamferScorer {
     pub region_weight: f32,
     /// An observed edge pixel within this many pixels of the mask is explained.
     pub region_tolerance_px: i32,
-    points: Vec<[i32; 2]>,
+    /// Observed edge pixels of the region, as buffer indices of the render target: the pixel itself
+    /// and its four neighbours at the tolerance (`usize::MAX` where outside the region).
+    points: Vec<[usize; 5]>,
+    roi: Roi,
+    /// Scale of the render targets the region term reads (image pixels per mask pixel).
+    pub scale: u32,
 }
 
 impl Default for ChamferScorer {
@@ -71,13 +77,15 @@ impl Default for ChamferScorer {
 }
 
 impl ChamferScorer {
-    /// A scorer with truncation `truncation_px` and default region settings.
+    /// A scorer with truncation `truncation_px` and default region settings (mask scale 2).
     pub fn new(truncation_px: f32) -> Self {
         Self {
             truncation_px,
             region_weight: DEFAULT_REGION_WEIGHT,
             region_tolerance_px: DEFAULT_REGION_TOLERANCE_PX,
             points: Vec::with_capacity(MAX_REGION_POINTS),
+            roi: Roi::default(),
+            scale: 2,
         }
     }
 
@@ -90,7 +98,7 @@ impl ChamferScorer {
         let mut sum = 0.0f32;
         for s in samples {
             let d = obs
-                .distance_at(libm::roundf(s.uv[0]) as i32, libm::roundf(s.uv[1]) as i32)
+                .distance_at(round_px(s.uv[0]), round_px(s.uv[1]))
                 .unwrap_or(tau);
             sum += d.min(tau);
         }
@@ -98,27 +106,35 @@ impl ChamferScorer {
     }
 
     /// Share (0..=1) of the prepared observed edge pixels not explained by the rendered mask.
+    /// `target` must have the region and scale given to [`Scorer::prepare`] (else returns 0).
     pub fn unexplained(&self, target: &RenderTarget) -> f32 {
-        if self.points.is_empty() {
+        if self.points.is_empty() || target.roi() != self.roi || target.scale() != self.scale {
             return 0.0;
         }
-        let t = self.region_tolerance_px;
+        let face = target.face();
+        let covered = |i: usize| i != usize::MAX && face[i] != NO_FACE;
         let mut miss = 0usize;
-        for &[x, y] in &self.points {
-            let hit = target.covered(x, y)
-                || target.covered(x - t, y)
-                || target.covered(x + t, y)
-                || target.covered(x, y - t)
-                || target.covered(x, y + t);
+        for p in &self.points {
+            let hit = p.iter().any(|&i| covered(i));
             miss += usize::from(!hit);
         }
         miss as f32 / self.points.len() as f32
     }
-}
 
-impl Scorer for ChamferScorer {
-    fn prepare(&mut self, obs: &Observation, roi: Roi) {
+    /// Prepares the region term for renders into targets of scale `scale` (image pixels per mask pixel).
+    pub fn prepare_scaled(&mut self, obs: &Observation, roi: Roi, scale: u32) {
         self.points.clear();
+        self.roi = roi;
+        self.scale = scale.max(1);
+        let s = self.scale as i32;
+        let bw = roi.width.div_ceil(self.scale) as usize;
+        let index = |x: i32, y: i32| {
+            if roi.contains(x, y) {
+                ((y - roi.y0) / s) as usize * bw + ((x - roi.x0) / s) as usize
+            } else {
+                usize::MAX
+            }
+        };
         let x_lo = roi.x0.max(0);
         let y_lo = roi.y0.max(0);
         let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
@@ -130,17 +146,30 @@ impl Scorer for ChamferScorer {
             }
         }
         let stride = count.div_ceil(MAX_REGION_POINTS).max(1);
+        let t = self.region_tolerance_px;
         let mut k = 0usize;
         for y in y_lo..y_hi {
             for x in x_lo..x_hi {
                 if obs.is_edge(x, y) {
                     if k % stride == 0 && self.points.len() < MAX_REGION_POINTS {
-                        self.points.push([x, y]);
+                        self.points.push([
+                            index(x, y),
+                            index(x - t, y),
+                            index(x + t, y),
+                            index(x, y - t),
+                            index(x, y + t),
+                        ]);
                     }
                     k += 1;
                 }
             }
         }
+    }
+}
+
+impl Scorer for ChamferScorer {
+    fn prepare(&mut self, obs: &Observation, roi: Roi) {
+        self.prepare_scaled(obs, roi, self.scale);
     }
 
     fn score(&mut self, render: &RenderView<'_>, obs: &Observation) -> f32 {

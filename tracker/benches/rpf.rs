@@ -1,0 +1,89 @@
+//! One RPF step (64 hypotheses, 96x96 region), observation updates, and initialisation of the cube
+//! at 346x260, on synthetic observations rendered by the rasterizer.
+#![allow(clippy::unwrap_used, missing_docs)]
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use posestreamer_hal::StereoCalib;
+use posestreamer_tracker::init::{InitConfig, Initialiser};
+use posestreamer_tracker::model::Mesh;
+use posestreamer_tracker::raster::{Camera, Passes, Rasterizer, RenderTarget};
+use posestreamer_tracker::rpf::{Observation, Rpf, RpfConfig};
+use std::hint::black_box;
+
+const CALIB: StereoCalib = StereoCalib {
+    width: 346,
+    height: 260,
+    fx: 300.0,
+    fy: 300.0,
+    cx: 172.5,
+    cy: 129.5,
+    baseline_m: 0.1,
+};
+
+fn benches(c: &mut Criterion) {
+    let mesh = Mesh::cube(0.057);
+    let truth = Isometry3::from_parts(
+        Translation3::new(0.02, -0.01, 0.45),
+        UnitQuaternion::from_euler_angles(0.4, -0.6, 0.3),
+    );
+    let mut t = RenderTarget::new(CALIB.width, CALIB.height);
+    Rasterizer::new(&mesh, 64).render(
+        &mesh,
+        &truth,
+        &Camera::from_calib(&CALIB),
+        &mut t,
+        Passes::ALL,
+    );
+    let edges = t.edges().to_vec();
+    let counts: Vec<i16> = edges.iter().map(|&e| i16::from(e != 0) * 3).collect();
+    let mut obs = Observation::new(CALIB.width, CALIB.height);
+    obs.set_from_edges(&edges, CALIB.width, CALIB.height)
+        .unwrap();
+
+    let mut g = c.benchmark_group("rpf");
+    g.bench_function("observation from event counts 346x260 (edges + EDT)", |b| {
+        b.iter(|| {
+            obs.set_from_event_counts(black_box(&counts), CALIB.width, CALIB.height)
+                .unwrap()
+        })
+    });
+    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
+    let c0 = truth.translation.vector;
+    let moved = c0 * ((c0.norm() + 0.03) / c0.norm());
+    let pivot =
+        UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), 0.05) * truth.rotation;
+    let r = rpf.step(&obs, moved, pivot);
+    println!(
+        "step: error {:.2} mm, {} iterations",
+        (r.pose.translation.vector - c0).norm() * 1e3,
+        r.refine_iterations
+    );
+    g.bench_function("step 64 hypotheses 96x96 ROI, 8 LM iterations", |b| {
+        b.iter(|| rpf.step(black_box(&obs), moved, pivot))
+    });
+    let mut no_refine = Rpf::new(
+        RpfConfig {
+            refine_iterations: 0,
+            ..RpfConfig::default()
+        },
+        CALIB,
+        &mesh,
+    );
+    g.bench_function("step 64 hypotheses 96x96 ROI, no refinement", |b| {
+        b.iter(|| no_refine.step(black_box(&obs), moved, pivot))
+    });
+    let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+    println!(
+        "init: {} grid rotations after symmetry reduction",
+        init.rotations().len()
+    );
+    g.sample_size(10);
+    g.bench_function("initialise cube 346x260 (4608-rotation grid)", |b| {
+        b.iter(|| init.initialise(black_box(&obs), c0))
+    });
+    g.finish();
+}
+
+criterion_group!(rpf, benches);
+criterion_main!(rpf);
