@@ -101,6 +101,7 @@ pub struct Initialiser<S: Scorer = ChamferScorer> {
     target: RenderTarget,
     scorer: S,
     top: Vec<(f32, usize)>,
+    obs_points: Vec<[i32; 2]>,
 }
 
 impl Initialiser<ChamferScorer> {
@@ -139,6 +140,7 @@ impl<S: Scorer> Initialiser<S> {
             target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
             scorer,
             top: Vec::with_capacity(MAX_TOP_K),
+            obs_points: Vec::with_capacity(crate::rpf::score::MAX_REGION_POINTS),
         }
     }
 
@@ -186,6 +188,7 @@ impl<S: Scorer> Initialiser<S> {
             return result;
         }
         self.scorer.prepare(obs, roi);
+        crate::rpf::score::collect_edge_points(obs, roi, &mut self.obs_points);
         self.top.clear();
         let k = self.config.refine_top_k;
         let translation = Translation3::from(centre_cam_m);
@@ -216,6 +219,7 @@ impl<S: Scorer> Initialiser<S> {
                 &self.mesh,
                 &self.camera,
                 obs,
+                &self.obs_points,
                 start,
                 self.config.refine_iterations,
                 self.config.truncation_px,

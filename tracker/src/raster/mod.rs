@@ -304,6 +304,15 @@ pub struct EdgeSample {
     pub silhouette: bool,
 }
 
+/// A visible silhouette edge of the last render, clipped to the near plane (occlusion not tested).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SilhouetteSegment {
+    /// End points in the object frame, metres.
+    pub obj: [[f32; 3]; 2],
+    /// End points projected, image pixels.
+    pub uv: [[f32; 2]; 2],
+}
+
 /// What a render computes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Passes {
@@ -356,6 +365,7 @@ pub struct Rasterizer {
     front: Vec<bool>,
     samples: Vec<EdgeSample>,
     max_samples: usize,
+    segments: Vec<SilhouetteSegment>,
     /// Near plane, metres (> 0).
     pub near_m: f32,
     /// Spacing of edge samples along projected edges, pixels.
@@ -370,6 +380,7 @@ impl Rasterizer {
             front: alloc::vec![false; mesh.faces().len()],
             samples: Vec::with_capacity(max_samples),
             max_samples,
+            segments: Vec::with_capacity(mesh.edges().len()),
             near_m: DEFAULT_NEAR_M,
             sample_spacing_px: 2.0,
         }
@@ -378,6 +389,11 @@ impl Rasterizer {
     /// The edge samples of the last render.
     pub fn samples(&self) -> &[EdgeSample] {
         &self.samples
+    }
+
+    /// The visible silhouette segments of the last render (when samples were produced).
+    pub fn silhouette_segments(&self) -> &[SilhouetteSegment] {
+        &self.segments
     }
 
     /// Renders `mesh` at `pose` (object → camera) through `camera` into `target`.
@@ -394,6 +410,7 @@ impl Rasterizer {
     ) -> RenderStats {
         let mut stats = RenderStats::default();
         self.samples.clear();
+        self.segments.clear();
         if passes.fill || passes.edge_map {
             target.clear();
         }
@@ -524,6 +541,7 @@ impl Rasterizer {
         }
         let max_samples = self.max_samples;
         let samples = &mut self.samples;
+        let segments = &mut self.segments;
         let verts = mesh.vertices();
         for_visible_edges(
             mesh,
@@ -540,6 +558,12 @@ impl Rasterizer {
                 let normal = [-dy / len, dx / len];
                 let oa = verts[e.vertices[0] as usize];
                 let ob = verts[e.vertices[1] as usize];
+                if silhouette && passes.samples && segments.len() < segments.capacity() {
+                    segments.push(SilhouetteSegment {
+                        obj: [lerp3(oa, ob, ta.0), lerp3(oa, ob, ta.1)],
+                        uv: [pa, pb],
+                    });
+                }
                 // ta = (t at a, t at b) along the original object-frame edge.
                 let visible = |p: [f32; 3], uv: [f32; 2], target: &RenderTarget| {
                     if !occlusion {

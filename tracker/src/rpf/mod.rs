@@ -81,6 +81,11 @@ pub struct RpfConfig {
     pub max_edge_samples: usize,
     /// Spacing of edge samples along projected edges, pixels.
     pub sample_spacing_px: f32,
+    /// First step of the coordinate-descent search of ΔR around the pivot before the refinement,
+    /// degrees (halved at each level; 0 disables).
+    pub rotation_search_deg: f64,
+    /// Levels of that search (each scores 6 rotations: ± about the camera's x, y, z).
+    pub rotation_search_levels: u32,
     /// Image pixels per pixel of the hypotheses' mask / z-buffer (1 = full resolution; 2 is about
     /// four times cheaper and is what the region term and occlusion tests need).
     pub mask_scale: u32,
@@ -101,6 +106,8 @@ impl Default for RpfConfig {
             max_edge_samples: 256,
             sample_spacing_px: 2.0,
             mask_scale: 2,
+            rotation_search_deg: 8.0,
+            rotation_search_levels: 3,
         }
     }
 }
@@ -140,6 +147,7 @@ pub struct Rpf<S: Scorer = ChamferScorer> {
     rng: Rng,
     offsets: Vec<f64>,
     scores: Vec<f32>,
+    obs_points: Vec<[i32; 2]>,
 }
 
 impl Rpf<ChamferScorer> {
@@ -169,6 +177,7 @@ impl<S: Scorer> Rpf<S> {
             rng: Rng::new(config.seed),
             offsets: alloc::vec![0.0; config.hypotheses],
             scores: alloc::vec![0.0; config.hypotheses],
+            obs_points: Vec::with_capacity(score::MAX_REGION_POINTS),
         }
     }
 
@@ -276,6 +285,7 @@ impl<S: Scorer> Rpf<S> {
             return invalid;
         }
         self.scorer.prepare(obs, roi);
+        score::collect_edge_points(obs, roi, &mut self.obs_points);
         self.draw_offsets();
         let beta = self.config.beta_scale * self.mesh.diameter_m();
         let near = f64::from(self.raster.near_m) + self.mesh.radius_m();
@@ -307,13 +317,34 @@ impl<S: Scorer> Rpf<S> {
         }
         let confidence = 1.0 / z;
         let dj = d + beta * self.offsets[best.0];
-        let start = Isometry3::from_parts(Translation3::from(centre_cam_m * (dj / d)), pivot);
+        let mut start = Isometry3::from_parts(Translation3::from(centre_cam_m * (dj / d)), pivot);
+        // ΔR by coordinate descent on the score: ± steps about the camera axes, halving.
+        let mut start_score = best.1;
+        let mut step = self.config.rotation_search_deg.to_radians();
+        for _ in 0..self.config.rotation_search_levels {
+            if step <= 0.0 {
+                break;
+            }
+            for axis in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
+                for sign in [-1.0, 1.0] {
+                    let rot = UnitQuaternion::from_axis_angle(&axis, sign * step) * start.rotation;
+                    let cand = Isometry3::from_parts(start.translation, rot);
+                    let sc = self.score_pose(obs, &cand);
+                    if sc > start_score {
+                        start_score = sc;
+                        start = cand;
+                    }
+                }
+            }
+            step *= 0.5;
+        }
         let refined = refine::refine(
             &mut self.raster,
             &mut self.target,
             &self.mesh,
             &self.camera,
             obs,
+            &self.obs_points,
             start,
             self.config.refine_iterations,
             self.config.truncation_px,

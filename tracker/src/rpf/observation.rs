@@ -63,7 +63,13 @@ pub struct Observation {
     edges: Vec<u8>,
     dt: Vec<f32>,
     edge_count: usize,
+    /// Index of the nearest edge pixel of each pixel (`u32::MAX` when there is none).
+    nearest: Vec<u32>,
+    /// Sub-pixel position of each edge pixel relative to its centre, pixels (0 for event edges).
+    subpixel: Vec<[f32; 2]>,
     // Scratch, sized at construction.
+    near_row: Vec<i32>,
+    line_arg: Vec<i32>,
     mag: Vec<f32>,
     dir: Vec<u8>,
     sq: Vec<f32>,
@@ -88,6 +94,10 @@ impl Observation {
             edges: alloc::vec![0; n],
             dt: alloc::vec![DT_NO_EDGE_PX; n],
             edge_count: 0,
+            nearest: alloc::vec![u32::MAX; n],
+            subpixel: alloc::vec![[0.0; 2]; n],
+            near_row: alloc::vec![0; n],
+            line_arg: alloc::vec![0; m],
             mag: alloc::vec![0.0; n],
             dir: alloc::vec![0; n],
             sq: alloc::vec![0.0; n],
@@ -151,6 +161,7 @@ impl Observation {
         for (e, &c) in self.edges.iter_mut().zip(counts) {
             *e = u8::from(c.unsigned_abs() >= min.unsigned_abs());
         }
+        self.subpixel.fill([0.0; 2]);
         self.update_distance();
         Ok(())
     }
@@ -166,6 +177,7 @@ impl Observation {
         for (e, &c) in self.edges.iter_mut().zip(edges) {
             *e = u8::from(c != 0);
         }
+        self.subpixel.fill([0.0; 2]);
         self.update_distance();
         Ok(())
     }
@@ -234,6 +246,25 @@ impl Observation {
                     };
                     // Ties broken towards the lower index so a two-pixel plateau keeps one pixel.
                     edge = m > a && m >= b;
+                    if edge {
+                        // Peak of the parabola through (−1, a), (0, m), (1, b) along the direction.
+                        let den = a - 2.0 * m + b;
+                        let delta = if den < 0.0 {
+                            (0.5 * (a - b) / den).clamp(-0.5, 0.5)
+                        } else {
+                            0.0
+                        };
+                        let dir: [f32; 2] = match self.dir[i] {
+                            0 => [1.0, 0.0],
+                            2 => [0.0, 1.0],
+                            1 => [1.0, 1.0],
+                            _ => [-1.0, 1.0],
+                        };
+                        self.subpixel[i] = [delta * dir[0], delta * dir[1]];
+                    }
+                }
+                if !edge {
+                    self.subpixel[i] = [0.0; 2];
                 }
                 self.edges[i] = u8::from(edge);
             }
@@ -248,6 +279,7 @@ impl Observation {
         self.edge_count = self.edges.iter().filter(|&&e| e != 0).count();
         if self.edge_count == 0 {
             self.dt.fill(DT_NO_EDGE_PX);
+            self.nearest.fill(u32::MAX);
             return;
         }
         // Columns, for a binary image: distance to the nearest edge above or below, by two
@@ -261,6 +293,7 @@ impl Observation {
                 if self.edges[row + x] != 0 {
                     last[x] = y as i32;
                 }
+                self.near_row[row + x] = last[x];
                 self.sq[row + x] = if last[x] == NONE {
                     FAR_SQ
                 } else {
@@ -281,6 +314,7 @@ impl Observation {
                     let d2 = d * d;
                     if d2 < self.sq[row + x] {
                         self.sq[row + x] = d2;
+                        self.near_row[row + x] = last[x];
                     }
                 }
             }
@@ -291,21 +325,50 @@ impl Observation {
             edt_1d(
                 &self.line_f[..w],
                 &mut self.line_d[..w],
+                &mut self.line_arg[..w],
                 &mut self.hull_v,
                 &mut self.hull_z,
             );
-            for (d, &s) in self.dt[y * w..(y + 1) * w]
-                .iter_mut()
-                .zip(&self.line_d[..w])
-            {
-                *d = libm::sqrtf(s).min(DT_NO_EDGE_PX);
+            for x in 0..w {
+                let s = self.line_d[x];
+                self.dt[y * w + x] = libm::sqrtf(s).min(DT_NO_EDGE_PX);
+                let p = self.line_arg[x];
+                self.nearest[y * w + x] = if s >= FAR_SQ || p < 0 {
+                    u32::MAX
+                } else {
+                    let row = self.near_row[y * w + p as usize];
+                    (row as usize * w + p as usize) as u32
+                };
             }
         }
     }
 
-    /// Distance to the nearest edge at image point `(u, v)` (bilinear) and its gradient, pixels;
-    /// `None` outside the image.
+    /// Distance from image point `(u, v)` to the sub-pixel position of the edge pixel nearest to
+    /// the pixel `(u, v)` falls in, and the unit direction away from that edge point (pixels);
+    /// `None` outside the image or without edges.
     pub fn sample(&self, u: f32, v: f32) -> Option<(f32, [f32; 2])> {
+        let (x, y) = (crate::raster::round_px(u), crate::raster::round_px(v));
+        if x < 0 || y < 0 || x as u32 >= self.width || y as u32 >= self.height {
+            return None;
+        }
+        let w = self.width as usize;
+        let e = self.nearest[y as usize * w + x as usize];
+        if e == u32::MAX {
+            return None;
+        }
+        let e = e as usize;
+        let off = self.subpixel[e];
+        let ex = (e % w) as f32 + off[0];
+        let ey = (e / w) as f32 + off[1];
+        let (dx, dy) = (u - ex, v - ey);
+        let d = libm::sqrtf(dx * dx + dy * dy);
+        let g = if d > 1e-6 { [dx / d, dy / d] } else { [0.0; 2] };
+        Some((d, g))
+    }
+
+    /// Distance to the nearest edge pixel at image point `(u, v)`, bilinear in the distance transform,
+    /// and its gradient (pixels): smooth, pixel-accurate; `None` outside the image.
+    pub fn sample_bilinear(&self, u: f32, v: f32) -> Option<(f32, [f32; 2])> {
         if !(u >= 0.0 && v >= 0.0) {
             return None;
         }
@@ -350,7 +413,7 @@ impl Observation {
 
 /// 1-D squared distance transform of sampled function `f` (lower envelope of the parabolas of the
 /// finite samples; all [`FAR_SQ`] gives all [`FAR_SQ`]).
-fn edt_1d(f: &[f32], d: &mut [f32], v: &mut [i32], z: &mut [f32]) {
+fn edt_1d(f: &[f32], d: &mut [f32], arg: &mut [i32], v: &mut [i32], z: &mut [f32]) {
     let n = f.len();
     let mut k: isize = -1;
     for q in 0..n {
@@ -384,6 +447,7 @@ fn edt_1d(f: &[f32], d: &mut [f32], v: &mut [i32], z: &mut [f32]) {
     }
     if k < 0 {
         d.fill(FAR_SQ);
+        arg.fill(-1);
         return;
     }
     let mut k = 0usize;
@@ -395,6 +459,7 @@ fn edt_1d(f: &[f32], d: &mut [f32], v: &mut [i32], z: &mut [f32]) {
         let p = v[k] as usize;
         let e = qf - p as f32;
         *dq = e * e + f[p];
+        arg[q] = p as i32;
     }
 }
 
@@ -426,7 +491,9 @@ mod test {
         }
         let (v, g) = o.sample(5.0, 4.0).unwrap();
         assert!((v - 2.0).abs() < 1e-5 && g[0] > 0.9);
-        assert!(o.sample(-1.0, 0.0).is_none() && o.sample(36.5, 0.0).is_none());
+        let (v, _) = o.sample(16.0, 11.5).unwrap();
+        assert!((v - (1.0f32 + 0.25).sqrt()).abs() < 1e-5);
+        assert!(o.sample(-1.0, 0.0).is_none() && o.sample(37.0, 0.0).is_none());
     }
 
     #[test]

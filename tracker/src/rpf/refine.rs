@@ -1,7 +1,11 @@
 //! Bounded Levenberg–Marquardt refinement of a pose on the observation's distance transform.
 //!
-//! Residual per model edge sample: the distance (pixels) from its projection to the nearest observed
-//! edge, Huber-weighted, samples beyond the truncation ignored. Update on the left, about the object's
+//! Two residual sets, each averaged, Huber-weighted, beyond the truncation ignored:
+//! - model → observation: per model edge sample, the distance (pixels) from its projection to the
+//!   nearest observed edge (the distance transform);
+//! - observation → model: per observed edge pixel of the region that the rendered mask does not
+//!   cover, the distance to the nearest visible silhouette segment. Edges inside the object (texture,
+//!   stickers) are covered and ignored, so they cannot pull the silhouette inwards. Update on the left, about the object's
 //! centre: `R ← exp(ω) R`, `t ← t + v` (camera frame), so rotation and translation stay decoupled.
 //! Each iteration renders once; the iteration count is capped by the caller.
 
@@ -49,6 +53,43 @@ fn huber(r: f32, k: f32) -> f64 {
     }
 }
 
+/// Adds one residual `d` (pixels) with image-space gradient `g` at camera point `p = q + t`.
+#[allow(clippy::too_many_arguments)]
+fn accumulate(
+    h: &mut Matrix6<f64>,
+    b: &mut Vector6<f64>,
+    camera: &Camera,
+    q: Vector3<f32>,
+    p: Vector3<f32>,
+    g: [f32; 2],
+    d: f32,
+    scale: f64,
+) {
+    if p.z <= 0.0 {
+        return;
+    }
+    let w = if d <= HUBER_PX { 1.0 } else { HUBER_PX / d };
+    let iz = 1.0 / p.z;
+    // d(residual)/d(p_cam) = g · ∂π/∂p.
+    let jp = Vector3::new(
+        g[0] * camera.fx * iz,
+        g[1] * camera.fy * iz,
+        -(g[0] * camera.fx * p.x + g[1] * camera.fy * p.y) * iz * iz,
+    );
+    let jw = q.cross(&jp);
+    let j = Vector6::new(
+        f64::from(jw.x),
+        f64::from(jw.y),
+        f64::from(jw.z),
+        f64::from(jp.x),
+        f64::from(jp.y),
+        f64::from(jp.z),
+    );
+    let wf = f64::from(w) * scale;
+    *h += (j * j.transpose()) * wf;
+    *b += j * (wf * f64::from(d));
+}
+
 /// Renders at `pose` and builds the normal equations.
 #[allow(clippy::too_many_arguments)]
 fn linearise(
@@ -57,9 +98,11 @@ fn linearise(
     mesh: &Mesh,
     camera: &Camera,
     obs: &Observation,
+    obs_points: &[[i32; 2]],
     pose: &Isometry3<f64>,
     truncation_px: f32,
     passes: Passes,
+    subpixel: bool,
 ) -> System {
     raster.render(mesh, pose, camera, target, passes);
     let r = pose.rotation.to_rotation_matrix().matrix().cast::<f32>();
@@ -69,10 +112,16 @@ fn linearise(
     let mut cost = 0.0;
     let mut resid = 0.0;
     let n = raster.samples().len();
+    let inv_n = 1.0 / n.max(1) as f64;
     for s in raster.samples() {
         let q = r * Vector3::new(s.p_obj[0], s.p_obj[1], s.p_obj[2]);
         let p = q + t;
-        let Some((d, g)) = obs.sample(s.uv[0], s.uv[1]) else {
+        let sampled = if subpixel {
+            obs.sample(s.uv[0], s.uv[1])
+        } else {
+            obs.sample_bilinear(s.uv[0], s.uv[1])
+        };
+        let Some((d, g)) = sampled else {
             cost += huber(truncation_px, HUBER_PX);
             resid += f64::from(truncation_px);
             continue;
@@ -80,43 +129,64 @@ fn linearise(
         let dc = d.min(truncation_px);
         cost += huber(dc, HUBER_PX);
         resid += f64::from(dc);
-        if d >= truncation_px || p.z <= 0.0 {
+        if d < truncation_px {
+            accumulate(&mut h, &mut b, camera, q, p, g, d, inv_n);
+        }
+    }
+    let model_cost = if n == 0 {
+        huber(truncation_px, HUBER_PX)
+    } else {
+        cost * inv_n
+    };
+    // Observation → model, for observed edges the mask leaves unexplained.
+    let mut obs_cost = 0.0;
+    let inv_m = 1.0 / obs_points.len().max(1) as f64;
+    let segs = raster.silhouette_segments();
+    for &[x, y] in obs_points {
+        if target.covered(x, y) {
             continue;
         }
-        let w = if d <= HUBER_PX { 1.0 } else { HUBER_PX / d };
-        let iz = 1.0 / p.z;
-        // d(residual)/d(p_cam) = ∇DT · ∂π/∂p.
-        let jp = Vector3::new(
-            g[0] * camera.fx * iz,
-            g[1] * camera.fy * iz,
-            -(g[0] * camera.fx * p.x + g[1] * camera.fy * p.y) * iz * iz,
-        );
-        let jw = q.cross(&jp);
-        let j = Vector6::new(
-            f64::from(jw.x),
-            f64::from(jw.y),
-            f64::from(jw.z),
-            f64::from(jp.x),
-            f64::from(jp.y),
-            f64::from(jp.z),
-        );
-        let wf = f64::from(w);
-        h += (j * j.transpose()) * wf;
-        b += j * (wf * f64::from(d));
+        let (qx, qy) = (x as f32, y as f32);
+        let mut best = (f32::INFINITY, 0usize, 0.0f32, [0.0f32; 2]);
+        for (k, sg) in segs.iter().enumerate() {
+            let [a, c] = sg.uv;
+            let (abx, aby) = (c[0] - a[0], c[1] - a[1]);
+            let l2 = abx * abx + aby * aby;
+            let u = if l2 > 0.0 {
+                (((qx - a[0]) * abx + (qy - a[1]) * aby) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let cp = [a[0] + u * abx, a[1] + u * aby];
+            let d2 = (cp[0] - qx) * (cp[0] - qx) + (cp[1] - qy) * (cp[1] - qy);
+            if d2 < best.0 {
+                best = (d2, k, u, cp);
+            }
+        }
+        let d = libm::sqrtf(best.0);
+        let dc = d.min(truncation_px);
+        obs_cost += huber(dc, HUBER_PX);
+        if d < truncation_px && d > 1e-3 {
+            let sg = segs[best.1];
+            let u = best.2;
+            let po = [
+                sg.obj[0][0] + u * (sg.obj[1][0] - sg.obj[0][0]),
+                sg.obj[0][1] + u * (sg.obj[1][1] - sg.obj[0][1]),
+                sg.obj[0][2] + u * (sg.obj[1][2] - sg.obj[0][2]),
+            ];
+            let q = r * Vector3::new(po[0], po[1], po[2]);
+            let g = [(best.3[0] - qx) / d, (best.3[1] - qy) / d];
+            accumulate(&mut h, &mut b, camera, q, q + t, g, d, inv_m);
+        }
     }
-    let nf = n.max(1) as f64;
     System {
         h,
         b,
-        cost: if n == 0 {
-            huber(truncation_px, HUBER_PX)
-        } else {
-            cost / nf
-        },
+        cost: model_cost + obs_cost * inv_m,
         mean_residual: if n == 0 {
             f64::from(truncation_px)
         } else {
-            resid / nf
+            resid * inv_n
         },
         n,
     }
@@ -130,6 +200,8 @@ fn apply(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
 }
 
 /// Refines `pose` (object → camera) for at most `iterations` Levenberg–Marquardt steps.
+/// `obs_points` are observed edge pixels of the target's region (image pixels, see
+/// [`super::score::collect_edge_points`]).
 #[allow(clippy::too_many_arguments)]
 pub fn refine(
     raster: &mut Rasterizer,
@@ -137,6 +209,7 @@ pub fn refine(
     mesh: &Mesh,
     camera: &Camera,
     obs: &Observation,
+    obs_points: &[[i32; 2]],
     pose: Isometry3<f64>,
     iterations: u32,
     truncation_px: f32,
@@ -149,13 +222,33 @@ pub fn refine(
         mesh,
         camera,
         obs,
+        obs_points,
         &pose,
         truncation_px,
         passes,
+        false,
     );
     let mut lambda = LM_LAMBDA_INITIAL;
     let mut done = 0;
-    for _ in 0..iterations {
+    // The first half of the iterations on the smooth, pixel-accurate distance transform (wider
+    // basin); the rest on sub-pixel edge positions (accuracy). Costs are compared within a stage.
+    let switch_at = iterations.div_ceil(2);
+    for it in 0..iterations {
+        if it == switch_at {
+            cur = linearise(
+                raster,
+                target,
+                mesh,
+                camera,
+                obs,
+                obs_points,
+                &pose,
+                truncation_px,
+                passes,
+                true,
+            );
+            lambda = LM_LAMBDA_INITIAL;
+        }
         if cur.n < 6 {
             break;
         }
@@ -180,9 +273,11 @@ pub fn refine(
             mesh,
             camera,
             obs,
+            obs_points,
             &cand_pose,
             truncation_px,
             passes,
+            it >= switch_at,
         );
         if cand.cost < cur.cost {
             pose = cand_pose;

@@ -44,8 +44,42 @@ pub const DEFAULT_TRUNCATION_PX: f32 = 8.0;
 pub const DEFAULT_REGION_WEIGHT: f32 = 1.0;
 /// Default distance within which an observed edge pixel counts as explained by the mask, pixels.
 pub const DEFAULT_REGION_TOLERANCE_PX: i32 = 2;
+/// Default weight of crease samples in the chamfer.
+pub const DEFAULT_CREASE_WEIGHT: f32 = 1.0;
 /// Most observed edge pixels of the region kept for the region term (subsampled beyond).
 pub const MAX_REGION_POINTS: usize = 512;
+
+/// Collects the observed edge pixels of `roi` into `out` (cleared), subsampled evenly to at most
+/// `out.capacity()` (image pixels). Never grows `out`.
+pub fn collect_edge_points(obs: &Observation, roi: Roi, out: &mut Vec<[i32; 2]>) {
+    out.clear();
+    let cap = out.capacity();
+    let x_lo = roi.x0.max(0);
+    let y_lo = roi.y0.max(0);
+    let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
+    let y_hi = (roi.y0 + roi.height as i32).min(obs.height() as i32);
+    let mut count = 0usize;
+    for y in y_lo..y_hi {
+        for x in x_lo..x_hi {
+            count += usize::from(obs.is_edge(x, y));
+        }
+    }
+    if cap == 0 {
+        return;
+    }
+    let stride = count.div_ceil(cap).max(1);
+    let mut k = 0usize;
+    for y in y_lo..y_hi {
+        for x in x_lo..x_hi {
+            if obs.is_edge(x, y) {
+                if k % stride == 0 && out.len() < cap {
+                    out.push([x, y]);
+                }
+                k += 1;
+            }
+        }
+    }
+}
 
 /// Analytic render-and-compare score, in pixels (negated, so higher is better):
 ///
@@ -62,6 +96,9 @@ pub struct ChamferScorer {
     pub region_weight: f32,
     /// An observed edge pixel within this many pixels of the mask is explained.
     pub region_tolerance_px: i32,
+    /// Weight of crease samples relative to silhouette samples in the chamfer (creases inside the
+    /// object compete with texture edges; silhouettes have background on one side).
+    pub crease_weight: f32,
     /// Observed edge pixels of the region, as buffer indices of the render target: the pixel itself
     /// and its four neighbours at the tolerance (`usize::MAX` where outside the region).
     points: Vec<[usize; 5]>,
@@ -83,6 +120,7 @@ impl ChamferScorer {
             truncation_px,
             region_weight: DEFAULT_REGION_WEIGHT,
             region_tolerance_px: DEFAULT_REGION_TOLERANCE_PX,
+            crease_weight: DEFAULT_CREASE_WEIGHT,
             points: Vec::with_capacity(MAX_REGION_POINTS),
             roi: Roi::default(),
             scale: 2,
@@ -96,13 +134,24 @@ impl ChamferScorer {
             return tau;
         }
         let mut sum = 0.0f32;
+        let mut weight = 0.0f32;
         for s in samples {
             let d = obs
                 .distance_at(round_px(s.uv[0]), round_px(s.uv[1]))
                 .unwrap_or(tau);
-            sum += d.min(tau);
+            let w = if s.silhouette {
+                1.0
+            } else {
+                self.crease_weight
+            };
+            sum += w * d.min(tau);
+            weight += w;
         }
-        sum / samples.len() as f32
+        if weight > 0.0 {
+            sum / weight
+        } else {
+            tau
+        }
     }
 
     /// Share (0..=1) of the prepared observed edge pixels not explained by the rendered mask.
