@@ -17,4 +17,9 @@
 // Buffers are sized once at construction (`alloc`); the per-step loop never allocates (tests count it).
 extern crate alloc;
 
+pub mod init;
+pub mod model;
+pub mod raster;
+pub mod rng;
+pub mod rpf;
 pub mod symmetry;

@@ -1,0 +1,229 @@
+//! Scoring a render against the observation: the [`Scorer`] trait (a learned scorer can implement it
+//! later) and the analytic default, [`ChamferScorer`].
+
+use alloc::vec::Vec;
+
+use super::observation::Observation;
+use crate::model::NO_FACE;
+use crate::raster::{round_px, EdgeSample, RenderStats, RenderTarget, Roi};
+
+/// What a scorer sees of one rendered hypothesis.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderView<'a> {
+    /// Depth, face ids and edge map of the region of interest.
+    pub target: &'a RenderTarget,
+    /// Points along the visible projected model edges (image pixels).
+    pub samples: &'a [EdgeSample],
+    /// Counts from the render.
+    pub stats: RenderStats,
+}
+
+/// Scores rendered hypotheses against an observation; higher is better.
+pub trait Scorer {
+    /// Called once per step before the hypotheses of region `roi` are scored (for per-step caches).
+    fn prepare(&mut self, obs: &Observation, roi: Roi) {
+        let _ = (obs, roi);
+    }
+
+    /// The score of one render; higher is better, comparable between the renders of one step.
+    fn score(&mut self, render: &RenderView<'_>, obs: &Observation) -> f32;
+}
+
+impl<T: Scorer + ?Sized> Scorer for &mut T {
+    fn prepare(&mut self, obs: &Observation, roi: Roi) {
+        T::prepare(self, obs, roi);
+    }
+    fn score(&mut self, render: &RenderView<'_>, obs: &Observation) -> f32 {
+        T::score(self, render, obs)
+    }
+}
+
+/// Default truncation of chamfer distances, pixels.
+pub const DEFAULT_TRUNCATION_PX: f32 = 8.0;
+/// Default weight of the region term, in units of the truncation distance.
+pub const DEFAULT_REGION_WEIGHT: f32 = 1.0;
+/// Default distance within which an observed edge pixel counts as explained by the mask, pixels.
+pub const DEFAULT_REGION_TOLERANCE_PX: i32 = 2;
+/// Default weight of crease samples in the chamfer.
+pub const DEFAULT_CREASE_WEIGHT: f32 = 1.0;
+/// Most observed edge pixels of the region kept for the region term (subsampled beyond).
+pub const MAX_REGION_POINTS: usize = 512;
+
+/// Collects the observed edge pixels of `roi` into `out` (cleared), subsampled evenly to at most
+/// `out.capacity()` (image pixels). Never grows `out`.
+pub fn collect_edge_points(obs: &Observation, roi: Roi, out: &mut Vec<[i32; 2]>) {
+    out.clear();
+    let cap = out.capacity();
+    let x_lo = roi.x0.max(0);
+    let y_lo = roi.y0.max(0);
+    let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
+    let y_hi = (roi.y0 + roi.height as i32).min(obs.height() as i32);
+    let mut count = 0usize;
+    for y in y_lo..y_hi {
+        for x in x_lo..x_hi {
+            count += usize::from(obs.is_edge(x, y));
+        }
+    }
+    if cap == 0 {
+        return;
+    }
+    let stride = count.div_ceil(cap).max(1);
+    let mut k = 0usize;
+    for y in y_lo..y_hi {
+        for x in x_lo..x_hi {
+            if obs.is_edge(x, y) {
+                if k % stride == 0 && out.len() < cap {
+                    out.push([x, y]);
+                }
+                k += 1;
+            }
+        }
+    }
+}
+
+/// Analytic render-and-compare score, in pixels (negated, so higher is better):
+///
+/// `score = −( mean_i min(DT(uv_i), τ) + w · τ · unexplained )`
+///
+/// where `DT` is the observation's distance transform at each model edge sample, `τ` the truncation
+/// and `unexplained` the share of observed edge pixels in the region farther than the tolerance from
+/// the rendered object mask (it stops smaller, farther hypotheses from matching inner edges).
+#[derive(Clone, Debug)]
+pub struct ChamferScorer {
+    /// Chamfer distances are capped at this, pixels.
+    pub truncation_px: f32,
+    /// Weight of the region term (× truncation).
+    pub region_weight: f32,
+    /// An observed edge pixel within this many pixels of the mask is explained.
+    pub region_tolerance_px: i32,
+    /// Weight of crease samples relative to silhouette samples in the chamfer (creases inside the
+    /// object compete with texture edges; silhouettes have background on one side).
+    pub crease_weight: f32,
+    /// Observed edge pixels of the region, as buffer indices of the render target: the pixel itself
+    /// and its four neighbours at the tolerance (`usize::MAX` where outside the region).
+    points: Vec<[usize; 5]>,
+    roi: Roi,
+    /// Scale of the render targets the region term reads (image pixels per mask pixel).
+    pub scale: u32,
+}
+
+impl Default for ChamferScorer {
+    fn default() -> Self {
+        Self::new(DEFAULT_TRUNCATION_PX)
+    }
+}
+
+impl ChamferScorer {
+    /// A scorer with truncation `truncation_px` and default region settings (mask scale 2).
+    pub fn new(truncation_px: f32) -> Self {
+        Self {
+            truncation_px,
+            region_weight: DEFAULT_REGION_WEIGHT,
+            region_tolerance_px: DEFAULT_REGION_TOLERANCE_PX,
+            crease_weight: DEFAULT_CREASE_WEIGHT,
+            points: Vec::with_capacity(MAX_REGION_POINTS),
+            roi: Roi::default(),
+            scale: 2,
+        }
+    }
+
+    /// Mean truncated chamfer distance of the samples, pixels (τ when there are none).
+    pub fn chamfer(&self, samples: &[EdgeSample], obs: &Observation) -> f32 {
+        let tau = self.truncation_px;
+        if samples.is_empty() {
+            return tau;
+        }
+        let mut sum = 0.0f32;
+        let mut weight = 0.0f32;
+        for s in samples {
+            let d = obs
+                .distance_at(round_px(s.uv[0]), round_px(s.uv[1]))
+                .unwrap_or(tau);
+            let w = if s.silhouette {
+                1.0
+            } else {
+                self.crease_weight
+            };
+            sum += w * d.min(tau);
+            weight += w;
+        }
+        if weight > 0.0 {
+            sum / weight
+        } else {
+            tau
+        }
+    }
+
+    /// Share (0..=1) of the prepared observed edge pixels not explained by the rendered mask.
+    /// `target` must have the region and scale given to [`Scorer::prepare`] (else returns 0).
+    pub fn unexplained(&self, target: &RenderTarget) -> f32 {
+        if self.points.is_empty() || target.roi() != self.roi || target.scale() != self.scale {
+            return 0.0;
+        }
+        let face = target.face();
+        let covered = |i: usize| i != usize::MAX && face[i] != NO_FACE;
+        let mut miss = 0usize;
+        for p in &self.points {
+            let hit = p.iter().any(|&i| covered(i));
+            miss += usize::from(!hit);
+        }
+        miss as f32 / self.points.len() as f32
+    }
+
+    /// Prepares the region term for renders into targets of scale `scale` (image pixels per mask pixel).
+    pub fn prepare_scaled(&mut self, obs: &Observation, roi: Roi, scale: u32) {
+        self.points.clear();
+        self.roi = roi;
+        self.scale = scale.max(1);
+        let s = self.scale as i32;
+        let bw = roi.width.div_ceil(self.scale) as usize;
+        let index = |x: i32, y: i32| {
+            if roi.contains(x, y) {
+                ((y - roi.y0) / s) as usize * bw + ((x - roi.x0) / s) as usize
+            } else {
+                usize::MAX
+            }
+        };
+        let x_lo = roi.x0.max(0);
+        let y_lo = roi.y0.max(0);
+        let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
+        let y_hi = (roi.y0 + roi.height as i32).min(obs.height() as i32);
+        let mut count = 0usize;
+        for y in y_lo..y_hi {
+            for x in x_lo..x_hi {
+                count += usize::from(obs.is_edge(x, y));
+            }
+        }
+        let stride = count.div_ceil(MAX_REGION_POINTS).max(1);
+        let t = self.region_tolerance_px;
+        let mut k = 0usize;
+        for y in y_lo..y_hi {
+            for x in x_lo..x_hi {
+                if obs.is_edge(x, y) {
+                    if k % stride == 0 && self.points.len() < MAX_REGION_POINTS {
+                        self.points.push([
+                            index(x, y),
+                            index(x - t, y),
+                            index(x + t, y),
+                            index(x, y - t),
+                            index(x, y + t),
+                        ]);
+                    }
+                    k += 1;
+                }
+            }
+        }
+    }
+}
+
+impl Scorer for ChamferScorer {
+    fn prepare(&mut self, obs: &Observation, roi: Roi) {
+        self.prepare_scaled(obs, roi, self.scale);
+    }
+
+    fn score(&mut self, render: &RenderView<'_>, obs: &Observation) -> f32 {
+        let chamfer = self.chamfer(render.samples, obs);
+        let region = self.unexplained(render.target);
+        -(chamfer + self.region_weight * self.truncation_px * region)
+    }
+}
