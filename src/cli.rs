@@ -26,6 +26,13 @@ pub enum Command {
     /// Run the simulated benchmark (scenes a, b, c and non-cube objects; Baseline vs PoseStreamer;
     /// the paper's ablations) and write results/bench.md, bench.json and plots. Build with --release.
     Bench(cmd::bench::BenchArgs),
+    /// Track a recorded sequence directory and write the estimate as a TUM trajectory.
+    Track(cmd::track::TrackArgs),
+    /// The main job: sensors (the simulated rig by default, or a replayed sequence) -> tracker -> pose
+    /// stream over UDP or serial, paced in real time (or --fast), with a live status line and a summary.
+    Run(cmd::run::RunArgs),
+    /// Generate a simulated stereo RGB + event sequence directory (scenes a, b, c) with ground truth.
+    Sim(cmd::sim::SimArgs),
 }
 
 /// Parses the arguments, runs the job and maps its error to a message and a non-zero exit code.
@@ -35,6 +42,9 @@ pub fn main() -> ExitCode {
         Command::Config(c) => cmd::config::run(c),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Bench(a) => cmd::bench::run_bench(a),
+        Command::Track(a) => cmd::track::run(a),
+        Command::Run(a) => cmd::run::run(a),
+        Command::Sim(a) => cmd::sim::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

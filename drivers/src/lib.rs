@@ -5,6 +5,7 @@ pub mod events;
 pub mod frame;
 pub mod mesh;
 pub mod sink;
+pub mod seq;
 pub mod timefmt;
 pub mod tum;
 pub mod wire;
