@@ -87,6 +87,14 @@ fn events_centre_error_small() {
             }
         }
     }
+    let st = m3d.take_lk_stats();
+    let nw = windows.len() as f64;
+    println!(
+        "lk per window: points {:.1} templates {:.1} iterations {:.1}",
+        st.points as f64 / nw,
+        st.templates as f64 / nw,
+        st.iterations as f64 / nw
+    );
     let (med, p95, n) = stats(errs);
     println!(
         "events: n={n} missing={missing} median={:.2} mm p95={:.2} mm",

@@ -35,6 +35,7 @@ pub struct EventFrame {
     last_t_us: Vec<u64>,
     trace: Vec<u16>,
     image: Vec<u8>,
+    sites: Vec<u32>,
     t_us: u64,
     used: usize,
     dropped: usize,
@@ -62,8 +63,9 @@ pub struct EventFrameView<'a> {
 }
 
 impl EventFrame {
-    /// An empty frame of `width × height` pixels; allocates once.
-    pub fn new(width: usize, height: usize) -> Self {
+    /// An empty frame of `width × height` pixels remembering up to `max_events` event sites per
+    /// window; allocates once.
+    pub fn new(width: usize, height: usize, max_events: usize) -> Self {
         let n = width * height;
         Self {
             width,
@@ -72,6 +74,7 @@ impl EventFrame {
             last_t_us: vec![0; n],
             trace: vec![0; n],
             image: vec![0; n],
+            sites: Vec::with_capacity(max_events),
             t_us: 0,
             used: 0,
             dropped: 0,
@@ -90,6 +93,7 @@ impl EventFrame {
         let n = events.len();
         let take = n.min(max_events.max(1));
         self.used = 0;
+        self.sites.clear();
         self.dropped = n - take;
         for k in 0..take {
             let idx = if take == n {
@@ -107,6 +111,9 @@ impl EventFrame {
             let i = y * self.width + x;
             self.counts[i] = self.counts[i].saturating_add(i16::from(e.polarity.sign()));
             self.last_t_us[i] = e.t_us;
+            if self.sites.len() < self.sites.capacity() {
+                self.sites.push(i as u32);
+            }
             self.splat(x, y);
         }
         for (o, &v) in self.image.iter_mut().zip(&self.trace) {
@@ -148,6 +155,11 @@ impl EventFrame {
         }
     }
 
+    /// Row-major pixel indices of this window's events (in event order, repeats kept).
+    pub fn sites(&self) -> &[u32] {
+        &self.sites
+    }
+
     /// The 8-bit tracking image, row-major.
     pub fn image(&self) -> &[u8] {
         &self.image
@@ -170,7 +182,7 @@ mod test {
 
     #[test]
     fn counts_signs_time_surface_and_splat() {
-        let mut f = EventFrame::new(8, 6);
+        let mut f = EventFrame::new(8, 6, 100);
         f.accumulate(
             &[
                 ev(5, 2, 3, true),
@@ -187,6 +199,7 @@ mod test {
         assert_eq!(v.counts[0], -1);
         assert_eq!(v.last_t_us[3 * 8 + 2], 7);
         assert_eq!((v.used, v.dropped), (4, 1));
+        assert_eq!(f.sites(), &[26, 26, 26, 0]);
         assert_eq!(v.image[3 * 8 + 2], (3 * 4 * SPLAT_GAIN) as u8);
         assert_eq!(v.image[2 * 8 + 2], (3 * 2 * SPLAT_GAIN) as u8);
         assert_eq!(v.image[0], (4 * SPLAT_GAIN) as u8);
@@ -201,7 +214,7 @@ mod test {
     #[test]
     fn cap_subsamples_evenly_and_deterministically() {
         let events: Vec<Event> = (0..1000).map(|i| ev(i, (i % 8) as u16, 0, true)).collect();
-        let mut f = EventFrame::new(8, 1);
+        let mut f = EventFrame::new(8, 1, 100);
         f.accumulate(&events, 100, 1000);
         let v = f.view();
         assert_eq!((v.used, v.dropped), (100, 900));

@@ -22,6 +22,7 @@ pub struct Detector {
     gyy: Vec<f32>,
     resp: Vec<f32>,
     candidates: Vec<(f32, u32)>,
+    cell_best: Vec<(f32, u32)>,
     grid: Vec<[u16; CELL_SLOTS]>,
     points: Vec<[f32; 2]>,
     cell: f32,
@@ -45,6 +46,7 @@ impl Detector {
             gyy: vec![0.0; n],
             resp: vec![0.0; n],
             candidates: Vec::with_capacity(gw * gh),
+            cell_best: vec![(0.0, 0); gw * gh],
             grid: vec![[EMPTY; CELL_SLOTS]; gw * gh],
             points: Vec::with_capacity(capacity),
             cell,
@@ -63,6 +65,19 @@ impl Detector {
         border_px: usize,
         out: &mut Vec<[f32; 2]>,
     ) -> usize {
+        self.detect_at(img, None, existing, border_px, out)
+    }
+
+    /// [`Detector::detect`], scoring only the pixels `sites` (row-major indices, e.g. where events
+    /// fired) when given: the cost is then proportional to the sites, not the image.
+    pub fn detect_at(
+        &mut self,
+        img: &GrayView<'_>,
+        sites: Option<&[u32]>,
+        existing: &[[f32; 2]],
+        border_px: usize,
+        out: &mut Vec<[f32; 2]>,
+    ) -> usize {
         if img.width != self.width || img.height != self.height {
             return 0;
         }
@@ -71,29 +86,43 @@ impl Detector {
         if w <= 2 * border || h <= 2 * border {
             return 0;
         }
-        self.structure_tensor(img, border);
         // Per cell, the strongest pixel; then keep those above the quality level.
-        self.candidates.clear();
-        let mut best_all = 0.0f32;
-        for gy in 0..self.gh {
-            let y0 = ((gy as f32 * self.cell) as usize).max(border);
-            let y1 = (((gy + 1) as f32 * self.cell) as usize).min(h - border);
-            for gx in 0..self.gw {
-                let x0 = ((gx as f32 * self.cell) as usize).max(border);
-                let x1 = (((gx + 1) as f32 * self.cell) as usize).min(w - border);
-                let mut best = (0.0f32, 0u32);
-                for y in y0..y1 {
-                    for x in x0..x1 {
+        self.cell_best.fill((0.0, 0));
+        match sites {
+            None => {
+                self.structure_tensor(img, border);
+                for y in border..h - border {
+                    for x in border..w - border {
                         let r = self.resp[y * w + x];
-                        if r > best.0 {
-                            best = (r, (y * w + x) as u32);
+                        let (gx, gy) = self.cell_of([x as f32, y as f32]);
+                        let c = &mut self.cell_best[gy * self.gw + gx];
+                        if r > c.0 {
+                            *c = (r, (y * w + x) as u32);
                         }
                     }
                 }
-                if best.0 > 0.0 && self.candidates.len() < self.candidates.capacity() {
-                    self.candidates.push(best);
-                    best_all = best_all.max(best.0);
+            }
+            Some(sites) => {
+                for &i in sites {
+                    let (x, y) = (i as usize % w, i as usize / w);
+                    if x < border || y < border || x >= w - border || y >= h - border {
+                        continue;
+                    }
+                    let r = point_response(img, x, y);
+                    let (gx, gy) = self.cell_of([x as f32, y as f32]);
+                    let c = &mut self.cell_best[gy * self.gw + gx];
+                    if r > c.0 {
+                        *c = (r, i);
+                    }
                 }
+            }
+        }
+        self.candidates.clear();
+        let mut best_all = 0.0f32;
+        for &c in &self.cell_best {
+            if c.0 > 0.0 && self.candidates.len() < self.candidates.capacity() {
+                self.candidates.push(c);
+                best_all = best_all.max(c.0);
             }
         }
         let floor = best_all * QUALITY_LEVEL;
@@ -208,6 +237,30 @@ impl Detector {
     }
 }
 
+/// Minimum eigenvalue of the Sobel structure tensor summed over the 3×3 block around (x, y)
+/// (the same value the full-image pass computes there); (x, y) must be ≥ 2 px from the edge.
+fn point_response(img: &GrayView<'_>, x: usize, y: usize) -> f32 {
+    let w = img.width;
+    let d = img.data;
+    let px = |xx: usize, yy: usize| f32::from(d[yy * w + xx]);
+    let (mut a, mut b, mut c) = (0.0f32, 0.0f32, 0.0f32);
+    for yy in y - 1..=y + 1 {
+        for xx in x - 1..=x + 1 {
+            let gx = (px(xx + 1, yy - 1) - px(xx - 1, yy - 1))
+                + 2.0 * (px(xx + 1, yy) - px(xx - 1, yy))
+                + (px(xx + 1, yy + 1) - px(xx - 1, yy + 1));
+            let gy = (px(xx - 1, yy + 1) - px(xx - 1, yy - 1))
+                + 2.0 * (px(xx, yy + 1) - px(xx, yy - 1))
+                + (px(xx + 1, yy + 1) - px(xx + 1, yy - 1));
+            a += gx * gx;
+            b += gx * gy;
+            c += gy * gy;
+        }
+    }
+    let disc = libm::sqrtf((a - c) * (a - c) + 4.0 * b * b);
+    0.5 * (a + c - disc)
+}
+
 #[cfg(test)]
 mod test {
     use super::*;
@@ -242,6 +295,11 @@ mod test {
                 assert!((a[0] - b[0]).hypot(a[1] - b[1]) >= 5.0);
             }
         }
+        // Scoring only given sites gives the same corners when the sites cover them.
+        let sites: Vec<u32> = (0..(w * h) as u32).collect();
+        let mut out_sites = Vec::with_capacity(16);
+        det.detect_at(&view, Some(&sites), &[], 4, &mut out_sites);
+        assert_eq!(out_sites, out);
         // Existing points block their neighbourhood.
         let mut out2 = Vec::with_capacity(16);
         det.detect(&view, &out, 4, &mut out2);

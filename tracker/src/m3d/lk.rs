@@ -54,33 +54,31 @@ pub enum LkFailure {
     Flat,
 }
 
+/// Work counters of an [`Lk`] (since construction or the last [`Lk::take_stats`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LkStats {
+    /// Points tracked.
+    pub points: u64,
+    /// Templates sampled (one per point and level reached).
+    pub templates: u64,
+    /// Gauss–Newton iterations run.
+    pub iterations: u64,
+}
+
 /// A pyramidal Lucas–Kanade tracker with its scratch buffers.
 #[derive(Clone, Debug)]
 pub struct Lk {
     params: LkParams,
+    stats: LkStats,
     lanes: usize,
-    patch: Vec<f32>,
     t_i: Vec<f32>,
     t_gx: Vec<f32>,
     t_gy: Vec<f32>,
-    acc_x: Vec<f32>,
-    acc_y: Vec<f32>,
     rows: Vec<u8>,
 }
 
-/// Bilinear weights for a fractional offset `(ax, ay)` in `[0, 1)`.
-#[inline]
-fn weights(ax: f32, ay: f32) -> [f32; 4] {
-    [
-        (1.0 - ax) * (1.0 - ay),
-        ax * (1.0 - ay),
-        (1.0 - ax) * ay,
-        ax * ay,
-    ]
-}
-
 /// Row `y` of `img`, pixels `x0 .. x0 + n`, clamped to the image: borrowed when inside, else copied to `buf`.
-#[inline]
+#[inline(always)]
 fn row_span<'a>(img: &GrayView<'a>, x0: isize, y: isize, n: usize, buf: &'a mut [u8]) -> &'a [u8] {
     let yc = y.clamp(0, img.height as isize - 1) as usize;
     let row = &img.data[yc * img.width..(yc + 1) * img.width];
@@ -106,15 +104,18 @@ impl Lk {
         };
         Self {
             params,
+            stats: LkStats::default(),
             lanes,
-            patch: vec![0.0; (win + 2) * (lanes + 2)],
             t_i: vec![0.0; win * lanes],
             t_gx: vec![0.0; win * lanes],
             t_gy: vec![0.0; win * lanes],
-            acc_x: vec![0.0; lanes],
-            acc_y: vec![0.0; lanes],
-            rows: vec![0; 2 * (lanes + 3)],
+            rows: vec![0; lanes + 9],
         }
+    }
+
+    /// The work counters, reset to zero.
+    pub fn take_stats(&mut self) -> LkStats {
+        core::mem::take(&mut self.stats)
     }
 
     /// The parameters in use.
@@ -160,8 +161,22 @@ impl Lk {
         p: [f32; 2],
         guess: [f32; 2],
     ) -> Result<[f32; 2], LkFailure> {
-        let levels = prev.len().min(next.len());
+        self.track_point_levels(prev, next, p, guess, usize::MAX)
+    }
+
+    /// [`Lk::track_point`] on at most the `max_levels` finest levels (≥ 1): for a guess known to be
+    /// within a few pixels, the coarse levels add work and nothing else.
+    pub fn track_point_levels(
+        &mut self,
+        prev: &Pyramid,
+        next: &Pyramid,
+        p: [f32; 2],
+        guess: [f32; 2],
+        max_levels: usize,
+    ) -> Result<[f32; 2], LkFailure> {
+        let levels = prev.len().min(next.len()).min(max_levels.max(1));
         let top = levels - 1;
+        self.stats.points += 1;
         let s = 1.0 / (1u32 << top) as f32;
         let mut q = [guess[0] * s, guess[1] * s];
         for level in (0..levels).rev() {
@@ -187,8 +202,10 @@ impl Lk {
                 }
                 continue;
             };
+            self.stats.templates += 1;
             let mut prev_delta = [0.0f32; 2];
             for k in 0..self.params.iterations {
+                self.stats.iterations += 1;
                 if !inside(q, &img_j) {
                     return Err(LkFailure::OutOfImage);
                 }
@@ -231,56 +248,79 @@ impl Lk {
     /// Samples intensities and gradients of the window centred at `p` (this level's px) into the
     /// template; returns the structure tensor, or `None` when it is too weak.
     fn sample_template(&mut self, img: &GrayView<'_>, p: [f32; 2]) -> Option<Tensor> {
+        // `P` ≥ `L` + 2: the patch rows carry the one-pixel Scharr border on each side.
+        match self.lanes {
+            8 => self.sample_template_n::<8, 16>(img, p),
+            16 => self.sample_template_n::<16, 24>(img, p),
+            24 => self.sample_template_n::<24, 32>(img, p),
+            32 => self.sample_template_n::<32, 40>(img, p),
+            40 => self.sample_template_n::<40, 48>(img, p),
+            48 => self.sample_template_n::<48, 56>(img, p),
+            56 => self.sample_template_n::<56, 64>(img, p),
+            _ => self.sample_template_n::<64, 72>(img, p),
+        }
+    }
+
+    /// [`Lk::sample_template`] for `L` = `self.lanes` lanes and patch rows of `P` = `L` + 8.
+    #[inline(always)]
+    fn sample_template_n<const L: usize, const P: usize>(
+        &mut self,
+        img: &GrayView<'_>,
+        p: [f32; 2],
+    ) -> Option<Tensor> {
         let win = self.params.window_px;
-        let lanes = self.lanes;
         let half = ((win - 1) / 2) as f32;
         let ox = p[0] - half - 1.0;
         let oy = p[1] - half - 1.0;
-        let fx = libm::floorf(ox);
-        let fy = libm::floorf(oy);
-        let [w00, w01, w10, w11] = weights(ox - fx, oy - fy);
+        let fx = floor_f32(ox);
+        let fy = floor_f32(oy);
+        let (ax, ay) = (ox - fx, oy - fy);
         let (ix, iy) = (fx as isize, fy as isize);
-        let pw = lanes + 2;
-        let (buf0, buf1) = self.rows.split_at_mut(lanes + 3);
-        for r in 0..win + 2 {
-            let r0 = row_span(img, ix, iy + r as isize, pw + 1, buf0);
-            let r1 = row_span(img, ix, iy + r as isize + 1, pw + 1, buf1);
-            let (a0, a1) = (&r0[..pw], &r0[1..=pw]);
-            let (b0, b1) = (&r1[..pw], &r1[1..=pw]);
-            let out = &mut self.patch[r * pw..(r + 1) * pw];
-            for c in 0..pw {
-                out[c] = w00 * f32::from(a0[c])
-                    + w01 * f32::from(a1[c])
-                    + w10 * f32::from(b0[c])
-                    + w11 * f32::from(b1[c]);
+        let mut mask = [0.0f32; L];
+        mask[..win.min(L)].fill(SCHARR_NORM);
+        // Rolling three rows of the bilinearly sampled patch (separable, as in `mismatch`).
+        let buf = &mut self.rows[..P + 1];
+        let mut h = [[0.0f32; P]; 2];
+        let mut rows3 = [[0.0f32; P]; 3];
+        lerp_row(img, ix, iy, ax, buf, &mut h[0]);
+        for r in 0..2 {
+            lerp_row(img, ix, iy + r as isize + 1, ax, buf, &mut h[1]);
+            for c in 0..P {
+                rows3[r][c] = h[0][c] + ay * (h[1][c] - h[0][c]);
             }
+            h[0] = h[1];
         }
-        let (mut a11, mut a12, mut a22) = (0.0f32, 0.0f32, 0.0f32);
+        let (mut s11, mut s12, mut s22) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
         for r in 0..win {
-            let p0 = &self.patch[r * pw..(r + 1) * pw];
-            let p1 = &self.patch[(r + 1) * pw..(r + 2) * pw];
-            let p2 = &self.patch[(r + 2) * pw..(r + 3) * pw];
-            let ti = &mut self.t_i[r * lanes..(r + 1) * lanes];
-            let gx = &mut self.t_gx[r * lanes..(r + 1) * lanes];
-            let gy = &mut self.t_gy[r * lanes..(r + 1) * lanes];
-            for c in 0..lanes {
+            lerp_row(img, ix, iy + r as isize + 3, ax, buf, &mut h[1]);
+            let next = (r + 2) % 3;
+            for c in 0..P {
+                rows3[next][c] = h[0][c] + ay * (h[1][c] - h[0][c]);
+            }
+            h[0] = h[1];
+            let (p0, p1, p2) = (&rows3[r % 3], &rows3[(r + 1) % 3], &rows3[next]);
+            let ti: &mut [f32; L] = (&mut self.t_i[r * L..(r + 1) * L]).try_into().ok()?;
+            let gx: &mut [f32; L] = (&mut self.t_gx[r * L..(r + 1) * L]).try_into().ok()?;
+            let gy: &mut [f32; L] = (&mut self.t_gy[r * L..(r + 1) * L]).try_into().ok()?;
+            for c in 0..L {
                 let dx = 3.0 * (p0[c + 2] - p0[c])
                     + 10.0 * (p1[c + 2] - p1[c])
                     + 3.0 * (p2[c + 2] - p2[c]);
                 let dy = 3.0 * (p2[c] - p0[c])
                     + 10.0 * (p2[c + 1] - p0[c + 1])
                     + 3.0 * (p2[c + 2] - p0[c + 2]);
-                let keep = if c < win { SCHARR_NORM } else { 0.0 };
+                let (x, y) = (dx * mask[c], dy * mask[c]);
                 ti[c] = p1[c + 1];
-                gx[c] = dx * keep;
-                gy[c] = dy * keep;
-            }
-            for c in 0..win {
-                a11 += gx[c] * gx[c];
-                a12 += gx[c] * gy[c];
-                a22 += gy[c] * gy[c];
+                gx[c] = x;
+                gy[c] = y;
+                s11[c] += x * x;
+                s12[c] += x * y;
+                s22[c] += y * y;
             }
         }
+        let a11: f32 = s11.iter().sum();
+        let a12: f32 = s12.iter().sum();
+        let a22: f32 = s22.iter().sum();
         let area = (win * win) as f32;
         let det = a11 * a22 - a12 * a12;
         let tr = a11 + a22;
@@ -298,40 +338,89 @@ impl Lk {
     }
 
     /// `Σ (J − I)·∇I` over the window of `img` centred at `q` (this level's px).
+    ///
+    /// Bilinear sampling is done separably: each image row is converted once and interpolated
+    /// horizontally (`h = a + αx·(b − a)`), then two consecutive rows are blended vertically; every row
+    /// of the window shares the same weights because the window moves by whole pixels.
     fn mismatch(&mut self, img: &GrayView<'_>, q: [f32; 2]) -> [f32; 2] {
+        // Fixed widths let the compiler keep the accumulators in registers and unroll each row.
+        match self.lanes {
+            8 => self.mismatch_n::<8>(img, q),
+            16 => self.mismatch_n::<16>(img, q),
+            24 => self.mismatch_n::<24>(img, q),
+            32 => self.mismatch_n::<32>(img, q),
+            40 => self.mismatch_n::<40>(img, q),
+            48 => self.mismatch_n::<48>(img, q),
+            56 => self.mismatch_n::<56>(img, q),
+            _ => self.mismatch_n::<64>(img, q),
+        }
+    }
+
+    /// [`Lk::mismatch`] for `L` = `self.lanes` lanes.
+    #[inline(always)]
+    fn mismatch_n<const L: usize>(&mut self, img: &GrayView<'_>, q: [f32; 2]) -> [f32; 2] {
         let win = self.params.window_px;
-        let lanes = self.lanes;
         let half = ((win - 1) / 2) as f32;
         let ox = q[0] - half;
         let oy = q[1] - half;
-        let fx = libm::floorf(ox);
-        let fy = libm::floorf(oy);
-        let [w00, w01, w10, w11] = weights(ox - fx, oy - fy);
+        let fx = floor_f32(ox);
+        let fy = floor_f32(oy);
+        let (ax, ay) = (ox - fx, oy - fy);
         let (jx, jy) = (fx as isize, fy as isize);
-        let acc_x = &mut self.acc_x[..lanes];
-        let acc_y = &mut self.acc_y[..lanes];
-        acc_x.fill(0.0);
-        acc_y.fill(0.0);
-        let (buf0, buf1) = self.rows.split_at_mut(lanes + 3);
+        let mut acc_x = [0.0f32; L];
+        let mut acc_y = [0.0f32; L];
+        let mut top = [0.0f32; L];
+        let mut bot = [0.0f32; L];
+        let buf = &mut self.rows[..L + 3];
+        lerp_row(img, jx, jy, ax, buf, &mut top);
         for r in 0..win {
-            let r0 = row_span(img, jx, jy + r as isize, lanes + 1, buf0);
-            let r1 = row_span(img, jx, jy + r as isize + 1, lanes + 1, buf1);
-            let (a0, a1) = (&r0[..lanes], &r0[1..=lanes]);
-            let (b0, b1) = (&r1[..lanes], &r1[1..=lanes]);
-            let ti = &self.t_i[r * lanes..(r + 1) * lanes];
-            let gx = &self.t_gx[r * lanes..(r + 1) * lanes];
-            let gy = &self.t_gy[r * lanes..(r + 1) * lanes];
-            for c in 0..lanes {
-                let j = w00 * f32::from(a0[c])
-                    + w01 * f32::from(a1[c])
-                    + w10 * f32::from(b0[c])
-                    + w11 * f32::from(b1[c]);
+            lerp_row(img, jx, jy + r as isize + 1, ax, buf, &mut bot);
+            let ti: &[f32; L] = self.t_i[r * L..(r + 1) * L].try_into().unwrap_or(&[0.0; L]);
+            let gx: &[f32; L] = self.t_gx[r * L..(r + 1) * L]
+                .try_into()
+                .unwrap_or(&[0.0; L]);
+            let gy: &[f32; L] = self.t_gy[r * L..(r + 1) * L]
+                .try_into()
+                .unwrap_or(&[0.0; L]);
+            for c in 0..L {
+                let j = top[c] + ay * (bot[c] - top[c]);
                 let d = j - ti[c];
                 acc_x[c] += d * gx[c];
                 acc_y[c] += d * gy[c];
             }
+            top = bot;
         }
         [acc_x.iter().sum(), acc_y.iter().sum()]
+    }
+}
+
+/// `floor` for the coordinate range of images (|x| < 2³¹), inlined (libm's is a call).
+#[inline]
+fn floor_f32(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// Row `y` of `img` from column `x0`, interpolated at `x0 + c + ax` for `c in 0..N`
+/// (clamped to the image near its borders); `buf` holds at least `N + 1` bytes.
+#[inline(always)]
+fn lerp_row<const N: usize>(
+    img: &GrayView<'_>,
+    x0: isize,
+    y: isize,
+    ax: f32,
+    buf: &mut [u8],
+    out: &mut [f32; N],
+) {
+    let src = row_span(img, x0, y, N + 1, buf);
+    let (a, b) = (&src[..N], &src[1..=N]);
+    for c in 0..N {
+        let (p, q) = (f32::from(a[c]), f32::from(b[c]));
+        out[c] = p + ax * (q - p);
     }
 }
 

@@ -122,7 +122,7 @@ impl Default for M3dConfig {
             event_window_max_events: 20000,
             cluster_min_motion_px: 0.01,
             cluster_motion_std_floor_px: 0.5,
-            stereo_max_points: 128,
+            stereo_max_points: 32,
             centre_depth_offset_m: 0.0,
             lk_min_eig: 0.1,
             centre_2d: Centre2d::BoxCentre,
@@ -417,8 +417,8 @@ impl M3d {
                 d_min_px,
                 d_max_px,
             },
-            ev_left: EventFrame::new(w, h),
-            ev_right: EventFrame::new(w, h),
+            ev_left: EventFrame::new(w, h, config.event_window_max_events),
+            ev_right: EventFrame::new(w, h, config.event_window_max_events),
             events: Track::new(
                 w,
                 h,
@@ -429,6 +429,11 @@ impl M3d {
             frames: Track::new(w, h, &config, 0.0, 0),
             gray: image::GrayImage::new(w, h),
         })
+    }
+
+    /// LK work counters since the last call (points, templates, iterations), reset to zero.
+    pub fn take_lk_stats(&mut self) -> lk::LkStats {
+        self.engine.lk.take_stats()
     }
 
     /// The configuration in use.
@@ -453,7 +458,7 @@ impl M3d {
                 ..M3dOutput::default()
             };
         }
-        self.engine.step(t, t_us)
+        self.engine.step(t, t_us, Some(self.ev_left.sites()))
     }
 
     /// One stereo pair of RGB or grey frames (the calibration's size); timed by the left frame.
@@ -472,7 +477,7 @@ impl M3d {
                 ..M3dOutput::default()
             };
         }
-        self.engine.step(t, t_us)
+        self.engine.step(t, t_us, None)
     }
 
     /// The current event frame of one camera (signed counts, time surface, tracking image), for the
@@ -496,7 +501,8 @@ impl M3d {
 
 impl Engine {
     /// Runs one step on `t`, whose `left[cur ^ 1]` / `right[cur ^ 1]` hold the new pyramids.
-    fn step(&mut self, t: &mut Track, t_us: u64) -> M3dOutput {
+    /// `sites` (event pixels) restrict re-detection to where events fired.
+    fn step(&mut self, t: &mut Track, t_us: u64, sites: Option<&[u32]>) -> M3dOutput {
         let mut out = M3dOutput {
             t_us,
             ..M3dOutput::default()
@@ -515,7 +521,7 @@ impl Engine {
         }
         t.have_prev = true;
         if t.feats.len() < self.cfg.min_features {
-            out.detected = self.detect(t, cur);
+            out.detected = self.detect(t, cur, sites);
         }
         out
     }
@@ -528,7 +534,6 @@ impl Engine {
         for (i, f) in t.feats.iter().enumerate() {
             t.prev_pts[i] = f.pos;
             t.next_pts[i] = [f.pos[0] + f.vel[0], f.pos[1] + f.vel[1]];
-            t.back_pts[i] = f.pos;
         }
         self.lk.track(
             &t.left[prev],
@@ -537,6 +542,11 @@ impl Engine {
             &mut t.next_pts[..n],
             &mut t.ok_fwd[..n],
         );
+        // The backward track starts from the same constant-velocity prediction, reversed, never from
+        // the known answer p (which would pull a wrong forward match back and pass the check).
+        for (i, f) in t.feats.iter().enumerate() {
+            t.back_pts[i] = [t.next_pts[i][0] - f.vel[0], t.next_pts[i][1] - f.vel[1]];
+        }
         self.lk.track(
             &t.left[cur],
             &t.left[prev],
@@ -672,17 +682,19 @@ impl Engine {
         for k in (0..t.members.len()).step_by(step) {
             let i = usize::from(t.members[k]);
             let f = t.feats[i];
-            let guess_d = if f.disp.is_finite() {
-                f.disp
+            // A point's own last disparity is within a pixel or so: one level suffices. A cluster-wide
+            // prior may be off by the object's depth extent: the full pyramid.
+            let (guess_d, levels) = if f.disp.is_finite() {
+                (f.disp, 1)
             } else if let Some(d) = prior {
-                d
+                (d, usize::MAX)
             } else {
                 continue;
             };
             let guess = [f.pos[0] - guess_d, f.pos[1]];
             let m = self
                 .lk
-                .track_point(&t.left[cur], &t.right[cur], f.pos, guess);
+                .track_point_levels(&t.left[cur], &t.right[cur], f.pos, guess, levels);
             let d = match m {
                 Ok(q) if libm::fabsf(q[1] - f.pos[1]) <= EPIPOLAR_TOL_PX => f.pos[0] - q[0],
                 _ => f32::NAN,
@@ -769,7 +781,7 @@ impl Engine {
     }
 
     /// Adds new Shi–Tomasi corners of the current left image (away from existing tracks).
-    fn detect(&mut self, t: &mut Track, cur: usize) -> usize {
+    fn detect(&mut self, t: &mut Track, cur: usize, sites: Option<&[u32]>) -> usize {
         t.new_pts.clear();
         for (i, f) in t.feats.iter().enumerate() {
             t.prev_pts[i] = f.pos;
@@ -779,7 +791,7 @@ impl Engine {
         let border = self.cfg.lk_window_px / 2 + 2;
         let img: GrayView<'_> = t.left[cur].level(0);
         self.detector
-            .detect(&img, &t.prev_pts[..n], border, &mut t.new_pts);
+            .detect_at(&img, sites, &t.prev_pts[..n], border, &mut t.new_pts);
         let mut added = 0;
         for &p in t.new_pts.iter().take(room) {
             t.feats.push(Feature {

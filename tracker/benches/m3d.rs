@@ -1,0 +1,62 @@
+//! One whole M3D step on a 346×260 stereo event window (synthetic moving square, 2 ms windows),
+//! and the O(n²) clustering of Eq. (1) at its 512-point capacity.
+#![allow(clippy::unwrap_used, missing_docs)]
+
+#[path = "../../tests/m3d_support/mod.rs"]
+mod m3d_support;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use m3d_support::{event_windows, Scene};
+use posestreamer_tracker::m3d::cluster::Clusterer;
+use posestreamer_tracker::m3d::{M3d, M3dConfig};
+use std::hint::black_box;
+
+fn bench(cr: &mut Criterion) {
+    let scene = Scene::new(5, 6.0);
+    let windows = event_windows(&scene, 0, 2000, 200);
+    let mut m3d = M3d::new(M3dConfig::default(), scene.calib).unwrap();
+    // Warm up the tracks over the first windows, then cycle through the rest.
+    for (t, l, r) in &windows[..20] {
+        m3d.step_events(l, r, *t);
+    }
+    let mut k = 20;
+    let mean_events: usize =
+        windows.iter().map(|w| w.1.len() + w.2.len()).sum::<usize>() / windows.len();
+    println!("mean events per stereo window: {mean_events}");
+    cr.bench_function("m3d_step_events_346x260_stereo", |bch| {
+        bch.iter(|| {
+            let (t, l, r) = &windows[k];
+            k = if k + 1 == windows.len() { 20 } else { k + 1 };
+            black_box(m3d.step_events(l, r, *t))
+        });
+    });
+
+    let mut c = Clusterer::new(512);
+    let mut pos = Vec::new();
+    let mut mot = Vec::new();
+    let mut s = 1u64;
+    let mut rnd = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 40) as f32 / (1u64 << 24) as f32
+    };
+    for i in 0..512 {
+        let obj = i % 2 == 0;
+        pos.push([rnd() * 346.0, rnd() * 260.0]);
+        mot.push(if obj {
+            [2.0 + rnd() * 0.3, -1.0 + rnd() * 0.3]
+        } else {
+            [rnd() * 0.05, rnd() * 0.05]
+        });
+    }
+    cr.bench_function("cluster_eq1_512pts", |bch| {
+        bch.iter(|| {
+            c.cluster(black_box(&pos), black_box(&mot), 346, 260, 0.3, 0.5, 0.5);
+            black_box(c.label(0))
+        });
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
