@@ -22,6 +22,10 @@ use posestreamer_hal::event::Event;
 pub const SPLAT_GAIN: u16 = 8;
 /// The trace is shifted right by this many bits per window (decay ½).
 pub const TRACE_DECAY_SHIFT: u32 = 1;
+/// Background-activity filter: an event enters the tracking image only when one of its 8 neighbours
+/// fired within this many µs before it (edges fire in neighbouring pixels together; sensor noise is
+/// isolated). The counts and the time surface keep every event.
+pub const SUPPORT_WINDOW_US: u64 = 5000;
 /// Mean age of the tracking image's content behind the window's end, in windows: half a window for
 /// events spread over the window plus `a / (1 − a)` = 1 for the decay a = ½.
 pub const TRACE_LAG_WINDOWS: f32 = 1.5;
@@ -39,6 +43,7 @@ pub struct EventFrame {
     t_us: u64,
     used: usize,
     dropped: usize,
+    isolated: usize,
 }
 
 /// A borrowed view of an event frame.
@@ -58,8 +63,10 @@ pub struct EventFrameView<'a> {
     pub t_us: u64,
     /// Events accumulated in this window (after the cap).
     pub used: usize,
-    /// Events of the window skipped by the cap.
+    /// Events of the window skipped by the cap (or outside the sensor).
     pub dropped: usize,
+    /// Events left out of the tracking image by the background-activity filter.
+    pub isolated: usize,
 }
 
 impl EventFrame {
@@ -78,6 +85,7 @@ impl EventFrame {
             t_us: 0,
             used: 0,
             dropped: 0,
+            isolated: 0,
         }
     }
 
@@ -93,6 +101,7 @@ impl EventFrame {
         let n = events.len();
         let take = n.min(max_events.max(1));
         self.used = 0;
+        self.isolated = 0;
         self.sites.clear();
         self.dropped = n - take;
         for k in 0..take {
@@ -110,7 +119,12 @@ impl EventFrame {
             self.used += 1;
             let i = y * self.width + x;
             self.counts[i] = self.counts[i].saturating_add(i16::from(e.polarity.sign()));
+            let supported = self.has_recent_neighbour(x, y, e.t_us);
             self.last_t_us[i] = e.t_us;
+            if !supported {
+                self.isolated += 1;
+                continue;
+            }
             if self.sites.len() < self.sites.capacity() {
                 self.sites.push(i as u32);
             }
@@ -119,6 +133,24 @@ impl EventFrame {
         for (o, &v) in self.image.iter_mut().zip(&self.trace) {
             *o = v.min(255) as u8;
         }
+    }
+
+    /// True when a pixel of the 8-neighbourhood of (x, y) fired in `[t − SUPPORT_WINDOW_US, t]`.
+    fn has_recent_neighbour(&self, x: usize, y: usize, t_us: u64) -> bool {
+        let (x0, x1) = (x.saturating_sub(1), (x + 1).min(self.width - 1));
+        let (y0, y1) = (y.saturating_sub(1), (y + 1).min(self.height - 1));
+        for yy in y0..=y1 {
+            for xx in x0..=x1 {
+                if xx == x && yy == y {
+                    continue;
+                }
+                let t = self.last_t_us[yy * self.width + xx];
+                if t != 0 && t <= t_us && t_us - t <= SUPPORT_WINDOW_US {
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     fn splat(&mut self, x: usize, y: usize) {
@@ -152,6 +184,7 @@ impl EventFrame {
             t_us: self.t_us,
             used: self.used,
             dropped: self.dropped,
+            isolated: self.isolated,
         }
     }
 
@@ -186,7 +219,7 @@ mod test {
         f.accumulate(
             &[
                 ev(5, 2, 3, true),
-                ev(6, 2, 3, true),
+                ev(6, 3, 3, true),
                 ev(7, 2, 3, false),
                 ev(8, 0, 0, false),
                 ev(9, 99, 0, true),
@@ -195,19 +228,22 @@ mod test {
             10,
         );
         let v = f.view();
-        assert_eq!(v.counts[3 * 8 + 2], 1);
+        assert_eq!(v.counts[3 * 8 + 2], 0);
+        assert_eq!(v.counts[3 * 8 + 3], 1);
         assert_eq!(v.counts[0], -1);
         assert_eq!(v.last_t_us[3 * 8 + 2], 7);
-        assert_eq!((v.used, v.dropped), (4, 1));
-        assert_eq!(f.sites(), &[26, 26, 26, 0]);
-        assert_eq!(v.image[3 * 8 + 2], (3 * 4 * SPLAT_GAIN) as u8);
-        assert_eq!(v.image[2 * 8 + 2], (3 * 2 * SPLAT_GAIN) as u8);
-        assert_eq!(v.image[0], (4 * SPLAT_GAIN) as u8);
-        assert_eq!(v.image[8 + 1], SPLAT_GAIN as u8);
+        assert_eq!(v.last_t_us[0], 8);
+        // The first event and the lone one at (0, 0) have no recent neighbour: not in the image.
+        assert_eq!((v.used, v.dropped, v.isolated), (4, 1, 2));
+        assert_eq!(f.sites(), &[27, 26]);
+        assert_eq!(v.image[3 * 8 + 2], (6 * SPLAT_GAIN) as u8);
+        assert_eq!(v.image[3 * 8 + 3], (6 * SPLAT_GAIN) as u8);
+        assert_eq!(v.image[2 * 8 + 2], (3 * SPLAT_GAIN) as u8);
+        assert_eq!(v.image[0], 0);
         // A new window clears the counts, halves the trace and keeps the time surface.
         f.accumulate(&[], 100, 20);
-        assert_eq!(f.view().counts[3 * 8 + 2], 0);
-        assert_eq!(f.view().image[3 * 8 + 2], (3 * 2 * SPLAT_GAIN) as u8);
+        assert_eq!(f.view().counts[3 * 8 + 3], 0);
+        assert_eq!(f.view().image[3 * 8 + 2], (3 * SPLAT_GAIN) as u8);
         assert_eq!(f.view().last_t_us[3 * 8 + 2], 7);
     }
 

@@ -39,6 +39,19 @@ pub const MIN_CLUSTER_POINTS: usize = 4;
 /// Grey level of the event tracking image below which a pixel counts as without recent events
 /// (one event's splat decays below it after about four windows).
 const EVENT_MIN_SUPPORT: u8 = 4;
+/// [`Centre2d::BoxCentre`] spans the `BOX_QUANTILE` … `1 − BOX_QUANTILE` quantiles of the points in
+/// x and y, so a few stray points do not stretch the box.
+const BOX_QUANTILE: f32 = 0.1;
+/// Outline boxes span the `SILHOUETTE_QUANTILE` … `1 − SILHOUETTE_QUANTILE` quantiles of the events.
+const SILHOUETTE_QUANTILE: f32 = 0.03;
+/// The outline region extends the cluster's box by this share of its size on each side (+ 3 px).
+const SILHOUETTE_MARGIN: f32 = 0.25;
+/// Left and right outline centres must lie within this many rows of each other (rectified), px.
+const SILHOUETTE_ROW_TOL_PX: f32 = 3.0;
+/// Weight of the newest window in the averaged feature − outline bias (≈ 10 windows).
+const OUTLINE_EMA: f64 = 0.1;
+/// Fewest events in an outline region.
+const MIN_OUTLINE_EVENTS: usize = 20;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
 /// Half side of the search patches at the top pyramid level, px.
@@ -49,16 +62,16 @@ const SEARCH_HALF: usize = 4;
 pub enum Centre2d {
     /// The mean of the cluster's points (the paper's centroid).
     Mean,
-    /// The midpoint of the cluster's bounding box: features (texture corners, event-frame edges) are
-    /// not spread evenly over the object, so their mean leans towards the busier side, while the
-    /// extreme points sit on the silhouette, whose box is centred on the object's projection.
+    /// The midpoint of the cluster's robust bounding box (10 % … 90 % quantiles in x and y): features
+    /// (texture corners, event-frame edges) are not spread evenly over the object, so their mean leans
+    /// towards the busier side, while the outer points sit near the silhouette, whose box is centred
+    /// on the object's projection.
     #[default]
     BoxCentre,
 }
 
 /// M3D's parameters; names and units follow the `[tracker]` keys of the board profiles.
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[non_exhaustive]
 pub struct M3dConfig {
     /// Most feature points tracked per modality (8..=512).
     pub max_features: usize,
@@ -92,6 +105,11 @@ pub struct M3dConfig {
     /// Smallest spread of Δp the z-score of Eq. (1) divides by, px per step (0 = Eq. (1) verbatim);
     /// keeps a target with only sub-pixel internal motion differences in one piece.
     pub cluster_motion_std_floor_px: f32,
+    /// The Δp spread floor is also at least this times the mean |Δp| of all points (0 = off): a
+    /// spinning object's points differ in motion by about their mean speed, which must not split it,
+    /// while a moving object over static background has a spread of the same order as the mean
+    /// (so the floor leaves Eq. (1) as written there).
+    pub cluster_motion_std_floor_rel: f32,
     /// Most points of the dominant cluster matched left → right per step (1..=`max_features`).
     pub stereo_max_points: usize,
     /// Distance from the visible surface (where features lie) to the object's centre along the view
@@ -101,6 +119,10 @@ pub struct M3dConfig {
     pub lk_min_eig: f32,
     /// Which 2D centre of the dominant cluster is triangulated.
     pub centre_2d: Centre2d,
+    /// On event windows, triangulate the centres of the left and right event outlines around the
+    /// cluster (unbiased for centrally symmetric objects) instead of the feature centre at the
+    /// features' median depth; see `Engine::silhouette_centre`.
+    pub centre_from_events: bool,
 }
 
 impl Default for M3dConfig {
@@ -122,10 +144,12 @@ impl Default for M3dConfig {
             event_window_max_events: 20000,
             cluster_min_motion_px: 0.01,
             cluster_motion_std_floor_px: 0.5,
+            cluster_motion_std_floor_rel: 1.0,
             stereo_max_points: 32,
             centre_depth_offset_m: 0.0,
             lk_min_eig: 0.1,
             centre_2d: Centre2d::BoxCentre,
+            centre_from_events: true,
         }
     }
 }
@@ -176,7 +200,7 @@ impl M3dConfig {
     pub fn validate(&self) -> Result<(), M3dError> {
         let bad = |key, value: f64| Err(M3dError::InvalidConfig { key, value });
         let mf = self.max_features;
-        let checks: [(&'static str, f64, f64, f64); 14] = [
+        let checks: [(&'static str, f64, f64, f64); 15] = [
             ("max_features", mf as f64, 8.0, 512.0),
             ("min_features", self.min_features as f64, 1.0, mf as f64),
             (
@@ -220,6 +244,12 @@ impl M3dConfig {
                 f64::from(self.cluster_motion_std_floor_px),
                 0.0,
                 100.0,
+            ),
+            (
+                "cluster_motion_std_floor_rel",
+                f64::from(self.cluster_motion_std_floor_rel),
+                0.0,
+                10.0,
             ),
         ];
         for (key, v, lo, hi) in checks {
@@ -312,6 +342,9 @@ struct Track {
     disps: Vec<f32>,
     new_pts: Vec<[f32; 2]>,
     last_disp: Option<f32>,
+    last_outline: Option<[f64; 2]>,
+    /// Averaged (feature − outline) differences: 2D centre x, y and disparity, px.
+    outline_bias: Option<[f64; 3]>,
     /// How many steps the tracking image lags behind the step's time (see [`event_frame`]).
     lag_steps: f32,
     /// Event frames only: a track whose 3×3 neighbourhood in the new image is all below this grey
@@ -339,6 +372,8 @@ impl Track {
             disps: Vec::with_capacity(n),
             new_pts: Vec::with_capacity(n),
             last_disp: None,
+            last_outline: None,
+            outline_bias: None,
             lag_steps,
             min_support,
         }
@@ -354,6 +389,10 @@ struct Engine {
     clusterer: Clusterer,
     detector: Detector,
     search_cost: Vec<u32>,
+    qx: Vec<f32>,
+    qy: Vec<f32>,
+    ex: Vec<f32>,
+    ey: Vec<f32>,
     d_min_px: f32,
     d_max_px: f32,
 }
@@ -414,6 +453,10 @@ impl M3d {
                 clusterer: Clusterer::new(config.max_features),
                 detector: Detector::new(w, h, config.feature_min_distance_px, config.max_features),
                 search_cost: vec![0; 2 * ((d_max_px as usize) / top + 2)],
+                qx: Vec::with_capacity(config.max_features),
+                qy: Vec::with_capacity(config.max_features),
+                ex: Vec::with_capacity(config.event_window_max_events),
+                ey: Vec::with_capacity(config.event_window_max_events),
                 d_min_px,
                 d_max_px,
             },
@@ -458,7 +501,8 @@ impl M3d {
                 ..M3dOutput::default()
             };
         }
-        self.engine.step(t, t_us, Some(self.ev_left.sites()))
+        let sites = Some([self.ev_left.sites(), self.ev_right.sites()]);
+        self.engine.step(t, t_us, sites)
     }
 
     /// One stereo pair of RGB or grey frames (the calibration's size); timed by the left frame.
@@ -501,8 +545,9 @@ impl M3d {
 
 impl Engine {
     /// Runs one step on `t`, whose `left[cur ^ 1]` / `right[cur ^ 1]` hold the new pyramids.
-    /// `sites` (event pixels) restrict re-detection to where events fired.
-    fn step(&mut self, t: &mut Track, t_us: u64, sites: Option<&[u32]>) -> M3dOutput {
+    /// `sites` (event pixels of the left and right window) restrict re-detection to where events
+    /// fired and give the silhouettes for the centre.
+    fn step(&mut self, t: &mut Track, t_us: u64, sites: Option<[&[u32]; 2]>) -> M3dOutput {
         let mut out = M3dOutput {
             t_us,
             ..M3dOutput::default()
@@ -516,12 +561,15 @@ impl Engine {
             self.select_target(t);
             out.cluster_len = t.members.len();
             self.triangulate(t, cur, &mut out);
+            if let (Some(s), true) = (sites, self.cfg.centre_from_events) {
+                self.silhouette_centre(t, s, &mut out);
+            }
         } else {
             t.members.clear();
         }
         t.have_prev = true;
         if t.feats.len() < self.cfg.min_features {
-            out.detected = self.detect(t, cur, sites);
+            out.detected = self.detect(t, cur, sites.map(|s| s[0]));
         }
         out
     }
@@ -585,6 +633,15 @@ impl Engine {
             return;
         }
         let (w, h) = (self.calib.width as usize, self.calib.height as usize);
+        let mean_motion = t.motion[..n]
+            .iter()
+            .map(|m| libm::hypotf(m[0], m[1]))
+            .sum::<f32>()
+            / n as f32;
+        let floor = self
+            .cfg
+            .cluster_motion_std_floor_px
+            .max(self.cfg.cluster_motion_std_floor_rel * mean_motion);
         self.clusterer.cluster(
             &t.prev_pts[..n],
             &t.motion[..n],
@@ -592,7 +649,7 @@ impl Engine {
             h,
             self.cfg.cluster_lambda,
             self.cfg.cluster_tau,
-            self.cfg.cluster_motion_std_floor_px,
+            floor,
         );
         let mut best: Option<(f32, usize)> = None;
         #[cfg(feature = "std")]
@@ -642,16 +699,9 @@ impl Engine {
         if t.members.len() < MIN_CLUSTER_POINTS {
             return;
         }
-        let (mut sx, mut sy) = (0.0f64, 0.0f64);
-        let (mut vx, mut vy) = (0.0f64, 0.0f64);
         let mut bb = [f32::MAX, f32::MAX, f32::MIN, f32::MIN];
         for &m in &t.members {
-            let f = t.feats[usize::from(m)];
-            let p = f.pos;
-            sx += f64::from(p[0]);
-            sy += f64::from(p[1]);
-            vx += f64::from(f.vel[0]);
-            vy += f64::from(f.vel[1]);
+            let p = t.feats[usize::from(m)].pos;
             bb = [
                 bb[0].min(p[0]),
                 bb[1].min(p[1]),
@@ -659,18 +709,17 @@ impl Engine {
                 bb[3].max(p[1]),
             ];
         }
-        let nm = t.members.len() as f64;
-        // The image content is `lag_steps` behind the step's time: move the centroid forward by the
-        // cluster's mean velocity over that lag.
+        // The image content is `lag_steps` behind the step's time: move the 2D centre forward by the
+        // centre's own velocity (its displacement since the last step, from the same points) over that
+        // lag. Not the points' mean velocity: on a spinning object the visible surface moves while the
+        // centre stays.
+        let c_new = self.centre_2d(&t.members, &t.feats, |f, _| f.pos, &t.prev_pts);
+        let c_old = self.centre_2d(&t.members, &t.feats, |_, p| p, &t.prev_pts);
         let lag = f64::from(t.lag_steps);
-        let (vx, vy) = (vx / nm * lag, vy / nm * lag);
-        let centroid = match self.cfg.centre_2d {
-            Centre2d::Mean => [sx / nm + vx, sy / nm + vy],
-            Centre2d::BoxCentre => [
-                0.5 * f64::from(bb[0] + bb[2]) + vx,
-                0.5 * f64::from(bb[1] + bb[3]) + vy,
-            ],
-        };
+        let centroid = [
+            c_new[0] + lag * (c_new[0] - c_old[0]),
+            c_new[1] + lag * (c_new[1] - c_old[1]),
+        ];
         out.centroid_left_px = Some(centroid);
         out.bbox_left_px = Some(bb);
         let prior = match t.last_disp {
@@ -730,6 +779,166 @@ impl Engine {
         }
         let s = zc / z;
         out.centre_cam_m = Some(Vector3::new(c[0] * s, c[1] * s, c[2] * s));
+    }
+
+    /// Event windows: the paper's Eq. (2) on silhouette centres. For a centrally symmetric convex
+    /// object (the cube) the outline in each view is (up to perspective) symmetric about the projection
+    /// of the object's centre, so the centres of the left and right event outlines are the projections
+    /// of the 3D centre, and their disparity is the centre's — not the visible surface's, which the
+    /// feature disparities measure (a surface is up to half the object nearer). The outline is taken
+    /// as the robust box ([`SILHOUETTE_QUANTILE`]) of this window's filtered events inside a region
+    /// around the cluster (left) and the same region shifted by the feature disparity (right).
+    ///
+    /// One window's outline is noisy (a few hundred events, integer pixels), the features' centre and
+    /// disparity are precise but biased. So the outline only measures the bias: the differences
+    /// (feature − outline) in disparity and in 2D centre are averaged over windows (exponentially,
+    /// [`OUTLINE_EMA`]) and subtracted from the feature measurements.
+    fn silhouette_centre(&mut self, t: &mut Track, sites: [&[u32]; 2], out: &mut M3dOutput) {
+        let (Some(c_feat), Some(d_feat)) = (out.centroid_left_px, out.disparity_px) else {
+            return;
+        };
+        if let Some(m) = self.outline_measure(t, sites, out) {
+            let now = [c_feat[0] - m[0], c_feat[1] - m[1], d_feat - m[2]];
+            t.outline_bias = Some(match t.outline_bias {
+                Some(b) => [
+                    b[0] + OUTLINE_EMA * (now[0] - b[0]),
+                    b[1] + OUTLINE_EMA * (now[1] - b[1]),
+                    b[2] + OUTLINE_EMA * (now[2] - b[2]),
+                ],
+                None => now,
+            });
+        }
+        let Some(b) = t.outline_bias else {
+            return;
+        };
+        let c = [c_feat[0] - b[0], c_feat[1] - b[1]];
+        let d = d_feat - b[2];
+        let Some(z) = self.calib.depth_from_disparity(d) else {
+            return;
+        };
+        if !(z >= self.cfg.depth_min_m && z <= self.cfg.depth_max_m) {
+            out.centre_cam_m = None;
+            return;
+        }
+        let p = self.calib.unproject(c, z);
+        out.centroid_left_px = Some(c);
+        out.disparity_px = Some(d);
+        out.centre_cam_m = Some(Vector3::new(p[0], p[1], p[2]));
+    }
+
+    /// This window's outline centre (left, px) and outline disparity (px), when both outlines exist
+    /// and agree.
+    fn outline_measure(
+        &mut self,
+        t: &mut Track,
+        sites: [&[u32]; 2],
+        out: &M3dOutput,
+    ) -> Option<[f64; 3]> {
+        let (Some(bb), Some(d0)) = (out.bbox_left_px, out.disparity_px) else {
+            return None;
+        };
+        let d0 = d0 as f32;
+        let (bw, bh) = (bb[2] - bb[0], bb[3] - bb[1]);
+        let mx = bw * SILHOUETTE_MARGIN + 3.0;
+        let my = bh * SILHOUETTE_MARGIN + 3.0;
+        let roi_l = [bb[0] - mx, bb[1] - my, bb[2] + mx, bb[3] + my];
+        // The right outline may sit a few pixels off the surface disparity: widen in x.
+        let dx = 0.1 * d0 + 2.0;
+        let roi_r = [roi_l[0] - d0 - dx, roi_l[1], roi_l[2] - d0 + dx, roi_l[3]];
+        let w = self.calib.width as usize;
+        // An outline cut by the image border is not centred on the object: no measurement.
+        let (wf, hf) = (
+            self.calib.width as f32 - 1.0,
+            self.calib.height as f32 - 1.0,
+        );
+        let inside = |r: [f32; 4]| r[0] >= 0.0 && r[1] >= 0.0 && r[2] <= wf && r[3] <= hf;
+        if !inside(roi_l) || !inside(roi_r) {
+            return None;
+        }
+        let cl = self.outline_centre(sites[0], w, roi_l)?;
+        let cr = self.outline_centre(sites[1], w, roi_r)?;
+        let d = cl[0] - cr[0];
+        if (cl[1] - cr[1]).abs() > f64::from(SILHOUETTE_ROW_TOL_PX)
+            || !(d > 0.5 * f64::from(d0) && d < 1.5 * f64::from(d0))
+        {
+            return None;
+        }
+        // This window's events are on average half a window old: advance by the outline's velocity.
+        let c = match t.last_outline {
+            Some(p) => [cl[0] + 0.5 * (cl[0] - p[0]), cl[1] + 0.5 * (cl[1] - p[1])],
+            None => cl,
+        };
+        t.last_outline = Some(cl);
+        Some([c[0], c[1], d])
+    }
+
+    /// Robust box centre of the `sites` (row-major pixel indices, image width `w`) inside `roi`
+    /// `[x0, y0, x1, y1]`; `None` with fewer than [`MIN_OUTLINE_EVENTS`].
+    fn outline_centre(&mut self, sites: &[u32], w: usize, roi: [f32; 4]) -> Option<[f64; 2]> {
+        self.ex.clear();
+        self.ey.clear();
+        for &i in sites {
+            let (x, y) = ((i as usize % w) as f32, (i as usize / w) as f32);
+            if x >= roi[0]
+                && x <= roi[2]
+                && y >= roi[1]
+                && y <= roi[3]
+                && self.ex.len() < self.ex.capacity()
+            {
+                self.ex.push(x);
+                self.ey.push(y);
+            }
+        }
+        let n = self.ex.len();
+        if n < MIN_OUTLINE_EVENTS {
+            return None;
+        }
+        let lo = ((n - 1) as f32 * SILHOUETTE_QUANTILE + 0.5) as usize;
+        let hi = n - 1 - lo;
+        let mid = |v: &mut [f32]| {
+            let a = *v.select_nth_unstable_by(lo, f32::total_cmp).1;
+            let b = *v.select_nth_unstable_by(hi, f32::total_cmp).1;
+            0.5 * (f64::from(a) + f64::from(b))
+        };
+        Some([mid(&mut self.ex), mid(&mut self.ey)])
+    }
+
+    /// The 2D centre ([`Centre2d`]) of the member points, each read by `at(feature, previous position)`.
+    fn centre_2d(
+        &mut self,
+        members: &[u16],
+        feats: &[Feature],
+        at: impl Fn(&Feature, [f32; 2]) -> [f32; 2],
+        prev: &[[f32; 2]],
+    ) -> [f64; 2] {
+        self.qx.clear();
+        self.qy.clear();
+        for &m in members {
+            let i = usize::from(m);
+            let p = at(&feats[i], prev[i]);
+            self.qx.push(p[0]);
+            self.qy.push(p[1]);
+        }
+        let n = self.qx.len();
+        if n == 0 {
+            return [f64::NAN; 2];
+        }
+        match self.cfg.centre_2d {
+            Centre2d::Mean => [
+                self.qx.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64,
+                self.qy.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64,
+            ],
+            Centre2d::BoxCentre => {
+                let lo = ((n - 1) as f32 * BOX_QUANTILE + 0.5) as usize;
+                let hi = n - 1 - lo;
+                let mid = |v: &mut [f32]| {
+                    let a = *v.select_nth_unstable_by(lo, f32::total_cmp).1;
+                    let b = *v.select_nth_unstable_by(hi, f32::total_cmp).1;
+                    0.5 * (f64::from(a) + f64::from(b))
+                };
+                [mid(&mut self.qx), mid(&mut self.qy)]
+            }
+        }
     }
 
     /// One disparity for the whole cluster when no prior exists: the sum over up to [`SEARCH_POINTS`]

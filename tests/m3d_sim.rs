@@ -1,0 +1,146 @@
+//! M3D on the simulator's scenes a (spin) and b (pendulum): the triangulated centre against the
+//! true object translation, per speed bin, on 2 ms stereo event windows.
+//!
+//! `M3D_SIM_SECONDS` (default 1.2) sets the sequence length; `M3D_SIM_VERBOSE` prints every window.
+#![allow(clippy::unwrap_used)]
+
+use posestreamer_hal::event::{Event, EventSource};
+use posestreamer_sim::{GroundTruth, SceneKind, SimConfig, SimEvents, SimRig};
+use posestreamer_tracker::m3d::{M3d, M3dConfig};
+
+const WINDOW_US: u64 = 2000;
+/// Cube side of the simulator's Rubik's cube, m.
+const CUBE_SIDE_M: f64 = 0.057;
+
+/// Reads every event before `until_us` into `buf` (grown as needed) and returns how many.
+fn read_window(src: &mut SimEvents, until_us: u64, buf: &mut Vec<Event>) -> usize {
+    let mut n = 0;
+    loop {
+        if n == buf.len() {
+            buf.resize(buf.len() * 2, Event::default());
+        }
+        let k = src.read(&mut buf[n..], until_us).unwrap();
+        n += k;
+        if n < buf.len() {
+            return n;
+        }
+    }
+}
+
+#[derive(Default)]
+struct Bins {
+    /// Errors (m) per bin: Regular, Medium, Faster, Extreme.
+    err: [Vec<f64>; 4],
+    missing: [usize; 4],
+}
+
+fn quantiles(v: &[f64]) -> (f64, f64) {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let q = |p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
+    (q(0.5), q(0.95))
+}
+
+fn run(scene: SceneKind, seed: u64, seconds: f64) -> Bins {
+    let rig = SimRig::new(SimConfig::new(scene, seed).with_seconds(seconds)).unwrap();
+    let calib = rig.calib();
+    let (frames, mut ev_l, mut ev_r, truth): (_, _, _, GroundTruth) = rig.split();
+    drop(frames);
+    let cfg = M3dConfig {
+        centre_depth_offset_m: 0.4 * CUBE_SIDE_M,
+        ..M3dConfig::default()
+    };
+    let mut m3d = M3d::new(cfg, calib).unwrap();
+    let (mut bl, mut br) = (
+        vec![Event::default(); 1 << 16],
+        vec![Event::default(); 1 << 16],
+    );
+    let mut bins = Bins::default();
+    let verbose = std::env::var_os("M3D_SIM_VERBOSE").is_some();
+    let n_windows = truth.duration_us() / WINDOW_US;
+    for k in 1..=n_windows {
+        let t = k * WINDOW_US;
+        let nl = read_window(&mut ev_l, t, &mut bl);
+        let nr = read_window(&mut ev_r, t, &mut br);
+        let out = m3d.step_events(&bl[..nl], &br[..nr], t);
+        // Skip the first 50 ms: tracks need a few windows to form.
+        if t < 50_000 {
+            continue;
+        }
+        let v = truth.speed_px_s(t);
+        let bin = if v < 45.0 {
+            0
+        } else if v < 180.0 {
+            1
+        } else {
+            2
+        };
+        let g = truth.pose_at(t).1;
+        let e = out.centre_cam_m.map(|p| (p - g).norm());
+        if verbose {
+            let gp = calib.project([g.x, g.y, g.z]).unwrap();
+            println!(
+                "t={t} v={v:.0} ev={nl}/{nr} tracked={} cl={} st={} c2d={:?} gt2d=[{:.1}, {:.1}] d={:?} gt_d={:.2} err={:?}",
+                out.tracked, out.cluster_len, out.stereo_matches, out.centroid_left_px.map(|c| [(c[0] * 10.0).round() / 10.0, (c[1] * 10.0).round() / 10.0]),
+                gp[0], gp[1], out.disparity_px.map(|d| (d * 100.0).round() / 100.0), calib.disparity_from_depth(g.z), e.map(|e| (e * 1e4).round() / 10.0)
+            );
+        }
+        let targets: &[usize] = if v >= 1000.0 { &[bin, 3] } else { &[bin] };
+        for &b in targets {
+            match e {
+                Some(e) => bins.err[b].push(e),
+                None => bins.missing[b] += 1,
+            }
+        }
+    }
+    bins
+}
+
+fn report_and_check(name: &str, bins: &Bins) -> Vec<String> {
+    let names = ["Regular", "Medium", "Faster", "Extreme"];
+    let mut fails = Vec::new();
+    for (b, nm) in names.iter().enumerate() {
+        let e = &bins.err[b];
+        if e.is_empty() {
+            println!("{name} {nm}: no windows (missing {})", bins.missing[b]);
+            continue;
+        }
+        let (med, p95) = quantiles(e);
+        println!(
+            "{name} {nm}: n={} missing={} median={:.1} mm p95={:.1} mm",
+            e.len(),
+            bins.missing[b],
+            med * 1e3,
+            p95 * 1e3
+        );
+        if med >= 0.01 || p95 >= 0.03 {
+            fails.push(format!(
+                "{name} {nm}: median {:.1} mm p95 {:.1} mm",
+                med * 1e3,
+                p95 * 1e3
+            ));
+        }
+    }
+    fails
+}
+
+fn seconds() -> f64 {
+    std::env::var("M3D_SIM_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1.2)
+}
+
+#[test]
+fn scene_a_centre_error_per_speed_bin() {
+    let bins = run(SceneKind::A, 1, seconds());
+    let fails = report_and_check("scene a", &bins);
+    assert!(fails.is_empty(), "{fails:?}");
+}
+
+#[test]
+fn scene_b_centre_error_per_speed_bin() {
+    let bins = run(SceneKind::B, 1, seconds());
+    let fails = report_and_check("scene b", &bins);
+    assert!(fails.is_empty(), "{fails:?}");
+}
