@@ -12,8 +12,9 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use posestreamer_drivers::frame::CameraToWorld;
+use posestreamer_drivers::wire::mav::{MavlinkOptions, MessageSet};
 use posestreamer_drivers::sink::{
-    self, Encoding, MavlinkOptions, MessageSet, QueuedSink, SinkAddr, SinkConfig,
+    self, Encoding, QueuedSink, SinkAddr, SinkConfig,
 };
 use posestreamer_hal::{EventSource, PoseFlags, StereoCalib, StereoFrameSource};
 use posestreamer_sim::{SceneKind, SimConfig, SimRig};
@@ -67,7 +68,7 @@ pub fn run(args: RunArgs) -> Result<(), CmdError> {
         Some(p) => (Profile::load(p)?, p.display().to_string()),
         None => (Profile::builtin_default(), profile::DEFAULT_PROFILE_NAME.to_string()),
     };
-    let mut sink = open_sink(&profile, &args)?;
+    let sink = open_sink(&profile, &args)?;
     let config = tracker_config(&profile);
 
     let window_us = u64::from(profile.tracker.event_window_us);

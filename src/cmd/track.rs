@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use posestreamer_drivers::events::text::TextEventReader;
 use posestreamer_drivers::mesh::MeshData;
-use posestreamer_drivers::seq::{frames::ImageSequenceSource, SequenceDir, Side};
+use posestreamer_drivers::seq::{ImageSequenceSource, SequenceDir, Side};
 use posestreamer_drivers::tum::{write_tum_line, TumPose};
 use posestreamer_hal::{PoseFlags, StereoCalib};
 use posestreamer_tracker::model::Mesh;
