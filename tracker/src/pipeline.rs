@@ -165,6 +165,10 @@ pub const LOST_AFTER_STEPS: u32 = 25;
 pub const LOST_RESIDUAL_FRACTION: f64 = 0.6;
 /// Fewest observed edge pixels for RPF to run; below, the pose is held (nothing to compare with).
 pub const MIN_OBSERVED_EDGES: usize = 24;
+/// An RGB pair replaces the event observation when the window lit fewer pixels than this.
+pub const FRAME_PREFERRED_BELOW_EVENT_PIXELS: usize = 400;
+/// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
+pub const MIN_EVENT_PIXELS: usize = 300;
 /// Fewest observed edge pixels for the global initialisation to run.
 pub const MIN_INIT_EDGES: usize = 200;
 
@@ -198,6 +202,8 @@ pub struct Tracker {
     degrade_next: Option<Stage>,
     confidence: f64,
     reinit_count: u32,
+    /// The previous step's pose came from RPF (so the step-to-step motion is a rate).
+    refined_last: bool,
 }
 
 impl Tracker {
@@ -249,6 +255,7 @@ impl Tracker {
             degrade_next: None,
             confidence: 0.0,
             reinit_count: 0,
+            refined_last: false,
         })
     }
 
@@ -292,6 +299,7 @@ impl Tracker {
         // the initialisation starts from.
         sc.begin();
         let mut have_obs = false;
+        let mut obs_from_frame = false;
         if modules.events {
             out_m3d = self
                 .m3d
@@ -299,7 +307,7 @@ impl Tracker {
             let view = self.m3d.event_frame(Side::Left);
             have_obs = self
                 .obs
-                .set_from_edges(view.image, self.calib.width, self.calib.height)
+                .set_from_event_counts(view.counts, self.calib.width, self.calib.height)
                 .is_ok();
         }
         sc.end(Stage::Events);
@@ -311,8 +319,14 @@ impl Tracker {
                     out_m3d = f;
                 }
             }
-            if !modules.events {
+            // Slow motion fires few events but leaves the frame sharp: then the frame's edges are the
+            // better observation (fast motion: the reverse, the frame blurs and events abound).
+            if !modules.events
+                || !have_obs
+                || self.obs.edge_count() < FRAME_PREFERRED_BELOW_EVENT_PIXELS
+            {
                 have_obs = self.obs.set_from_frame(left).is_ok();
+                obs_from_frame = have_obs;
             }
         }
         sc.end(Stage::M3d);
@@ -360,10 +374,16 @@ impl Tracker {
             };
             let due = self.steps % u64::from(self.config.rpf_every_k.max(1)) == 0;
             let skip_rpf = degrade == Some(Stage::Rpf);
-            let enough = have_obs && self.obs.edge_count() >= MIN_OBSERVED_EDGES;
+            // A sparse event window (slow motion) says little about the pose: hold the prediction
+            // until it fills or a frame arrives.
+            let needed = if obs_from_frame { MIN_OBSERVED_EDGES } else { MIN_EVENT_PIXELS };
+            let enough = have_obs && self.obs.edge_count() >= needed;
             sc.begin();
             if due && enough && !skip_rpf {
-                let hypotheses = modules.rpf && degrade.is_none();
+                // A sharp frame refines best from the last pose (its texture edges make the ray search
+                // ambiguous); the ray hypotheses run on event windows, around M3D's centre.
+                let hypotheses = modules.rpf && degrade.is_none() && !obs_from_frame;
+                let centre_in = if obs_from_frame { self.pose.translation.vector } else { centre_in };
                 let filter = if hypotheses {
                     &mut self.rpf
                 } else {
@@ -372,7 +392,7 @@ impl Tracker {
                 rpf_out = Some(filter.step(&self.obs, centre_in, pivot));
             }
             sc.end(Stage::Rpf);
-            Some(rpf_out.unwrap_or_else(|| hold(centre_in, pivot)))
+            Some(rpf_out.unwrap_or_else(|| hold(predicted_centre, pivot)))
         };
 
         if let Some(r) = result {
@@ -419,6 +439,7 @@ impl Tracker {
 
     /// Takes the step's refined (or held) pose, updates the motion model, the AMQ and the lost test.
     fn update_track(&mut self, r: &RpfResult, refined: bool) {
+        let refined_before = core::mem::replace(&mut self.refined_last, refined);
         let jump = (r.pose.translation.vector - self.pose.translation.vector).norm();
         if !r.pose.translation.vector.iter().all(|c| c.is_finite())
             || jump > self.config.lost_max_jump_m
@@ -440,8 +461,13 @@ impl Tracker {
             } else {
                 self.config.lost_min_confidence
             });
-            self.rate = r.pose.rotation * self.pose.rotation.inverse();
-            self.velocity = r.pose.translation.vector - self.pose.translation.vector;
+            if refined_before {
+                self.rate = r.pose.rotation * self.pose.rotation.inverse();
+                self.velocity = r.pose.translation.vector - self.pose.translation.vector;
+            } else {
+                self.rate = UnitQuaternion::identity();
+                self.velocity = Vector3::zeros();
+            }
             self.amq.push(r.pose.rotation);
         }
         self.pose = r.pose;
