@@ -39,13 +39,16 @@ fn texture(seed: u64, waves: usize, lo: f64, hi: f64) -> Vec<f32> {
     for _ in 0..waves {
         let kx = (rng.unit() * 12.0 - 6.0).round();
         let ky = (rng.unit() * 12.0 - 6.0).round();
-        w.push((kx, ky, rng.unit() * 6.283, 0.5 + rng.unit()));
+        w.push((kx, ky, rng.unit() * std::f64::consts::TAU, 0.5 + rng.unit()));
     }
     let norm: f64 = w.iter().map(|x| x.3).sum();
     let mut t = vec![0.0f32; TEX * TEX];
     for y in 0..TEX {
         for x in 0..TEX {
-            let (u, v) = (x as f64 / TEX as f64 * 6.283, y as f64 / TEX as f64 * 6.283);
+            let (u, v) = (
+                x as f64 / TEX as f64 * std::f64::consts::TAU,
+                y as f64 / TEX as f64 * std::f64::consts::TAU,
+            );
             let s: f64 = w
                 .iter()
                 .map(|&(kx, ky, ph, a)| a * (kx * u + ky * v + ph).sin())

@@ -7,7 +7,7 @@ mod m3d_support;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use m3d_support::{event_windows, Scene};
-use posestreamer_tracker::m3d::cluster::Clusterer;
+use posestreamer_tracker::m3d::cluster::{ClusterParams, Clusterer};
 use posestreamer_tracker::m3d::{M3d, M3dConfig};
 use std::hint::black_box;
 
@@ -50,9 +50,14 @@ fn bench(cr: &mut Criterion) {
             [rnd() * 0.05, rnd() * 0.05]
         });
     }
+    let params = ClusterParams {
+        lambda: 0.3,
+        tau: 0.5,
+        motion_std_floor: 0.5,
+    };
     cr.bench_function("cluster_eq1_512pts", |bch| {
         bch.iter(|| {
-            c.cluster(black_box(&pos), black_box(&mot), 346, 260, 0.3, 0.5, 0.5);
+            c.cluster(black_box(&pos), black_box(&mot), 346, 260, &params);
             black_box(c.label(0))
         });
     });

@@ -34,6 +34,17 @@ pub struct Clusterer {
     len: usize,
 }
 
+/// The parameters of Eq. (1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClusterParams {
+    /// Weight λ of the normalised position (paper: 0.3).
+    pub lambda: f32,
+    /// Linking distance τ in z-scored feature space.
+    pub tau: f32,
+    /// Smallest spread Δp is divided by, px (0 = Eq. (1) verbatim).
+    pub motion_std_floor: f32,
+}
+
 /// Summary of one cluster.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClusterInfo {
@@ -76,10 +87,13 @@ impl Clusterer {
         motion: &[[f32; 2]],
         width: usize,
         height: usize,
-        lambda: f32,
-        tau: f32,
-        motion_std_floor: f32,
+        params: &ClusterParams,
     ) {
+        let ClusterParams {
+            lambda,
+            tau,
+            motion_std_floor,
+        } = *params;
         assert_eq!(pos.len(), motion.len());
         let n = pos.len().min(self.capacity());
         let (iw, ih) = (1.0 / width.max(1) as f32, 1.0 / height.max(1) as f32);
@@ -129,12 +143,10 @@ impl Clusterer {
                 }
             }
         }
-        for i in 0..n {
-            self.motion_sum[i] = 0.0;
-        }
-        for i in 0..n {
+        self.motion_sum[..n].fill(0.0);
+        for (i, m) in motion.iter().enumerate().take(n) {
             let r = self.find(i);
-            self.motion_sum[r] += libm::hypotf(motion[i][0], motion[i][1]);
+            self.motion_sum[r] += libm::hypotf(m[0], m[1]);
         }
         self.len = n;
     }
@@ -182,9 +194,16 @@ impl Clusterer {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)]
 mod test {
     use super::*;
     use proptest::prelude::*;
+
+    const P0: ClusterParams = ClusterParams {
+        lambda: 0.3,
+        tau: 0.5,
+        motion_std_floor: 0.0,
+    };
 
     #[test]
     fn moving_blob_separates_from_static_background() {
@@ -201,7 +220,7 @@ mod test {
             mot.push([3.0 + (i % 3) as f32 * 0.05, 0.1]);
         }
         let mut c = Clusterer::new(512);
-        c.cluster(&pos, &mot, 346, 260, 0.3, 0.5, 0.0);
+        c.cluster(&pos, &mot, 346, 260, &P0);
         let obj = c.label(60);
         for i in 60..90 {
             assert_eq!(c.label(i), obj);
@@ -223,7 +242,7 @@ mod test {
             let pos: Vec<[f32; 2]> = pts.iter().map(|p| [p.0, p.1]).collect();
             let mot: Vec<[f32; 2]> = pts.iter().map(|p| [p.2, p.3]).collect();
             let mut c = Clusterer::new(64);
-            c.cluster(&pos, &mot, 346, 260, 0.3, 0.5, 0.0);
+            c.cluster(&pos, &mot, 346, 260, &P0);
             let n = pos.len();
             // Reference: the same z-scored features, computed in f64.
             let mut f = vec![[0.0f64; 4]; n];

@@ -14,7 +14,7 @@ use alloc::vec::Vec;
 
 /// Vector width the template rows are padded to (one AVX register of `f32`).
 const LANE_PAD: usize = 8;
-/// Two consecutive steps that nearly cancel (|δ_k + δ_{k−1}| below this, px) mean the solution oscillates
+/// Two consecutive steps that nearly cancel (`|δ_k + δ_{k−1}|` below this, px) mean the solution oscillates
 /// around a pixel-grid artefact: take the midpoint and stop (as OpenCV does).
 const OSCILLATION_PX: f32 = 0.01;
 /// Scharr's 3×3 kernel sums to 32 × the derivative (weights 3, 10, 3 times the central difference 2).
@@ -283,10 +283,10 @@ impl Lk {
         let mut h = [[0.0f32; P]; 2];
         let mut rows3 = [[0.0f32; P]; 3];
         lerp_row(img, ix, iy, ax, buf, &mut h[0]);
-        for r in 0..2 {
+        for (r, row) in rows3.iter_mut().take(2).enumerate() {
             lerp_row(img, ix, iy + r as isize + 1, ax, buf, &mut h[1]);
             for c in 0..P {
-                rows3[r][c] = h[0][c] + ay * (h[1][c] - h[0][c]);
+                row[c] = h[0][c] + ay * (h[1][c] - h[0][c]);
             }
             h[0] = h[1];
         }
@@ -326,7 +326,8 @@ impl Lk {
         let tr = a11 + a22;
         let disc = libm::sqrtf((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12);
         let min_eig = (tr - disc) * 0.5 / area;
-        if !(min_eig >= self.params.min_eig) || !(det > f32::EPSILON) {
+        if min_eig.is_nan() || min_eig < self.params.min_eig || det.is_nan() || det <= f32::EPSILON
+        {
             return None;
         }
         Some(Tensor {

@@ -266,7 +266,7 @@ impl M3dConfig {
         if !(self.depth_max_m > self.depth_min_m && self.depth_max_m.is_finite()) {
             return bad("depth_max_m", self.depth_max_m);
         }
-        if !(self.centre_depth_offset_m.abs() < 10.0) {
+        if !self.centre_depth_offset_m.is_finite() || self.centre_depth_offset_m.abs() >= 10.0 {
             return bad("centre_depth_offset_m", self.centre_depth_offset_m);
         }
         if !(self.lk_min_eig >= 0.0 && self.lk_min_eig.is_finite()) {
@@ -642,31 +642,20 @@ impl Engine {
             .cfg
             .cluster_motion_std_floor_px
             .max(self.cfg.cluster_motion_std_floor_rel * mean_motion);
-        self.clusterer.cluster(
-            &t.prev_pts[..n],
-            &t.motion[..n],
-            w,
-            h,
-            self.cfg.cluster_lambda,
-            self.cfg.cluster_tau,
-            floor,
-        );
+        let params = cluster::ClusterParams {
+            lambda: self.cfg.cluster_lambda,
+            tau: self.cfg.cluster_tau,
+            motion_std_floor: floor,
+        };
+        self.clusterer
+            .cluster(&t.prev_pts[..n], &t.motion[..n], w, h, &params);
         let mut best: Option<(f32, usize)> = None;
-        #[cfg(feature = "std")]
-        if std::env::var_os("M3D_DEBUG").is_some() {
-            for c in self.clusterer.clusters() {
-                if c.len > 1 {
-                    std::eprint!("[{} {:.2}] ", c.len, c.mean_motion_px);
-                }
-            }
-            std::eprintln!();
-        }
         for c in self.clusterer.clusters() {
             if c.len < MIN_CLUSTER_POINTS || c.mean_motion_px < self.cfg.cluster_min_motion_px {
                 continue;
             }
             let score = c.len as f32 * c.mean_motion_px;
-            if best.is_none_or(|b| score > b.0) {
+            if best.map_or(true, |b| score > b.0) {
                 best = Some((score, c.root));
             }
         }
@@ -981,7 +970,7 @@ impl Engine {
                 continue;
             }
             let mean = (u64::from(cost[d]) << 16) / u64::from(count[d]);
-            if best.is_none_or(|b| mean < b.0) {
+            if best.map_or(true, |b| mean < b.0) {
                 best = Some((mean, d));
             }
         }
