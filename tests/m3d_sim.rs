@@ -138,9 +138,11 @@ fn seconds() -> f64 {
         .unwrap_or(1.2)
 }
 
-/// The target in every bin of scene a. NOT MET (ignored, measured figures in the note):
-/// 6 s, seed 1: see the report; with 1.2 s: Regular 11.3 / 24.2 mm, Medium 7.8 / 16.7 mm,
-/// Faster 13.8 / 35.8 mm (median / p95). Run with `--ignored` to re-measure.
+/// The target in every bin of scene a. NOT MET (ignored). Measured with
+/// `M3D_SIM_SECONDS=6 cargo test --release --test m3d_sim -- --ignored --nocapture` (seed 1,
+/// median / p95): Regular 10.2 / 25.0 mm (n 829), Medium 6.8 / 15.0 mm (n 757), Faster 18.8 /
+/// 39.9 mm (n 1334), Extreme 30.0 / 45.4 mm (n 433). At 110 rad/s the cube turns 12° per 2 ms window:
+/// tracks live a few windows and the cluster covers only part of the cube.
 #[test]
 #[ignore = "target not met yet: scene a Regular and Faster bins (see the doc comment)"]
 fn scene_a_centre_error_every_speed_bin() {
@@ -149,9 +151,11 @@ fn scene_a_centre_error_every_speed_bin() {
     assert!(fails.is_empty(), "{fails:?}");
 }
 
-/// The target in every bin of scene b. NOT MET (ignored): the Medium bin right after the
-/// release (about 10 windows, before the outline bias has converged) has 17.5 / 23.6 mm; Regular
-/// holds no centre at all (the pendulum is held still: no events). Run with `--ignored`.
+/// The target in every bin of scene b. NOT MET (ignored). Measured as for scene a (6 s):
+/// Regular 11.3 / 26.6 mm (n 34; 166 windows without a centre: the pendulum is held still before
+/// its release and turns at the ends of its swing, so there are few or no events), Medium 5.8 /
+/// 23.6 mm (n 125), Faster 6.6 / 19.4 mm (n 2014), Extreme 5.9 / 12.7 mm (n 491). Windows where the
+/// cube is outside the right camera have no centre (counted as missing).
 #[test]
 #[ignore = "target not met yet: scene b Medium, no Regular centres (see the doc comment)"]
 fn scene_b_centre_error_every_speed_bin() {

@@ -137,9 +137,14 @@ impl Clusterer {
                     d2[j] = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3;
                 }
             }
+            // Root of i, kept current across the unions below (saves one find per link).
+            let mut ri = self.find(i);
             for j in 0..m {
                 if self.d2[j] <= tau2 {
-                    self.union(i, i + 1 + j);
+                    let rj = self.find(i + 1 + j);
+                    if rj != ri {
+                        ri = self.link(ri, rj);
+                    }
                 }
             }
         }
@@ -160,11 +165,8 @@ impl Clusterer {
         i
     }
 
-    fn union(&mut self, a: usize, b: usize) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        if ra == rb {
-            return;
-        }
+    /// Joins the trees of roots `ra` ≠ `rb`; returns the surviving root.
+    fn link(&mut self, ra: usize, rb: usize) -> usize {
         // Larger tree keeps its root; on a tie the smaller index (deterministic).
         let (keep, gone) =
             if self.size[ra] > self.size[rb] || (self.size[ra] == self.size[rb] && ra < rb) {
@@ -174,6 +176,7 @@ impl Clusterer {
             };
         self.parent[gone] = keep as u16;
         self.size[keep] += self.size[gone];
+        keep
     }
 
     /// The cluster label (root index) of point `i` of the last call.
