@@ -106,7 +106,7 @@ fn bench_mesh(c: &mut Criterion, name: &str, mesh: &Mesh, p: &Isometry3<f64>) {
                     samples: false,
                 },
             )
-        })
+        });
     });
     g.throughput(Throughput::Elements(covered));
     g.bench_function("pixels fill", |b| {
@@ -122,10 +122,10 @@ fn bench_mesh(c: &mut Criterion, name: &str, mesh: &Mesh, p: &Isometry3<f64>) {
                     samples: false,
                 },
             )
-        })
+        });
     });
     g.bench_function("pixels fill+edges+samples", |b| {
-        b.iter(|| r.render(mesh, black_box(p), &CAM, &mut t, Passes::ALL))
+        b.iter(|| r.render(mesh, black_box(p), &CAM, &mut t, Passes::ALL));
     });
     // Reference: euc at the same size, same triangles, backface culling, depth test.
     let rot = p.rotation.to_rotation_matrix().matrix().cast::<f32>();
@@ -161,7 +161,7 @@ fn bench_mesh(c: &mut Criterion, name: &str, mesh: &Mesh, p: &Isometry3<f64>) {
                 &mut color,
                 Some(&mut depth),
             );
-        })
+        });
     });
     g.bench_function("ours fill (includes clear and transform)", |b| {
         b.iter(|| {
@@ -176,7 +176,7 @@ fn bench_mesh(c: &mut Criterion, name: &str, mesh: &Mesh, p: &Isometry3<f64>) {
                     samples: false,
                 },
             )
-        })
+        });
     });
     g.finish();
 }
@@ -194,10 +194,10 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("raster/cube_roi96");
     g.throughput(Throughput::Elements(1));
     g.bench_function("score render (fill + samples)", |b| {
-        b.iter(|| r.render(&cube, black_box(&p), &CAM, &mut t, Passes::SCORE))
+        b.iter(|| r.render(&cube, black_box(&p), &CAM, &mut t, Passes::SCORE));
     });
     g.bench_function("samples only", |b| {
-        b.iter(|| r.render(&cube, black_box(&p), &CAM, &mut t, Passes::SAMPLES))
+        b.iter(|| r.render(&cube, black_box(&p), &CAM, &mut t, Passes::SAMPLES));
     });
     g.finish();
 }

@@ -45,8 +45,8 @@ fn benches(c: &mut Criterion) {
     g.bench_function("observation from event counts 346x260 (edges + EDT)", |b| {
         b.iter(|| {
             obs.set_from_event_counts(black_box(&counts), CALIB.width, CALIB.height)
-                .unwrap()
-        })
+                .unwrap();
+        });
     });
     let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
     let c0 = truth.translation.vector;
@@ -60,7 +60,7 @@ fn benches(c: &mut Criterion) {
         r.refine_iterations
     );
     g.bench_function("step 64 hypotheses 96x96 ROI, 8 LM iterations", |b| {
-        b.iter(|| rpf.step(black_box(&obs), moved, pivot))
+        b.iter(|| rpf.step(black_box(&obs), moved, pivot));
     });
     let mut no_refine = Rpf::new(
         RpfConfig {
@@ -71,7 +71,7 @@ fn benches(c: &mut Criterion) {
         &mesh,
     );
     g.bench_function("step 64 hypotheses 96x96 ROI, no refinement", |b| {
-        b.iter(|| no_refine.step(black_box(&obs), moved, pivot))
+        b.iter(|| no_refine.step(black_box(&obs), moved, pivot));
     });
     let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
     println!(
@@ -80,7 +80,7 @@ fn benches(c: &mut Criterion) {
     );
     g.sample_size(10);
     g.bench_function("initialise cube 346x260 (4608-rotation grid)", |b| {
-        b.iter(|| init.initialise(black_box(&obs), c0))
+        b.iter(|| init.initialise(black_box(&obs), c0));
     });
     g.finish();
 }

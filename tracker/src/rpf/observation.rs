@@ -289,15 +289,15 @@ impl Observation {
         last.fill(NONE);
         for y in 0..h {
             let row = y * w;
-            for x in 0..w {
+            for (x, l) in last.iter_mut().enumerate() {
                 if self.edges[row + x] != 0 {
-                    last[x] = y as i32;
+                    *l = y as i32;
                 }
-                self.near_row[row + x] = last[x];
-                self.sq[row + x] = if last[x] == NONE {
+                self.near_row[row + x] = *l;
+                self.sq[row + x] = if *l == NONE {
                     FAR_SQ
                 } else {
-                    let d = (y as i32 - last[x]) as f32;
+                    let d = (y as i32 - *l) as f32;
                     d * d
                 };
             }
@@ -305,16 +305,16 @@ impl Observation {
         last.fill(NONE);
         for y in (0..h).rev() {
             let row = y * w;
-            for x in 0..w {
+            for (x, l) in last.iter_mut().enumerate() {
                 if self.edges[row + x] != 0 {
-                    last[x] = y as i32;
+                    *l = y as i32;
                 }
-                if last[x] != NONE {
-                    let d = (last[x] - y as i32) as f32;
+                if *l != NONE {
+                    let d = (*l - y as i32) as f32;
                     let d2 = d * d;
                     if d2 < self.sq[row + x] {
                         self.sq[row + x] = d2;
-                        self.near_row[row + x] = last[x];
+                        self.near_row[row + x] = *l;
                     }
                 }
             }

@@ -5,9 +5,11 @@
 //!   nearest observed edge (the distance transform);
 //! - observation → model: per observed edge pixel of the region that the rendered mask does not
 //!   cover, the distance to the nearest visible silhouette segment. Edges inside the object (texture,
-//!   stickers) are covered and ignored, so they cannot pull the silhouette inwards. Update on the left, about the object's
-//! centre: `R ← exp(ω) R`, `t ← t + v` (camera frame), so rotation and translation stay decoupled.
-//! Each iteration renders once; the iteration count is capped by the caller.
+//!   stickers) are covered and ignored, so they cannot pull the silhouette inwards.
+//!
+//! Update on the left, about the object's centre: `R ← exp(ω) R`, `t ← t + v` (camera frame), so
+//! rotation and translation stay decoupled. Each iteration renders once; the iteration count is
+//! capped by the caller.
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
