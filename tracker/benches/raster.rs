@@ -79,6 +79,23 @@ impl Pipeline for EucScene<'_> {
     }
 }
 
+/// On-CPU time of this thread, ns (Linux `schedstat`; 0 elsewhere): the one-core cost on a shared box.
+fn cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
+}
+
+/// Mean on-CPU time of `f` over `n` runs, µs.
+fn cpu_us(n: u32, mut f: impl FnMut()) -> f64 {
+    let t0 = cpu_ns();
+    for _ in 0..n {
+        f();
+    }
+    (cpu_ns() - t0) as f64 / f64::from(n) / 1e3
+}
+
 fn bench_mesh(c: &mut Criterion, name: &str, mesh: &Mesh, p: &Isometry3<f64>) {
     let mut r = Rasterizer::new(mesh, 1024);
     let mut t = RenderTarget::new(W, H);
@@ -90,6 +107,19 @@ fn bench_mesh(c: &mut Criterion, name: &str, mesh: &Mesh, p: &Isometry3<f64>) {
         stats.triangles,
         covered,
         stats.fragments
+    );
+    let fill = Passes {
+        fill: true,
+        edge_map: false,
+        samples: false,
+    };
+    let us = cpu_us(300, || {
+        black_box(r.render(mesh, p, &CAM, &mut t, fill));
+    });
+    println!(
+        "{name}: on-CPU fill {us:.1} µs = {:.2} M triangles/s, {:.1} M pixels/s",
+        mesh.faces().len() as f64 / us,
+        covered as f64 / us
     );
     let mut g = c.benchmark_group(format!("raster/{name}"));
     g.throughput(Throughput::Elements(mesh.faces().len() as u64));
@@ -191,6 +221,10 @@ fn benches(c: &mut Criterion) {
     let mut t = RenderTarget::new(96, 96);
     t.set_roi(Roi::centred(179.0, 126.0, 96)).unwrap();
     let p = pose(0.45);
+    let us = cpu_us(2000, || {
+        black_box(r.render(&cube, &p, &CAM, &mut t, Passes::SCORE));
+    });
+    println!("cube_roi96: on-CPU score render {us:.1} µs");
     let mut g = c.benchmark_group("raster/cube_roi96");
     g.throughput(Throughput::Elements(1));
     g.bench_function("score render (fill + samples)", |b| {

@@ -21,6 +21,24 @@ const CALIB: StereoCalib = StereoCalib {
     baseline_m: 0.1,
 };
 
+/// On-CPU time of this thread, ns (Linux `schedstat`; 0 elsewhere). The build machine is shared, so
+/// wall-clock figures include waiting for a core; this is the one-core cost.
+fn cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
+}
+
+/// Mean on-CPU time of `f` over `n` runs, µs.
+fn cpu_us(n: u32, mut f: impl FnMut()) -> f64 {
+    let t0 = cpu_ns();
+    for _ in 0..n {
+        f();
+    }
+    (cpu_ns() - t0) as f64 / f64::from(n) / 1e3
+}
+
 fn benches(c: &mut Criterion) {
     let mesh = Mesh::cube(0.057);
     let truth = Isometry3::from_parts(
@@ -74,6 +92,19 @@ fn benches(c: &mut Criterion) {
         b.iter(|| no_refine.step(black_box(&obs), moved, pivot));
     });
     let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+    println!(
+        "on-CPU: observation {:.0} µs, step {:.0} µs, step without refinement {:.0} µs, init {:.0} µs",
+        cpu_us(200, || obs.set_from_event_counts(&counts, CALIB.width, CALIB.height).unwrap()),
+        cpu_us(500, || {
+            black_box(rpf.step(&obs, moved, pivot));
+        }),
+        cpu_us(500, || {
+            black_box(no_refine.step(&obs, moved, pivot));
+        }),
+        cpu_us(20, || {
+            black_box(init.initialise(&obs, c0));
+        }),
+    );
     println!(
         "init: {} grid rotations after symmetry reduction",
         init.rotations().len()
