@@ -101,12 +101,8 @@ fn sequence_directory_round_trips_the_in_process_streams() {
             1.0
         };
         let want = [qs.w, qs.i, qs.j, qs.k];
-        for k in 0..4 {
-            assert!(
-                (sign * want[k] - p.orientation_wxyz[k]).abs() <= 1e-9,
-                "q at {}",
-                p.t_us
-            );
+        for (w, got) in want.iter().zip(p.orientation_wxyz) {
+            assert!((sign * w - got).abs() <= 1e-9, "q at {}", p.t_us);
         }
         for (k, v) in [t.x, t.y, t.z].iter().enumerate() {
             assert!((v - p.position_m[k]).abs() <= 1e-9, "t at {}", p.t_us);
@@ -150,6 +146,32 @@ fn sim_cli_writes_a_sequence_and_prints_bins() {
     let seq = SequenceDir::open(&dir).unwrap();
     assert_eq!(seq.info().seed, 3);
     assert_eq!(seq.frames().unwrap().peek_t_us().unwrap(), Some(4000));
+
+    // --object: the written model (OBJ + MTL) loads back as the watched object.
+    let dir2 = tmp("seq_cli_object");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_posestreamer"))
+        .args([
+            "sim",
+            "--scene",
+            "a",
+            "--seconds",
+            "0.04",
+            "--quiet",
+            "--object",
+        ])
+        .arg(seq.model_path())
+        .arg("--out")
+        .arg(&dir2)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let seq2 = SequenceDir::open(&dir2).unwrap();
+    assert_eq!(seq2.info().symmetry, "none");
+    std::fs::remove_dir_all(&dir2).unwrap();
 
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_posestreamer"))
         .args(["sim", "--scene", "z", "--out"])

@@ -44,7 +44,10 @@ pub(crate) struct EyeSim {
     c_on: Vec<f32>,
     c_off: Vec<f32>,
     ready_us: Vec<u64>,
-    prev_bbox: Option<Rect>,
+    /// Per instance (object, occluders): its pixel box at the previous render.
+    prev_bbox: Vec<Option<Rect>>,
+    /// Disjoint regions to re-render this step.
+    regions: Vec<Rect>,
     raster: Raster,
     buf: Vec<[f32; 3]>,
     pub events_on: bool,
@@ -95,7 +98,8 @@ impl EyeSim {
             c_on,
             c_off,
             ready_us: vec![0; n],
-            prev_bbox: None,
+            prev_bbox: Vec::new(),
+            regions: Vec::new(),
             raster: Raster::new(cfg.render.samples_per_pixel),
             buf: Vec::new(),
             events_on: true,
@@ -134,7 +138,9 @@ impl EyeSim {
             s.cur_l[i] = l;
             s.ref_l[i] = l;
         }
-        s.prev_bbox = Raster::bbox(&calib, &inst);
+        s.prev_bbox = (0..inst.len())
+            .map(|i| Raster::bbox(&calib, &inst[i..=i]))
+            .collect();
         s
     }
 
@@ -170,14 +176,8 @@ impl EyeSim {
             .max(1);
         let t1 = t0 + dt;
         let inst = world.instances(t1, self.eye_x);
-        let bbox = Raster::bbox(&self.calib, &inst);
-        let (w, h) = (self.calib.width, self.calib.height);
-        let region = if world.global_change() {
-            Some(Rect::full(w, h))
-        } else {
-            Rect::union(self.prev_bbox, bbox)
-        };
-        self.prev_bbox = bbox;
+        let w = self.calib.width;
+        self.update_regions(&inst, world.global_change());
         let k1 = world.illumination(t1) as f32;
         let k_base = world.cfg.lighting.illumination as f32;
         let eps = ep.log_eps as f32;
@@ -190,7 +190,8 @@ impl EyeSim {
         let accumulate = self.frames_on && t0 >= exp_s && t1 <= exp_e;
         let mut max_dl = 0.0f32;
         self.step_events.clear();
-        if let Some(region) = region {
+        let regions = core::mem::take(&mut self.regions);
+        for &region in &regions {
             self.raster.render(
                 &self.calib,
                 &inst,
@@ -229,6 +230,7 @@ impl EyeSim {
                 }
             }
         }
+        self.regions = regions;
         if self.events_on {
             self.noise_events(t0, t1);
             self.step_events
@@ -245,6 +247,42 @@ impl EyeSim {
             self.finish_frame(world, exp_e - exp_s);
         } else if !self.frames_on && t1 >= exp_e {
             self.frame_k += 1;
+        }
+    }
+
+    /// The disjoint pixel rectangles that can change between the previous render and this one: per
+    /// instance the union of its boxes then and now, overlapping rectangles merged.
+    fn update_regions(&mut self, inst: &[crate::raster::Instance<'_>], global: bool) {
+        self.regions.clear();
+        if global {
+            self.regions
+                .push(Rect::full(self.calib.width, self.calib.height));
+        }
+        self.prev_bbox.resize(inst.len(), None);
+        for i in 0..inst.len() {
+            let now = Raster::bbox(&self.calib, &inst[i..=i]);
+            if !global {
+                if let Some(r) = Rect::union(self.prev_bbox[i], now) {
+                    self.regions.push(r);
+                }
+            }
+            self.prev_bbox[i] = now;
+        }
+        // Merge until disjoint (a handful of rectangles).
+        let mut merged = true;
+        while merged {
+            merged = false;
+            'outer: for a in 0..self.regions.len() {
+                for b in a + 1..self.regions.len() {
+                    if self.regions[a].intersects(&self.regions[b]) {
+                        let rb = self.regions.swap_remove(b);
+                        self.regions[a] =
+                            Rect::union(Some(self.regions[a]), Some(rb)).unwrap_or(rb);
+                        merged = true;
+                        break 'outer;
+                    }
+                }
+            }
         }
     }
 

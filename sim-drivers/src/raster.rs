@@ -45,6 +45,9 @@ impl Rect {
             (None, b) => b,
         }
     }
+    pub const fn intersects(&self, o: &Self) -> bool {
+        self.x0 < o.x1 && o.x0 < self.x1 && self.y0 < o.y1 && o.y0 < self.y1
+    }
     pub const fn full(w: u32, h: u32) -> Self {
         Self {
             x0: 0,

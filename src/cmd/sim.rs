@@ -28,6 +28,9 @@ pub struct SimArgs {
     /// Board profile whose `[sim]`, `[sensors]` (frame rate, exposure) and `[calibration]` apply.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Object mesh (OBJ, PLY or STL; metres, origin at its centre) instead of the Rubik's cube.
+    #[arg(long)]
+    pub object: Option<PathBuf>,
     /// Sequence name written to sequence.toml; default: `scene-<s>-seed-<n>`.
     #[arg(long)]
     pub name: Option<String>,
@@ -53,6 +56,9 @@ pub fn sim_config(args: &SimArgs, profile: &Profile) -> Result<SimConfig, CmdErr
     cfg.events.contrast_sigma = profile.sim.contrast_sigma;
     cfg.events.refractory_us = profile.sim.refractory_us;
     cfg.events.noise_rate_hz = profile.sim.noise_rate_hz;
+    if let Some(path) = &args.object {
+        cfg = cfg.with_object(posestreamer_drivers::mesh::load_mesh(path)?);
+    }
     cfg.validate()?;
     Ok(cfg)
 }
