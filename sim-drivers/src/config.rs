@@ -100,8 +100,10 @@ pub struct EventParams {
     pub min_threshold: f64,
     /// Refractory period after an event, µs.
     pub refractory_us: u32,
-    /// Background (shot) noise events per pixel, Hz (Poisson).
+    /// Background (shot) noise events per pixel, Hz (Poisson, random polarity).
     pub noise_rate_hz: f64,
+    /// Leak events per pixel, Hz (Poisson, ON: the reference level drifting down).
+    pub leak_rate_hz: f64,
     /// ε of `log(ε + I)`, I linear luminance with 1 = white under full light.
     pub log_eps: f64,
     /// Adaptive step, photometric part: the largest change of log intensity a global illumination
@@ -123,6 +125,7 @@ impl Default for EventParams {
             min_threshold: 0.05,
             refractory_us: 500,
             noise_rate_hz: 0.1,
+            leak_rate_hz: 0.01,
             log_eps: 1e-3,
             max_log_step_fraction: 0.5,
             max_motion_per_step_px: 0.2,
@@ -448,6 +451,7 @@ impl SimConfig {
         self.rgb.shot_noise = false;
         self.rgb.read_noise_e = 0.0;
         self.events.noise_rate_hz = 0.0;
+        self.events.leak_rate_hz = 0.0;
         if let Some(d) = &mut self.damage {
             d.gaussian_sigma = 0.0;
             d.salt_pepper_rate = 0.0;
@@ -497,6 +501,7 @@ impl SimConfig {
         check("events.contrast_sigma", e.contrast_sigma, 0.0, 1.0)?;
         check("events.min_threshold", e.min_threshold, 1e-3, 5.0)?;
         check("events.noise_rate_hz", e.noise_rate_hz, 0.0, 1e5)?;
+        check("events.leak_rate_hz", e.leak_rate_hz, 0.0, 1e5)?;
         check("events.log_eps", e.log_eps, 1e-9, 1.0)?;
         check(
             "events.max_log_step_fraction",

@@ -29,7 +29,7 @@ pub struct EyeStats {
     pub steps_at_min: u64,
     /// Signal events emitted.
     pub signal_events: u64,
-    /// Noise events emitted.
+    /// Noise and leak events emitted.
     pub noise_events: u64,
 }
 
@@ -56,6 +56,7 @@ pub(crate) struct EyeSim {
     noise_rng: SplitMix64,
     noise_mean_gap_us: f64,
     next_noise_us: f64,
+    leak_share: f64,
     pub frames_on: bool,
     frame_k: u64,
     acc: Vec<[f32; 3]>,
@@ -79,7 +80,12 @@ impl EyeSim {
         let c_on: Vec<f32> = (0..n).map(|_| draw()).collect();
         let c_off: Vec<f32> = (0..n).map(|_| draw()).collect();
         let extra = cfg.damage.as_ref().map_or(0.0, |d| d.extra_event_noise_hz);
-        let rate = (e.noise_rate_hz + extra) * n as f64;
+        let rate = (e.noise_rate_hz + extra + e.leak_rate_hz) * n as f64;
+        let leak_share = if rate > 0.0 {
+            e.leak_rate_hz * n as f64 / rate
+        } else {
+            0.0
+        };
         let mut noise_rng = SplitMix64::derive(cfg.seed, "event-noise", eye as u64);
         let noise_mean_gap_us = if rate > 0.0 {
             1e6 / rate
@@ -108,6 +114,7 @@ impl EyeSim {
             noise_rng,
             noise_mean_gap_us,
             next_noise_us,
+            leak_share,
             frames_on: true,
             frame_k: 0,
             acc: vec![[0.0; 3]; n],
@@ -362,7 +369,8 @@ impl EyeSim {
         while self.next_noise_us <= t1 as f64 {
             let t = (self.next_noise_us.ceil() as u64).max(t0 + 1);
             let pix = self.noise_rng.below(w * h);
-            let on = self.noise_rng.next_u64() & 1 == 1;
+            let leak = self.noise_rng.next_f64() < self.leak_share;
+            let on = leak || self.noise_rng.next_u64() & 1 == 1;
             self.step_events.push(Event {
                 t_us: t.min(t1),
                 x: (pix % w) as u16,
