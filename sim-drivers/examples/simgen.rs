@@ -1,4 +1,5 @@
-//! Generates a scene in memory and prints speed bins, timing and event counts.
+//! Generates a scene in memory and prints speed bins, timing and event counts:
+//! `simgen SCENE SECONDS [bins-only]`.
 #![allow(clippy::unwrap_used)]
 use posestreamer_hal::{Event, EventSource, StereoFrameSource};
 use posestreamer_sim::{SceneKind, SimConfig, SimRig};
@@ -38,13 +39,6 @@ fn main() {
         while f.peek_t_us().unwrap().is_some_and(|t| t < until) {
             f.capture(&mut a, &mut b).unwrap();
             nf += 1;
-            if nf % 10 == 0 {
-                for (img, side) in [(&a, "l"), (&b, "r")] {
-                    let mut out = format!("P6 {} {} 255\n", 346, 260).into_bytes();
-                    out.extend_from_slice(img);
-                    std::fs::write(format!("/tmp/simframe_{scene}_{nf}_{side}.ppm"), out).unwrap();
-                }
-            }
         }
         if until > 100_000_000 {
             break;
