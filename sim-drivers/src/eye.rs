@@ -29,7 +29,7 @@ pub struct EyeStats {
     pub steps_at_min: u64,
     /// Signal events emitted.
     pub signal_events: u64,
-    /// Noise events emitted.
+    /// Noise and leak events emitted.
     pub noise_events: u64,
 }
 
@@ -44,7 +44,10 @@ pub(crate) struct EyeSim {
     c_on: Vec<f32>,
     c_off: Vec<f32>,
     ready_us: Vec<u64>,
-    prev_bbox: Option<Rect>,
+    /// Per instance (object, occluders): its pixel box at the previous render.
+    prev_bbox: Vec<Option<Rect>>,
+    /// Disjoint regions to re-render this step.
+    regions: Vec<Rect>,
     raster: Raster,
     buf: Vec<[f32; 3]>,
     pub events_on: bool,
@@ -53,6 +56,7 @@ pub(crate) struct EyeSim {
     noise_rng: SplitMix64,
     noise_mean_gap_us: f64,
     next_noise_us: f64,
+    leak_share: f64,
     pub frames_on: bool,
     frame_k: u64,
     acc: Vec<[f32; 3]>,
@@ -76,7 +80,12 @@ impl EyeSim {
         let c_on: Vec<f32> = (0..n).map(|_| draw()).collect();
         let c_off: Vec<f32> = (0..n).map(|_| draw()).collect();
         let extra = cfg.damage.as_ref().map_or(0.0, |d| d.extra_event_noise_hz);
-        let rate = (e.noise_rate_hz + extra) * n as f64;
+        let rate = (e.noise_rate_hz + extra + e.leak_rate_hz) * n as f64;
+        let leak_share = if rate > 0.0 {
+            e.leak_rate_hz * n as f64 / rate
+        } else {
+            0.0
+        };
         let mut noise_rng = SplitMix64::derive(cfg.seed, "event-noise", eye as u64);
         let noise_mean_gap_us = if rate > 0.0 {
             1e6 / rate
@@ -95,7 +104,8 @@ impl EyeSim {
             c_on,
             c_off,
             ready_us: vec![0; n],
-            prev_bbox: None,
+            prev_bbox: Vec::new(),
+            regions: Vec::new(),
             raster: Raster::new(cfg.render.samples_per_pixel),
             buf: Vec::new(),
             events_on: true,
@@ -104,6 +114,7 @@ impl EyeSim {
             noise_rng,
             noise_mean_gap_us,
             next_noise_us,
+            leak_share,
             frames_on: true,
             frame_k: 0,
             acc: vec![[0.0; 3]; n],
@@ -134,7 +145,9 @@ impl EyeSim {
             s.cur_l[i] = l;
             s.ref_l[i] = l;
         }
-        s.prev_bbox = Raster::bbox(&calib, &inst);
+        s.prev_bbox = (0..inst.len())
+            .map(|i| Raster::bbox(&calib, &inst[i..=i]))
+            .collect();
         s
     }
 
@@ -170,14 +183,8 @@ impl EyeSim {
             .max(1);
         let t1 = t0 + dt;
         let inst = world.instances(t1, self.eye_x);
-        let bbox = Raster::bbox(&self.calib, &inst);
-        let (w, h) = (self.calib.width, self.calib.height);
-        let region = if world.global_change() {
-            Some(Rect::full(w, h))
-        } else {
-            Rect::union(self.prev_bbox, bbox)
-        };
-        self.prev_bbox = bbox;
+        let w = self.calib.width;
+        self.update_regions(&inst, world.global_change());
         let k1 = world.illumination(t1) as f32;
         let k_base = world.cfg.lighting.illumination as f32;
         let eps = ep.log_eps as f32;
@@ -190,7 +197,8 @@ impl EyeSim {
         let accumulate = self.frames_on && t0 >= exp_s && t1 <= exp_e;
         let mut max_dl = 0.0f32;
         self.step_events.clear();
-        if let Some(region) = region {
+        let regions = core::mem::take(&mut self.regions);
+        for &region in &regions {
             self.raster.render(
                 &self.calib,
                 &inst,
@@ -229,6 +237,7 @@ impl EyeSim {
                 }
             }
         }
+        self.regions = regions;
         if self.events_on {
             self.noise_events(t0, t1);
             self.step_events
@@ -245,6 +254,42 @@ impl EyeSim {
             self.finish_frame(world, exp_e - exp_s);
         } else if !self.frames_on && t1 >= exp_e {
             self.frame_k += 1;
+        }
+    }
+
+    /// The disjoint pixel rectangles that can change between the previous render and this one: per
+    /// instance the union of its boxes then and now, overlapping rectangles merged.
+    fn update_regions(&mut self, inst: &[crate::raster::Instance<'_>], global: bool) {
+        self.regions.clear();
+        if global {
+            self.regions
+                .push(Rect::full(self.calib.width, self.calib.height));
+        }
+        self.prev_bbox.resize(inst.len(), None);
+        for i in 0..inst.len() {
+            let now = Raster::bbox(&self.calib, &inst[i..=i]);
+            if !global {
+                if let Some(r) = Rect::union(self.prev_bbox[i], now) {
+                    self.regions.push(r);
+                }
+            }
+            self.prev_bbox[i] = now;
+        }
+        // Merge until disjoint (a handful of rectangles).
+        let mut merged = true;
+        while merged {
+            merged = false;
+            'outer: for a in 0..self.regions.len() {
+                for b in a + 1..self.regions.len() {
+                    if self.regions[a].intersects(&self.regions[b]) {
+                        let rb = self.regions.swap_remove(b);
+                        self.regions[a] =
+                            Rect::union(Some(self.regions[a]), Some(rb)).unwrap_or(rb);
+                        merged = true;
+                        break 'outer;
+                    }
+                }
+            }
         }
     }
 
@@ -324,7 +369,8 @@ impl EyeSim {
         while self.next_noise_us <= t1 as f64 {
             let t = (self.next_noise_us.ceil() as u64).max(t0 + 1);
             let pix = self.noise_rng.below(w * h);
-            let on = self.noise_rng.next_u64() & 1 == 1;
+            let leak = self.noise_rng.next_f64() < self.leak_share;
+            let on = leak || self.noise_rng.next_u64() & 1 == 1;
             self.step_events.push(Event {
                 t_us: t.min(t1),
                 x: (pix % w) as u16,
