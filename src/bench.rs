@@ -91,7 +91,10 @@ pub fn generate(
         .iter()
         .map(|&t| {
             let (r, p) = truth.pose_at(t);
-            TimedPose { t_us: t, pose: Isometry3::from_parts(Translation3::from(p), r) }
+            TimedPose {
+                t_us: t,
+                pose: Isometry3::from_parts(Translation3::from(p), r),
+            }
         })
         .collect();
     Ok(BenchSequence {
@@ -153,14 +156,18 @@ impl Clock for TimingClock {
 pub fn sample_pose(s: &PoseSample) -> Isometry3<f64> {
     let [w, x, y, z] = s.orientation_wxyz;
     let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
-    Isometry3::from_parts(Translation3::new(s.position_m[0], s.position_m[1], s.position_m[2]), q)
+    Isometry3::from_parts(
+        Translation3::new(s.position_m[0], s.position_m[1], s.position_m[2]),
+        q,
+    )
 }
 
 /// Runs `config` on `seq` and scores it.
 pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, BenchError> {
     let mesh = Mesh::from_triangles(&seq.mesh.positions, &seq.mesh.triangles, seq.symmetry)
         .map_err(|e| BenchError::Model(format!("{e:?}")))?;
-    let mut tracker = Tracker::new(config, seq.calib, &mesh).map_err(|e| BenchError::Tracker(e.to_string()))?;
+    let mut tracker =
+        Tracker::new(config, seq.calib, &mesh).map_err(|e| BenchError::Tracker(e.to_string()))?;
     let (frames, left, right) = seq.recording.sources();
     let events = config.modules.events;
     let mut runner = Runner::new(
@@ -185,7 +192,10 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
             step_us.push(out.timing.step_us);
         }
         if !out.sample.flags.contains(PoseFlags::LOST) {
-            estimates.push(TimedPose { t_us: out.sample.t_us, pose: sample_pose(&out.sample) });
+            estimates.push(TimedPose {
+                t_us: out.sample.t_us,
+                pose: sample_pose(&out.sample),
+            });
         }
     }
     let model = Model::from_mesh(&seq.mesh.positions, &seq.mesh.triangles)

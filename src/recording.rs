@@ -3,9 +3,7 @@
 
 use std::convert::Infallible;
 
-use posestreamer_hal::{
-    ErrorType, Event, EventSource, FrameMeta, StereoFrameSource, StereoMeta,
-};
+use posestreamer_hal::{ErrorType, Event, EventSource, FrameMeta, StereoFrameSource, StereoMeta};
 
 /// Everything the sensors delivered, in memory.
 #[derive(Clone, Debug, Default)]
@@ -39,14 +37,30 @@ impl Recording {
         mut progress: impl FnMut(u64),
     ) -> Result<Self, RecordError> {
         let layout = frames.frame_layout();
-        let mut rec = Self { layout: Some(layout), resolution: left.resolution(), ..Self::default() };
-        let err = |what| move |e: &dyn std::fmt::Debug| RecordError { what, message: format!("{e:?}") };
+        let mut rec = Self {
+            layout: Some(layout),
+            resolution: left.resolution(),
+            ..Self::default()
+        };
+        let err = |what| {
+            move |e: &dyn std::fmt::Debug| RecordError {
+                what,
+                message: format!("{e:?}"),
+            }
+        };
         let mut buf = vec![Event::default(); 1 << 15];
         let mut t = 0u64;
         loop {
             t += 10_000;
-            for (i, src) in [&mut left as &mut dyn EventDrain, &mut right].into_iter().enumerate() {
-                src.drain(&mut buf, t, &mut rec.events[i]).map_err(|m| RecordError { what: "events", message: m })?;
+            for (i, src) in [&mut left as &mut dyn EventDrain, &mut right]
+                .into_iter()
+                .enumerate()
+            {
+                src.drain(&mut buf, t, &mut rec.events[i])
+                    .map_err(|m| RecordError {
+                        what: "events",
+                        message: m,
+                    })?;
             }
             while let Some(ft) = frames.peek_t_us().map_err(|e| err("frames")(&e))? {
                 if ft >= t {
@@ -54,7 +68,10 @@ impl Recording {
                 }
                 let mut l = vec![0u8; layout.buffer_len()];
                 let mut r = vec![0u8; layout.buffer_len()];
-                match frames.capture(&mut l, &mut r).map_err(|e| err("frames")(&e))? {
+                match frames
+                    .capture(&mut l, &mut r)
+                    .map_err(|e| err("frames")(&e))?
+                {
                     Some(m) => rec.frames.push((m, l, r)),
                     None => break,
                 }
@@ -71,8 +88,16 @@ impl Recording {
     pub fn sources(&self) -> (RecordedFrames<'_>, RecordedEvents<'_>, RecordedEvents<'_>) {
         (
             RecordedFrames { rec: self, next: 0 },
-            RecordedEvents { events: &self.events[0], next: 0, resolution: self.resolution },
-            RecordedEvents { events: &self.events[1], next: 0, resolution: self.resolution },
+            RecordedEvents {
+                events: &self.events[0],
+                next: 0,
+                resolution: self.resolution,
+            },
+            RecordedEvents {
+                events: &self.events[1],
+                next: 0,
+                resolution: self.resolution,
+            },
         )
     }
 
@@ -83,7 +108,13 @@ impl Recording {
 
     /// Time of the last event or frame, µs.
     pub fn end_us(&self) -> u64 {
-        let e = self.events.iter().filter_map(|v| v.last()).map(|e| e.t_us).max().unwrap_or(0);
+        let e = self
+            .events
+            .iter()
+            .filter_map(|v| v.last())
+            .map(|e| e.t_us)
+            .max()
+            .unwrap_or(0);
         let f = self.frames.last().map_or(0, |(m, _, _)| m.left.t_us);
         e.max(f)
     }
@@ -133,8 +164,14 @@ impl StereoFrameSource for RecordedFrames<'_> {
         Ok(self.rec.frames.get(self.next).map(|(m, _, _)| m.left.t_us))
     }
 
-    fn capture(&mut self, left: &mut [u8], right: &mut [u8]) -> Result<Option<StereoMeta>, Infallible> {
-        let Some((m, l, r)) = self.rec.frames.get(self.next) else { return Ok(None) };
+    fn capture(
+        &mut self,
+        left: &mut [u8],
+        right: &mut [u8],
+    ) -> Result<Option<StereoMeta>, Infallible> {
+        let Some((m, l, r)) = self.rec.frames.get(self.next) else {
+            return Ok(None);
+        };
         self.next += 1;
         let n = l.len().min(left.len());
         left[..n].copy_from_slice(&l[..n]);

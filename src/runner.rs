@@ -146,7 +146,9 @@ where
         let events_done = self.left.is_finished() && self.right.is_finished();
         if !self.use_events {
             // Frames only: one step per frame, the window ending at the frame's time.
-            let Some(t_frame) = frames_left else { return Ok(None) };
+            let Some(t_frame) = frames_left else {
+                return Ok(None);
+            };
             self.t_us = self.t_us.max(t_frame + 1);
         } else {
             if events_done && frames_left.is_none() {
@@ -158,12 +160,23 @@ where
         let (mut nl, mut nr) = (0, 0);
         if self.use_events {
             let (kept, dl) =
-                read_window(&mut self.left, &mut self.buf_left, &mut self.scratch, until)
-                    .map_err(|message| RunError::Events { side: "left", message })?;
+                read_window(&mut self.left, &mut self.buf_left, &mut self.scratch, until).map_err(
+                    |message| RunError::Events {
+                        side: "left",
+                        message,
+                    },
+                )?;
             nl = kept;
-            let (kept, dr) =
-                read_window(&mut self.right, &mut self.buf_right, &mut self.scratch, until)
-                    .map_err(|message| RunError::Events { side: "right", message })?;
+            let (kept, dr) = read_window(
+                &mut self.right,
+                &mut self.buf_right,
+                &mut self.scratch,
+                until,
+            )
+            .map_err(|message| RunError::Events {
+                side: "right",
+                message,
+            })?;
             nr = kept;
             self.stats.events += (nl + nr) as u64;
             self.stats.events_dropped += dl + dr;
@@ -172,7 +185,11 @@ where
         let mut meta: Option<StereoMeta> = None;
         // Every pair whose mid-exposure lies before the window's end is due; when several are (a slow
         // event stream), the newest wins and the older ones are skipped.
-        while let Some(t) = self.frames.peek_t_us().map_err(|e| RunError::Frames(format!("{e:?}")))? {
+        while let Some(t) = self
+            .frames
+            .peek_t_us()
+            .map_err(|e| RunError::Frames(format!("{e:?}")))?
+        {
             if t >= until {
                 break;
             }
@@ -187,12 +204,16 @@ where
         let frames = match (&meta, self.use_frames) {
             (Some(m), true) => {
                 self.stats.frames += 1;
-                let l = ImageFrame::new(m.left, &self.img_left).map_err(|_| RunError::FrameLayout {
-                    expected: self.layout.buffer_len(),
-                    got: m.left.buffer_len(),
-                })?;
+                let l =
+                    ImageFrame::new(m.left, &self.img_left).map_err(|_| RunError::FrameLayout {
+                        expected: self.layout.buffer_len(),
+                        got: m.left.buffer_len(),
+                    })?;
                 let r = ImageFrame::new(m.right, &self.img_right).map_err(|_| {
-                    RunError::FrameLayout { expected: self.layout.buffer_len(), got: m.right.buffer_len() }
+                    RunError::FrameLayout {
+                        expected: self.layout.buffer_len(),
+                        got: m.right.buffer_len(),
+                    }
                 })?;
                 Some((l, r))
             }
@@ -220,7 +241,9 @@ fn read_window<S: EventSource>(
 ) -> Result<(usize, u64), String> {
     let mut n = 0;
     loop {
-        let got = src.read(&mut buf[n..], until).map_err(|e| format!("{e:?}"))?;
+        let got = src
+            .read(&mut buf[n..], until)
+            .map_err(|e| format!("{e:?}"))?;
         n += got;
         if n < buf.len() {
             return Ok((n, 0));

@@ -69,7 +69,9 @@ pub struct StdClock {
 impl StdClock {
     /// A clock whose zero is now.
     pub fn new() -> Self {
-        Self { origin: std::time::Instant::now() }
+        Self {
+            origin: std::time::Instant::now(),
+        }
     }
 }
 

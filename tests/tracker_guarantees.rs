@@ -69,14 +69,21 @@ fn fixture() -> &'static Fixture {
         let (frames, l, r, _truth) = rig.split();
         let recording = Recording::record(frames, l, r, |_| {}).unwrap();
         let mesh = Mesh::from_triangles(&m.positions, &m.triangles, Symmetry::Cube).unwrap();
-        Fixture { recording, calib, mesh }
+        Fixture {
+            recording,
+            calib,
+            mesh,
+        }
     })
 }
 
 fn config() -> TrackerConfig {
     // A fake clock and generous budgets: the poses must not depend on timing anyway (policy report).
     TrackerConfig {
-        budgets: Budgets { policy: OverrunPolicy::Report, ..Budgets::default() },
+        budgets: Budgets {
+            policy: OverrunPolicy::Report,
+            ..Budgets::default()
+        },
         ..TrackerConfig::default()
     }
 }
@@ -104,9 +111,21 @@ fn run_once(count_allocs: bool) -> (Vec<PoseSample>, usize) {
 fn steps_allocate_nothing_after_construction() {
     let (samples, allocs) = run_once(true);
     assert!(samples.len() >= 1000, "only {} steps", samples.len());
-    let tracked = samples.iter().filter(|s| s.flags.contains(PoseFlags::TRACKING)).count();
-    assert!(tracked > samples.len() / 2, "tracking on {tracked} of {} steps", samples.len());
-    assert_eq!(allocs, 0, "{allocs} heap allocations in {} steps", samples.len());
+    let tracked = samples
+        .iter()
+        .filter(|s| s.flags.contains(PoseFlags::TRACKING))
+        .count();
+    assert!(
+        tracked > samples.len() / 2,
+        "tracking on {tracked} of {} steps",
+        samples.len()
+    );
+    assert_eq!(
+        allocs,
+        0,
+        "{allocs} heap allocations in {} steps",
+        samples.len()
+    );
 }
 
 #[test]
@@ -116,9 +135,18 @@ fn two_runs_are_bit_identical() {
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.t_us, y.t_us);
-        assert_eq!(x.flags.0 & !PoseFlags::BUDGET_OVERRUN.0, y.flags.0 & !PoseFlags::BUDGET_OVERRUN.0);
-        assert_eq!(x.position_m.map(f64::to_bits), y.position_m.map(f64::to_bits));
-        assert_eq!(x.orientation_wxyz.map(f64::to_bits), y.orientation_wxyz.map(f64::to_bits));
+        assert_eq!(
+            x.flags.0 & !PoseFlags::BUDGET_OVERRUN.0,
+            y.flags.0 & !PoseFlags::BUDGET_OVERRUN.0
+        );
+        assert_eq!(
+            x.position_m.map(f64::to_bits),
+            y.position_m.map(f64::to_bits)
+        );
+        assert_eq!(
+            x.orientation_wxyz.map(f64::to_bits),
+            y.orientation_wxyz.map(f64::to_bits)
+        );
         assert_eq!(x.confidence.to_bits(), y.confidence.to_bits());
     }
 }
@@ -126,9 +154,17 @@ fn two_runs_are_bit_identical() {
 #[test]
 fn flags_tell_lost_then_initialised_then_tracking() {
     let (s, _) = run_once(false);
-    assert!(s[0].flags.contains(PoseFlags::LOST), "no pose before the first centre");
-    let init = s.iter().position(|x| x.flags.contains(PoseFlags::REINITIALISED)).unwrap();
-    assert!(s[init + 1..].iter().any(|x| x.flags.contains(PoseFlags::TRACKING)));
+    assert!(
+        s[0].flags.contains(PoseFlags::LOST),
+        "no pose before the first centre"
+    );
+    let init = s
+        .iter()
+        .position(|x| x.flags.contains(PoseFlags::REINITIALISED))
+        .unwrap();
+    assert!(s[init + 1..]
+        .iter()
+        .any(|x| x.flags.contains(PoseFlags::TRACKING)));
     for x in &s {
         let q = x.orientation_wxyz;
         let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();

@@ -4,8 +4,8 @@
 pub mod events;
 pub mod frame;
 pub mod mesh;
-pub mod sink;
 pub mod seq;
+pub mod sink;
 pub mod timefmt;
 pub mod tum;
 pub mod wire;

@@ -71,7 +71,11 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         specs.push(("b".into(), SceneKind::B, None));
         specs.push(("c".into(), SceneKind::C, None));
         for obj in ["lblock", "wedge"] {
-            specs.push((format!("a/{obj}"), SceneKind::A, Some((obj.to_string(), Symmetry::None))));
+            specs.push((
+                format!("a/{obj}"),
+                SceneKind::A,
+                Some((obj.to_string(), Symmetry::None)),
+            ));
         }
     }
     let mut seqs = Vec::new();
@@ -86,7 +90,9 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             None => None,
         };
         let bar = progress_bar(seconds, &format!("simulating {name}"));
-        let seq = generate(&name, scene, args.seed, seconds, object, |t| bar.set_position(t / 1000))?;
+        let seq = generate(&name, scene, args.seed, seconds, object, |t| {
+            bar.set_position(t / 1000)
+        })?;
         bar.finish_and_clear();
         eprintln!(
             "sequence {name}: {:.1} s generated in {:.1} s, {} + {} events, {} frames, bins R/M/F/X {:?}",
@@ -100,28 +106,40 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         seqs.push(seq);
     }
 
-    let baseline_cfg = TrackerConfig { modules: Modules::BASELINE, ..ours_cfg };
+    let baseline_cfg = TrackerConfig {
+        modules: Modules::BASELINE,
+        ..ours_cfg
+    };
     let mut table2_rows = Vec::new();
     let mut ours_runs: Vec<(String, RunResult)> = Vec::new();
     let mut base_runs: Vec<(String, RunResult)> = Vec::new();
     for seq in &seqs {
         let base = run_logged(seq, baseline_cfg, "Baseline")?;
         let ours = run_logged(seq, ours_cfg, "PoseStreamer")?;
-        table2_rows.push(table::Table2Row::from_report(&seq.name, "Baseline", &base.report));
-        table2_rows.push(table::Table2Row::from_report(&seq.name, "PoseStreamer", &ours.report));
+        table2_rows.push(table::Table2Row::from_report(
+            &seq.name,
+            "Baseline",
+            &base.report,
+        ));
+        table2_rows.push(table::Table2Row::from_report(
+            &seq.name,
+            "PoseStreamer",
+            &ours.report,
+        ));
         base_runs.push((seq.name.clone(), base));
         ours_runs.push((seq.name.clone(), ours));
     }
 
     let mut md = String::new();
-    let _ = writeln!(md, "# PoseStreamer benchmark (simulated MoCapCube6D-style sequences)\n");
+    let _ = writeln!(
+        md,
+        "# PoseStreamer benchmark (simulated MoCapCube6D-style sequences)\n"
+    );
     let _ = writeln!(
         md,
         "{} s per sequence, seed {}, profile `{}`; scored at every RGB frame time (DESIGN.md §5). \
          Cube scenes use ADD-S, the non-symmetric objects ADD.\n",
-        seconds,
-        args.seed,
-        profile.board.name
+        seconds, args.seed, profile.board.name
     );
     let _ = writeln!(md, "## Sequences\n\n| Sequence | events L+R | frames | Regular | Medium | Faster | Extreme | generation s |\n|---|---|---|---|---|---|---|---|");
     for s in &seqs {
@@ -138,7 +156,10 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             s.generation_s
         );
     }
-    let _ = writeln!(md, "\n## Table II: ADD(S)@0.1d %, e_p (σ) cm, e_r (σ) deg per speed bin\n");
+    let _ = writeln!(
+        md,
+        "\n## Table II: ADD(S)@0.1d %, e_p (σ) cm, e_r (σ) deg per speed bin\n"
+    );
     md.push_str(&table::table2(&table2_rows));
 
     let mut json_ablations = serde_json::Map::new();
@@ -147,7 +168,14 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         // AMQ length N = 0..4.
         let mut rows = Vec::new();
         for n in 0..=4 {
-            let r = run_logged(a, TrackerConfig { amq_len: n, ..ours_cfg }, &format!("AMQ N={n}"))?;
+            let r = run_logged(
+                a,
+                TrackerConfig {
+                    amq_len: n,
+                    ..ours_cfg
+                },
+                &format!("AMQ N={n}"),
+            )?;
             let o = &r.report.overall;
             rows.push(table::AmqAblationRow {
                 n,
@@ -165,13 +193,36 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         // Cumulative: Baseline, +M3D, +AMQ, +RPF.
         let steps = [
             ("Baseline", Modules::BASELINE),
-            ("+ M3D", Modules { events: true, m3d: true, amq: false, rpf: false }),
-            ("+ AMQ", Modules { events: true, m3d: true, amq: true, rpf: false }),
+            (
+                "+ M3D",
+                Modules {
+                    events: true,
+                    m3d: true,
+                    amq: false,
+                    rpf: false,
+                },
+            ),
+            (
+                "+ AMQ",
+                Modules {
+                    events: true,
+                    m3d: true,
+                    amq: true,
+                    rpf: false,
+                },
+            ),
             ("+ RPF", Modules::FULL),
         ];
         let mut rows = Vec::new();
         for (name, modules) in steps {
-            let r = run_logged(a, TrackerConfig { modules, ..ours_cfg }, name)?;
+            let r = run_logged(
+                a,
+                TrackerConfig {
+                    modules,
+                    ..ours_cfg
+                },
+                name,
+            )?;
             let o = &r.report.overall;
             rows.push(table::CumulativeRow {
                 setting: name.into(),
@@ -224,7 +275,10 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     );
 
     write_plots(&args.out, &seqs, &ours_runs, &base_runs)?;
-    let _ = writeln!(md, "\n![error over time](error_over_time_a.png)\n\n![ADD(S) per bin](add_s_per_bin.png)");
+    let _ = writeln!(
+        md,
+        "\n![error over time](error_over_time_a.png)\n\n![ADD(S) per bin](add_s_per_bin.png)"
+    );
 
     let json = json!({
         "seconds": seconds,
@@ -270,7 +324,11 @@ fn run_logged(seq: &BenchSequence, cfg: TrackerConfig, what: &str) -> Result<Run
     Ok(r)
 }
 
-fn headline(ours: &[(String, RunResult)], base: &[(String, RunResult)], steps_per_s: f64) -> Headline {
+fn headline(
+    ours: &[(String, RunResult)],
+    base: &[(String, RunResult)],
+    steps_per_s: f64,
+) -> Headline {
     let pooled = |runs: &[(String, RunResult)]| {
         let (mut hit, mut n) = (0.0, 0usize);
         for (_, r) in runs {
@@ -316,13 +374,20 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
         p99_us: table::percentile(v, 99.0),
         max_us: v.iter().copied().fold(f64::NAN, f64::max),
     };
-    let mut stages: Vec<_> =
-        stage_names().iter().zip(&per_stage).map(|(n, v)| timing(n, v)).collect();
+    let mut stages: Vec<_> = stage_names()
+        .iter()
+        .zip(&per_stage)
+        .map(|(n, v)| timing(n, v))
+        .collect();
     stages.push(timing("step (tracking)", &step));
     table::Runtime {
         stages,
         steps_per_s: if secs > 0.0 { steps as f64 / secs } else { 0.0 },
-        init_ms: if init.is_empty() { f64::NAN } else { init.iter().sum::<f64>() / init.len() as f64 / 1000.0 },
+        init_ms: if init.is_empty() {
+            f64::NAN
+        } else {
+            init.iter().sum::<f64>() / init.len() as f64 / 1000.0
+        },
     }
 }
 
@@ -343,7 +408,10 @@ fn write_plots(
                 report::frame_series("POSESTREAMER", OURS, &o.report.frames, metric),
             ],
         };
-        let file = out.join(format!("error_over_time_{}.png", seq.name.replace('/', "_")));
+        let file = out.join(format!(
+            "error_over_time_{}.png",
+            seq.name.replace('/', "_")
+        ));
         let pix = plot::render_line_plot(&p, 800, 400).map_err(|e| format!("{e:?}"))?;
         plot::save_png(&pix, &file).map_err(|e| format!("{}: {e:?}", file.display()))?;
     }
@@ -352,7 +420,12 @@ fn write_plots(
         for (i, v) in s.values.iter_mut().enumerate() {
             let (mut hit, mut n) = (0.0, 0usize);
             for (_, r) in runs {
-                let b = [&r.report.regular, &r.report.medium, &r.report.faster, &r.report.extreme][i];
+                let b = [
+                    &r.report.regular,
+                    &r.report.medium,
+                    &r.report.faster,
+                    &r.report.extreme,
+                ][i];
                 if b.count > 0 && b.add_or_s_pct.is_finite() {
                     hit += b.add_or_s_pct * b.count as f64;
                     n += b.count;
@@ -365,8 +438,14 @@ fn write_plots(
     let bars = plot::BarPlot {
         title: "ADD(S)@0.1D PER SPEED BIN, ALL SEQUENCES".into(),
         y_label: "%".into(),
-        groups: report::SPEED_BIN_NAMES.iter().map(|s| s.to_uppercase()).collect(),
-        series: vec![pooled(base, "BASELINE", BASE), pooled(ours, "POSESTREAMER", OURS)],
+        groups: report::SPEED_BIN_NAMES
+            .iter()
+            .map(|s| s.to_uppercase())
+            .collect(),
+        series: vec![
+            pooled(base, "BASELINE", BASE),
+            pooled(ours, "POSESTREAMER", OURS),
+        ],
         y_max: Some(100.0),
     };
     let file = out.join("add_s_per_bin.png");

@@ -2,10 +2,10 @@
 
 pub mod bench;
 pub mod config;
-pub mod run;
-pub mod track;
 pub mod eval;
+pub mod run;
 pub mod sim;
+pub mod track;
 
 /// The error every subcommand returns: any error with a message that names what was wrong.
 pub type CmdError = Box<dyn std::error::Error + Send + Sync>;

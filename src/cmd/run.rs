@@ -12,10 +12,8 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use posestreamer_drivers::frame::CameraToWorld;
+use posestreamer_drivers::sink::{self, Encoding, QueuedSink, SinkAddr, SinkConfig};
 use posestreamer_drivers::wire::mav::{MavlinkOptions, MessageSet};
-use posestreamer_drivers::sink::{
-    self, Encoding, QueuedSink, SinkAddr, SinkConfig,
-};
 use posestreamer_hal::{EventSource, PoseFlags, StereoCalib, StereoFrameSource};
 use posestreamer_sim::{SceneKind, SimConfig, SimRig};
 use posestreamer_tracker::model::Mesh;
@@ -66,7 +64,10 @@ pub struct RunArgs {
 pub fn run(args: RunArgs) -> Result<(), CmdError> {
     let (profile, name) = match &args.config {
         Some(p) => (Profile::load(p)?, p.display().to_string()),
-        None => (Profile::builtin_default(), profile::DEFAULT_PROFILE_NAME.to_string()),
+        None => (
+            Profile::builtin_default(),
+            profile::DEFAULT_PROFILE_NAME.to_string(),
+        ),
     };
     let sink = open_sink(&profile, &args)?;
     let config = tracker_config(&profile);
@@ -79,14 +80,24 @@ pub fn run(args: RunArgs) -> Result<(), CmdError> {
             let (recording, calib, mesh, truth) = simulate(&profile, &args)?;
             let tracker = build_tracker(&config, calib, &mesh, Symmetry::Cube)?;
             let (f, l, r) = recording.sources();
-            let runner = Runner::new(f, l, r, window_us, max_events, 0).with_end(end_us.min(recording.end_us()));
-            live(runner, tracker, sink, Some(&truth), Symmetry::Cube, &args, &name)
+            let runner = Runner::new(f, l, r, window_us, max_events, 0)
+                .with_end(end_us.min(recording.end_us()));
+            live(
+                runner,
+                tracker,
+                sink,
+                Some(&truth),
+                Symmetry::Cube,
+                &args,
+                &name,
+            )
         }
         SensorSource::Replay => {
             let root = PathBuf::from(&profile.sensors.replay_path);
             let seq = track::open_sequence(&root)?;
             let tracker = build_tracker(&config, seq.calib, &seq.mesh, seq.symmetry)?;
-            let runner = Runner::new(seq.frames, seq.left, seq.right, window_us, max_events, 0).with_end(end_us);
+            let runner = Runner::new(seq.frames, seq.left, seq.right, window_us, max_events, 0)
+                .with_end(end_us);
             live(runner, tracker, sink, None, seq.symmetry, &args, &name)
         }
         SensorSource::Device => Err(format!(
@@ -130,7 +141,8 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
     let mut clock = StdClock::new();
     let wall0 = Instant::now();
     let mut last_status = Instant::now();
-    let (mut tracked, mut lost, mut overruns, mut latency_sum, mut latency_max) = (0u64, 0u64, 0u64, 0u64, 0u64);
+    let (mut tracked, mut lost, mut overruns, mut latency_sum, mut latency_max) =
+        (0u64, 0u64, 0u64, 0u64, 0u64);
     let mut ep_sum = 0.0;
     let mut er_sum = 0.0;
     let mut scored = 0u64;
@@ -138,7 +150,9 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
     let mut stderr = std::io::stderr();
     while !stop.load(Ordering::SeqCst) {
         let t_wall = Instant::now();
-        let Some(out) = runner.step(&mut tracker, &mut clock)? else { break };
+        let Some(out) = runner.step(&mut tracker, &mut clock)? else {
+            break;
+        };
         let s = out.sample;
         if !args.fast {
             // Real-time pacing: the data of time t is not available before wall time t.
@@ -151,7 +165,11 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
             }
         }
         // Latency: from the newest input (available at its sensor time, or when read when running fast).
-        let latency = if args.fast { t_wall.elapsed() } else { Instant::now().saturating_duration_since(wall0 + Duration::from_micros(s.t_us)) };
+        let latency = if args.fast {
+            t_wall.elapsed()
+        } else {
+            Instant::now().saturating_duration_since(wall0 + Duration::from_micros(s.t_us))
+        };
         let latency_us = u64::try_from(latency.as_micros()).unwrap_or(u64::MAX);
         latency_sum += latency_us;
         latency_max = latency_max.max(latency_us);
@@ -167,10 +185,16 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
             overruns += 1;
         }
         // The status line may compare with the simulator's truth; the tracker never sees it.
-        let err = truth.and_then(|gt| interpolate(gt, s.t_us)).filter(|_| !s.flags.contains(PoseFlags::LOST)).map(|gt| {
-            let est = sample_pose(&s);
-            ((est.translation.vector - gt.translation.vector).norm() * 100.0, group.angle(&est.rotation, &gt.rotation).to_degrees())
-        });
+        let err = truth
+            .and_then(|gt| interpolate(gt, s.t_us))
+            .filter(|_| !s.flags.contains(PoseFlags::LOST))
+            .map(|gt| {
+                let est = sample_pose(&s);
+                (
+                    (est.translation.vector - gt.translation.vector).norm() * 100.0,
+                    group.angle(&est.rotation, &gt.rotation).to_degrees(),
+                )
+            });
         if let Some((ep, er)) = err {
             ep_sum += ep;
             er_sum += er;
@@ -181,7 +205,9 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
             let steps = runner.stats().steps;
             let rate = steps as f64 / wall0.elapsed().as_secs_f64().max(1e-9);
             let sent = sink.as_ref().map(|k| k.stats().sent).unwrap_or(0);
-            let e = err.map_or(String::from("error –"), |(ep, er)| format!("error {ep:5.2} cm {er:5.1}°"));
+            let e = err.map_or(String::from("error –"), |(ep, er)| {
+                format!("error {ep:5.2} cm {er:5.1}°")
+            });
             let _ = write!(
                 stderr,
                 "\r t {:6.2} s | {:5.0} steps/s | latency {:6.0} µs | {} | {} | sent {} | behind {:.0} ms   ",
@@ -235,7 +261,12 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
     Ok(())
 }
 
-type Simulated = (Recording, StereoCalib, posestreamer_drivers::mesh::MeshData, Vec<TimedPose>);
+type Simulated = (
+    Recording,
+    StereoCalib,
+    posestreamer_drivers::mesh::MeshData,
+    Vec<TimedPose>,
+);
 
 fn simulate(profile: &Profile, args: &RunArgs) -> Result<Simulated, CmdError> {
     let scene = args.scene.as_deref().unwrap_or(&profile.sim.scene);
@@ -276,7 +307,10 @@ fn simulate(profile: &Profile, args: &RunArgs) -> Result<Simulated, CmdError> {
         .iter()
         .map(|&t| {
             let (r, p) = truth.pose_at(t);
-            TimedPose { t_us: t, pose: nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(p), r) }
+            TimedPose {
+                t_us: t,
+                pose: nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(p), r),
+            }
         })
         .collect();
     Ok((rec, calib, mesh, gt))
@@ -288,7 +322,8 @@ fn open_sink(profile: &Profile, args: &RunArgs) -> Result<Option<QueuedSink>, Cm
         return Ok(None);
     }
     let address = args.output.as_deref().unwrap_or(&out.address);
-    let address = SinkAddr::parse(address).map_err(|e| format!("output address {address:?}: {e}"))?;
+    let address =
+        SinkAddr::parse(address).map_err(|e| format!("output address {address:?}: {e}"))?;
     let encoding = match args.encoding.as_deref() {
         Some("mavlink") => profile::Encoding::Mavlink,
         Some(_) => profile::Encoding::Native,
@@ -306,8 +341,11 @@ fn open_sink(profile: &Profile, args: &RunArgs) -> Result<Option<QueuedSink>, Cm
             messages,
         }),
     };
-    let c2w = CameraToWorld::new(out.camera_to_world.translation_m, out.camera_to_world.rotation_wxyz)
-        .map_err(|e| format!("output.camera_to_world: {e}"))?;
+    let c2w = CameraToWorld::new(
+        out.camera_to_world.translation_m,
+        out.camera_to_world.rotation_wxyz,
+    )
+    .map_err(|e| format!("output.camera_to_world: {e}"))?;
     let sink = sink::open(&SinkConfig {
         address,
         encoding,
@@ -317,4 +355,3 @@ fn open_sink(profile: &Profile, args: &RunArgs) -> Result<Option<QueuedSink>, Cm
     })?;
     Ok(Some(sink))
 }
-

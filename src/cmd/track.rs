@@ -121,11 +121,16 @@ pub fn run(args: TrackArgs) -> Result<(), CmdError> {
                 continue;
             }
         }
-        let pose = TumPose { t_us: s.t_us, position_m: s.position_m, orientation_wxyz: s.orientation_wxyz };
+        let pose = TumPose {
+            t_us: s.t_us,
+            position_m: s.position_m,
+            orientation_wxyz: s.orientation_wxyz,
+        };
         write_tum_line(&mut out, &pose).map_err(|e| format!("{}: {e}", args.out.display()))?;
         written += 1;
     }
-    out.flush().map_err(|e| format!("{}: {e}", args.out.display()))?;
+    out.flush()
+        .map_err(|e| format!("{}: {e}", args.out.display()))?;
     bar.finish_and_clear();
     let st = runner.stats();
     let wall = t0.elapsed().as_secs_f64();

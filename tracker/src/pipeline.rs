@@ -376,14 +376,22 @@ impl Tracker {
             let skip_rpf = degrade == Some(Stage::Rpf);
             // A sparse event window (slow motion) says little about the pose: hold the prediction
             // until it fills or a frame arrives.
-            let needed = if obs_from_frame { MIN_OBSERVED_EDGES } else { MIN_EVENT_PIXELS };
+            let needed = if obs_from_frame {
+                MIN_OBSERVED_EDGES
+            } else {
+                MIN_EVENT_PIXELS
+            };
             let enough = have_obs && self.obs.edge_count() >= needed;
             sc.begin();
             if due && enough && !skip_rpf {
                 // A sharp frame refines best from the last pose (its texture edges make the ray search
                 // ambiguous); the ray hypotheses run on event windows, around M3D's centre.
                 let hypotheses = modules.rpf && degrade.is_none() && !obs_from_frame;
-                let centre_in = if obs_from_frame { self.pose.translation.vector } else { centre_in };
+                let centre_in = if obs_from_frame {
+                    self.pose.translation.vector
+                } else {
+                    centre_in
+                };
                 let filter = if hypotheses {
                     &mut self.rpf
                 } else {

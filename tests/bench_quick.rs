@@ -1,0 +1,51 @@
+//! `posestreamer bench --quick` runs in CI, and its numbers are held to generous floors: the floors
+//! catch regressions, they do not prove the targets (the full bench and the issue notes do that).
+#![allow(clippy::unwrap_used)]
+
+use std::process::Command;
+
+#[test]
+fn quick_bench_meets_its_floors() {
+    let out = std::env::temp_dir().join(format!("posestreamer-bench-quick-{}", std::process::id()));
+    let status = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
+        .args(["bench", "--quick", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success(), "bench --quick failed: {status}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let h = &json["headline"];
+    let ours = h["ours_add_s_pct"].as_f64().unwrap();
+    let base = h["baseline_add_s_pct"].as_f64().unwrap();
+    let steps = h["steps_per_s"].as_f64().unwrap();
+    eprintln!("quick bench: ours {ours:.1} %, baseline {base:.1} %, {steps:.0} steps/s");
+    assert!(
+        ours >= 60.0,
+        "PoseStreamer ADD(S)@0.1d {ours:.1} % below the 60 % floor"
+    );
+    assert!(
+        base >= 50.0,
+        "Baseline ADD(S)@0.1d {base:.1} % below the 50 % floor"
+    );
+    assert!(
+        steps >= 50.0,
+        "{steps:.0} steps/s below the 50 steps/s floor"
+    );
+    // The report has every table the quick run promises, and the plots are real PNGs.
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    for needle in [
+        "Table II",
+        "| a | Baseline |",
+        "| a | PoseStreamer |",
+        "Runtime",
+        "Steps/s",
+    ] {
+        assert!(md.contains(needle), "bench.md lacks {needle:?}");
+    }
+    for png in ["add_s_per_bin.png", "error_over_time_a.png"] {
+        let bytes = std::fs::read(out.join(png)).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{png} is not a PNG");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
