@@ -167,6 +167,8 @@ pub const LOST_RESIDUAL_FRACTION: f64 = 0.6;
 pub const MIN_OBSERVED_EDGES: usize = 24;
 /// An RGB pair replaces the event observation when the window lit fewer pixels than this.
 pub const FRAME_PREFERRED_BELOW_EVENT_PIXELS: usize = 400;
+/// The ray search runs when the refined pose's residual exceeds this share of the lost threshold.
+pub const RAY_SEARCH_RESIDUAL_FRACTION: f64 = 0.5;
 /// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
 pub const MIN_EVENT_PIXELS: usize = 300;
 /// Fewest observed edge pixels for the global initialisation to run.
@@ -384,20 +386,27 @@ impl Tracker {
             let enough = have_obs && self.obs.edge_count() >= needed;
             sc.begin();
             if due && enough && !skip_rpf {
-                // A sharp frame refines best from the last pose (its texture edges make the ray search
-                // ambiguous); the ray hypotheses run on event windows, around M3D's centre.
-                let hypotheses = modules.rpf && degrade.is_none() && !obs_from_frame;
-                let centre_in = if obs_from_frame {
-                    self.pose.translation.vector
+                // First the cheap, precise step: refinement from the predicted pose. At 500 Hz the
+                // object moves little per window, so this tracks; a sharp frame is refined this way
+                // only (its texture edges make a ray search ambiguous). When the refined pose leaves
+                // the observation unexplained, RPF's ray hypotheses around M3D's centre take over.
+                let track = self.refine_only.step(&self.obs, predicted_centre, pivot);
+                let lost_px = LOST_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
+                let search = modules.rpf
+                    && degrade.is_none()
+                    && !obs_from_frame
+                    && (!track.valid
+                        || track.mean_residual_px > RAY_SEARCH_RESIDUAL_FRACTION * lost_px);
+                rpf_out = Some(if search {
+                    let ray = self.rpf.step(&self.obs, centre_in, pivot);
+                    if ray.valid && ray.score > track.score {
+                        ray
+                    } else {
+                        track
+                    }
                 } else {
-                    centre_in
-                };
-                let filter = if hypotheses {
-                    &mut self.rpf
-                } else {
-                    &mut self.refine_only
-                };
-                rpf_out = Some(filter.step(&self.obs, centre_in, pivot));
+                    track
+                });
             }
             sc.end(Stage::Rpf);
             Some(rpf_out.unwrap_or_else(|| hold(predicted_centre, pivot)))
