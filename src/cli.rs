@@ -21,6 +21,9 @@ pub enum Command {
     /// Validate and print board profiles.
     #[command(subcommand)]
     Config(cmd::config::ConfigCommand),
+    /// Inspect and convert event recordings (RPG text, EVT 2.0 / 3.0, AEDAT 4).
+    #[command(subcommand)]
+    Events(cmd::events::EventsCommand),
 }
 
 /// Parses the arguments, runs the job and maps its error to a message and a non-zero exit code.
@@ -28,6 +31,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Config(c) => cmd::config::run(c),
+        Command::Events(c) => cmd::events::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

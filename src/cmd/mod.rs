@@ -1,6 +1,7 @@
 //! One module per subcommand; each exposes its clap arguments and a `run` function.
 
 pub mod config;
+pub mod events;
 
 /// The error every subcommand returns: any error with a message that names what was wrong.
 pub type CmdError = Box<dyn std::error::Error + Send + Sync>;

@@ -10,7 +10,7 @@ use posestreamer_hal::{Event, EventSource, Polarity};
 /// Sub-folder of the cargo test temp dir for these tests.
 pub const TMP: &str = "events";
 
-/// SplitMix64, seeded: the tests' only randomness.
+/// `SplitMix64`, seeded: the tests' only randomness.
 pub struct Rng(u64);
 
 impl Rng {

@@ -424,6 +424,11 @@ impl<R: Read> Aedat4Reader<R> {
         &self.header
     }
 
+    /// File offset of the next packet header, bytes.
+    pub const fn offset(&self) -> u64 {
+        self.offset
+    }
+
     /// The id of the stream being read.
     pub const fn stream_id(&self) -> i32 {
         self.stream_id

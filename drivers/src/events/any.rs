@@ -183,6 +183,32 @@ impl AnyEventReader {
         self.resolution() != UNKNOWN_RESOLUTION
     }
 
+    /// Bytes of the file decoded so far (for progress), when the format tracks it (not text).
+    pub const fn position(&self) -> Option<u64> {
+        match self {
+            Self::Text(_) => None,
+            Self::Evt2(r) => Some(r.offset()),
+            Self::Evt3(r) => Some(r.offset()),
+            Self::Aedat4(r) => Some(r.offset()),
+        }
+    }
+
+    /// Where the sensor size came from: `header`, `camera plugin` (inferred), `given`, `unknown`.
+    pub fn resolution_source(&self) -> &'static str {
+        let header = match self {
+            Self::Evt2(r) => r.header(),
+            Self::Evt3(r) => r.header(),
+            Self::Aedat4(_) => return "header",
+            Self::Text(_) if self.resolution_known() => return "given",
+            Self::Text(_) => return "unknown",
+        };
+        match (header.resolution, header.resolution_inferred) {
+            (None, _) => "given",
+            (Some(_), true) => "camera plugin",
+            (Some(_), false) => "header",
+        }
+    }
+
     /// Decoder counters (zero for text, which has nothing to skip).
     pub const fn stats(&self) -> DecodeStats {
         match self {
