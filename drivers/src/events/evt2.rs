@@ -126,23 +126,17 @@ impl<R: Read> Evt2Reader<R> {
             let w = u32::from_le_bytes([word[0], word[1], word[2], word[3]]);
             let kind = w >> 28;
             if kind <= 1 {
-                if have_high {
-                    if n == out.len() {
-                        stop = Stop::Full;
-                        break;
-                    }
-                    let t = high_base + u64::from((w >> 22) & 0x3f);
-                    if t >= until_us {
-                        stop = Stop::Until;
-                        break;
-                    }
-                    let x = ((w >> 11) & 0x7ff) as u16;
-                    let y = (w & 0x7ff) as u16;
-                    if x >= width || y >= height || t < last_t {
-                        let at = Location::Byte(self.chunks.offset() + used as u64);
-                        stop = Stop::Bad(bad_event(at, t, last_t, x, y, self.resolution));
-                        break;
-                    }
+                let t = high_base + u64::from((w >> 22) & 0x3f);
+                let x = ((w >> 11) & 0x7ff) as u16;
+                let y = (w & 0x7ff) as u16;
+                // One well-predicted branch for the common case; the reasons are sorted out below.
+                let ok = have_high
+                    & (n < out.len())
+                    & (t < until_us)
+                    & (t >= last_t)
+                    & (x < width)
+                    & (y < height);
+                if ok {
                     last_t = t;
                     out[n] = Event {
                         t_us: t,
@@ -155,8 +149,18 @@ impl<R: Read> Evt2Reader<R> {
                         },
                     };
                     n += 1;
-                } else {
+                } else if !have_high {
                     self.stats.before_time_base += 1;
+                } else if n == out.len() {
+                    stop = Stop::Full;
+                    break;
+                } else if t >= until_us {
+                    stop = Stop::Until;
+                    break;
+                } else {
+                    let at = Location::Byte(self.chunks.offset() + used as u64);
+                    stop = Stop::Bad(bad_event(at, t, last_t, x, y, self.resolution));
+                    break;
                 }
             } else if kind == 0x8 {
                 let raw = w & ((1 << HIGH_BITS) - 1);

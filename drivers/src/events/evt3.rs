@@ -157,26 +157,23 @@ impl<R: Read> Evt3Reader<R> {
         let mut used = 0;
         let mut stop = Stop::NeedData;
         let avail = &self.chunks.buf[self.chunks.pos..self.chunks.end];
+        // Whether an event at the current time and row may be emitted (recomputed when they change;
+        // emitting keeps it true, since it sets `last_t` to the current time).
+        let time_ok = |s: &State| s.have_high & (s.t < until_us) & (s.t >= s.last_t);
+        let mut t_ok = time_ok(&s);
+        let mut y_ok = s.y < height;
         for word in avail.chunks_exact(2) {
             let w = u16::from_le_bytes([word[0], word[1]]);
             match w >> 12 {
-                0x0 => s.y = w & 0x7ff,
+                0x0 => {
+                    s.y = w & 0x7ff;
+                    y_ok = s.y < height;
+                }
                 0x2 => {
-                    if s.have_high {
-                        if n == out.len() {
-                            stop = Stop::Full;
-                            break;
-                        }
-                        if s.t >= until_us {
-                            stop = Stop::Until;
-                            break;
-                        }
-                        let x = w & 0x7ff;
-                        if x >= width || s.y >= height || s.t < s.last_t {
-                            let at = Location::Byte(self.chunks.offset() + used as u64);
-                            stop = Stop::Bad(bad_event(at, s.t, s.last_t, x, s.y, self.resolution));
-                            break;
-                        }
+                    let x = w & 0x7ff;
+                    // One well-predicted branch for the common case; the reasons are sorted out below.
+                    let ok = t_ok & y_ok & (n < out.len()) & (x < width);
+                    if ok {
                         s.last_t = s.t;
                         out[n] = Event {
                             t_us: s.t,
@@ -185,8 +182,18 @@ impl<R: Read> Evt3Reader<R> {
                             polarity: Polarity::from_bit((w >> 11) as u8 & 1),
                         };
                         n += 1;
-                    } else {
+                    } else if !s.have_high {
                         self.stats.before_time_base += 1;
+                    } else if n == out.len() {
+                        stop = Stop::Full;
+                        break;
+                    } else if s.t >= until_us {
+                        stop = Stop::Until;
+                        break;
+                    } else {
+                        let at = Location::Byte(self.chunks.offset() + used as u64);
+                        stop = Stop::Bad(bad_event(at, s.t, s.last_t, x, s.y, self.resolution));
+                        break;
                     }
                 }
                 0x3 => {
@@ -260,6 +267,7 @@ impl<R: Read> Evt3Reader<R> {
                 }
                 0x6 => {
                     s.t = s.high_base + u64::from(w & MASK12);
+                    t_ok = time_ok(&s);
                 }
                 0x8 => {
                     let raw = w & MASK12;
@@ -270,6 +278,7 @@ impl<R: Read> Evt3Reader<R> {
                     s.high_raw = raw;
                     s.high_base = t0 + (s.wraps << (2 * HALF_BITS)) + (u64::from(raw) << HALF_BITS);
                     s.t = s.high_base;
+                    t_ok = time_ok(&s);
                 }
                 0xA => self.stats.triggers += 1,
                 _ => self.stats.skipped += 1,
