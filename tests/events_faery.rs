@@ -92,6 +92,7 @@ fn faery_written_files_decode_to_the_known_events() {
     for (file, format) in [
         ("faery_evt2.raw", EventFormat::Evt2),
         ("faery_evt3.raw", EventFormat::Evt3),
+        ("faery_evt3_t0.raw", EventFormat::Evt3),
         ("faery_none.aedat4", EventFormat::Aedat4),
         ("faery_lz4.aedat4", EventFormat::Aedat4),
         ("faery_zstd.aedat4", EventFormat::Aedat4),

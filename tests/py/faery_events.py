@@ -4,7 +4,8 @@ Usage:
   faery_events.py write TRUTH.bin WIDTH HEIGHT OUTDIR
       Reads the known events (13-byte records: t u64 µs, x u16, y u16, on u8, little-endian), and writes
       them with faery as OUTDIR/faery_evt2.raw, faery_evt3.raw, faery_none.aedat4, faery_lz4.aedat4 and
-      faery_zstd.aedat4 (EVT files with absolute times: zero_t0=False).
+      faery_zstd.aedat4 (EVT files with absolute times: zero_t0=False), and faery_evt3_t0.raw (zero_t0=True:
+      the first time in a `% t0` header line).
   faery_events.py read FILE OUT.bin [WIDTH HEIGHT]
       Decodes FILE (EVT 2.0 / 3.0 or AEDAT 4) with faery and writes its events as 13-byte records.
 """
@@ -41,6 +42,15 @@ def write(truth: str, width: int, height: int, outdir: str) -> None:
             # Several writes, as a streaming producer would.
             for chunk in numpy.array_split(events, 7):
                 encoder.write({"events": chunk})
+    # faery's zero_t0: times relative to the first, the offset in a `% t0` header line.
+    with faery.evt.Encoder(
+        path=out / "faery_evt3_t0.raw",
+        version="evt3",
+        zero_t0=True,
+        dimensions=(width, height),
+        enforce_monotonic=True,
+    ) as encoder:
+        encoder.write({"events": events})
     for name, compression in (
         ("none", None),
         ("lz4", faery.aedat.LZ4_DEFAULT),

@@ -23,6 +23,8 @@ const LOW_BITS: u32 = 6;
 const HIGH_BITS: u32 = 28;
 /// A `TIME_HIGH` drop of at least this many units is a wrap of the 34-bit time.
 const WRAP_DROP: u32 = 1 << (HIGH_BITS - 1);
+/// Most 34-bit time wraps accepted (keeps t0 + wraps · 2^34 far inside `u64`; ~2^18 years).
+const MAX_WRAPS: u64 = 1 << 28;
 /// Largest x or y a CD word can carry.
 pub const MAX_COORD: u16 = (1 << 11) - 1;
 
@@ -165,6 +167,14 @@ impl<R: Read> Evt2Reader<R> {
             } else if kind == 0x8 {
                 let raw = w & ((1 << HIGH_BITS) - 1);
                 if have_high && raw < high_raw && high_raw - raw >= WRAP_DROP {
+                    if self.wraps >= MAX_WRAPS {
+                        let at = Location::Byte(self.chunks.offset() + used as u64);
+                        stop = Stop::Bad(Error::Corrupt {
+                            at,
+                            message: format!("more than {MAX_WRAPS} time wraps: time overflows"),
+                        });
+                        break;
+                    }
                     self.wraps += 1;
                 }
                 have_high = true;

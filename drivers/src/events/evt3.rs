@@ -32,6 +32,8 @@ const HALF_BITS: u32 = 12;
 const MASK12: u16 = 0xfff;
 /// A `TIME_HIGH` drop of at least this is a wrap of the 24-bit time (OpenEB's rule).
 pub const WRAP_DROP: u16 = 1 << (HALF_BITS - 1);
+/// Most 24-bit time wraps accepted (keeps t0 + wraps · 2^24 far inside `u64`; ~2^22 years).
+const MAX_WRAPS: u64 = 1 << 38;
 /// Largest x or y a word can carry.
 pub const MAX_COORD: u16 = (1 << 11) - 1;
 
@@ -272,6 +274,16 @@ impl<R: Read> Evt3Reader<R> {
                 0x8 => {
                     let raw = w & MASK12;
                     if s.have_high && raw < s.high_raw && s.high_raw - raw >= WRAP_DROP {
+                        if s.wraps >= MAX_WRAPS {
+                            let at = Location::Byte(self.chunks.offset() + used as u64);
+                            stop = Stop::Bad(Error::Corrupt {
+                                at,
+                                message: format!(
+                                    "more than {MAX_WRAPS} time wraps: time overflows"
+                                ),
+                            });
+                            break;
+                        }
                         s.wraps += 1;
                     }
                     s.have_high = true;
