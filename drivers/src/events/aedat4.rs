@@ -475,6 +475,13 @@ impl<R: Read> Aedat4Reader<R> {
                 .ok_or_else(|| {
                     corrupt(format!("packet size {size} outside 0..={MAX_PACKET_BYTES}"))
                 })?;
+            if let Some(p) = self.header.data_table_position {
+                if at + 8 + size as u64 > p {
+                    return Err(corrupt(format!(
+                        "packet of {size} bytes runs into the data table at byte offset {p}"
+                    )));
+                }
+            }
             let got = read_up_to(&mut self.input, &mut self.raw, size, at + 8)?;
             if got < size {
                 return Err(corrupt(format!("truncated packet: {got} of {size} bytes")));
@@ -878,6 +885,30 @@ mod test {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn data_table_position_bounds_the_packets() {
+        let evs = sample();
+        let mut w = Aedat4Writer::new(Vec::new(), (346, 260), Compression::None).unwrap();
+        w.write(&evs[..10]).unwrap();
+        let mut bytes = w.finish().unwrap();
+        let first_packet = Aedat4Header::read(&mut bytes.as_slice()).unwrap().len_bytes;
+        // dataTablePosition is the i64 at byte 50 (magic 14, length 4, table field at 32).
+        let set = |b: &mut Vec<u8>, p: u64| b[50..58].copy_from_slice(&p.to_le_bytes());
+        let end = bytes.len() as u64;
+        set(&mut bytes, end);
+        let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
+        assert!(err.is_none());
+        assert_eq!(back, evs[..10]);
+        set(&mut bytes, first_packet + 20);
+        let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
+        assert!(back.is_empty());
+        assert!(err.unwrap().to_string().contains("runs into the data table"));
+        set(&mut bytes, end + 100);
+        let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
+        assert_eq!(back.len(), 10);
+        assert!(err.unwrap().to_string().contains("before its data table"));
     }
 
     #[test]

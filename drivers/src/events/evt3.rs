@@ -260,7 +260,8 @@ impl<R: Read> Evt3Reader<R> {
                             }
                         }
                     }
-                    s.base_x += step;
+                    // Capped: a run of vectors without a new base cannot overflow the column.
+                    s.base_x = (s.base_x + step).min(u32::from(u16::MAX));
                     if self.spill_len > 0 {
                         used += 2;
                         stop = Stop::Full;
