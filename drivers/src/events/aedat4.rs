@@ -904,7 +904,10 @@ mod test {
         set(&mut bytes, first_packet + 20);
         let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
         assert!(back.is_empty());
-        assert!(err.unwrap().to_string().contains("runs into the data table"));
+        assert!(err
+            .unwrap()
+            .to_string()
+            .contains("runs into the data table"));
         set(&mut bytes, end + 100);
         let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
         assert_eq!(back.len(), 10);
