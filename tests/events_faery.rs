@@ -20,6 +20,7 @@ use events_common::{gen3_path, known_events, read_all_file, read_records, write_
 use posestreamer_drivers::events::aedat4::{Aedat4Writer, Compression};
 use posestreamer_drivers::events::evt2::Evt2Writer;
 use posestreamer_drivers::events::evt3::Evt3Writer;
+use posestreamer_drivers::events::raw_header::RawHeader;
 use posestreamer_drivers::events::{open_event_file, EventFormat};
 use posestreamer_hal::{Event, EventSource};
 
@@ -166,8 +167,9 @@ fn our_writers_are_read_back_by_faery() {
 
 #[test]
 fn our_evt3_writer_keeps_long_gaps_that_faery_reader_loses() {
-    // Documented faery limitation, kept as a check that the case is really exercised: our writer's
-    // file with long gaps is exact for our reader; faery's read-back of the same file differs.
+    // Our writer's file with long gaps is exact for our reader, and really holds 24-bit wraps
+    // (TIME_HIGH drops by >= 2048). faery 0.7's reader loses them (documented in DESIGN §4.1); its
+    // read-back is only reported, so a fixed faery does not break CI.
     let d = dir("ours_long_gaps");
     let truth = known_events(RES, true);
     let p = d.join("ours_evt3_gaps.raw");
@@ -183,13 +185,27 @@ fn our_evt3_writer_keeps_long_gaps_that_faery_reader_loses() {
         &read_all_file(&p, 4096).unwrap(),
         &truth,
     );
+    let bytes = std::fs::read(&p).unwrap();
+    let start = RawHeader::parse(&bytes).unwrap().len_bytes as usize;
+    let highs: Vec<u16> = bytes[start..]
+        .chunks_exact(2)
+        .map(|w| u16::from_le_bytes([w[0], w[1]]))
+        .filter(|w| w >> 12 == 0x8)
+        .map(|w| w & 0xfff)
+        .collect();
+    let wraps = highs.windows(2).filter(|h| h[0] >= h[1] + 2048).count();
+    let span = truth.last().unwrap().t_us - truth[0].t_us;
+    assert_eq!(
+        wraps as u64,
+        (truth.last().unwrap().t_us >> 24) - (truth[0].t_us >> 24)
+    );
+    assert!(wraps >= 3 && span > 3 << 24, "{wraps} wraps over {span} µs");
     let out = p.with_extension("faery.bin");
     peer(&["read", p.to_str().unwrap(), out.to_str().unwrap()]);
     let faery = read_records(&out);
-    assert_eq!(faery.len(), truth.len());
-    assert_ne!(
-        faery, truth,
-        "faery's EVT 3.0 reader was expected to lose the wrap"
+    let first_bad = faery.iter().zip(&truth).position(|(a, b)| a != b);
+    eprintln!(
+        "faery's read-back of our EVT 3.0 file with long gaps: first difference at {first_bad:?}"
     );
 }
 
