@@ -33,6 +33,9 @@ pub enum Command {
     Run(cmd::run::RunArgs),
     /// Generate a simulated stereo RGB + event sequence directory (scenes a, b, c) with ground truth.
     Sim(cmd::sim::SimArgs),
+    /// Inspect and convert event recordings (RPG text, EVT 2.0 / 3.0, AEDAT 4).
+    #[command(subcommand)]
+    Events(cmd::events::EventsCommand),
 }
 
 /// Parses the arguments, runs the job and maps its error to a message and a non-zero exit code.
@@ -45,6 +48,7 @@ pub fn main() -> ExitCode {
         Command::Track(a) => cmd::track::run(a),
         Command::Run(a) => cmd::run::run(a),
         Command::Sim(a) => cmd::sim::run(a),
+        Command::Events(c) => cmd::events::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
