@@ -18,24 +18,24 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Validate and print board profiles.
-    #[command(subcommand)]
-    Config(cmd::config::ConfigCommand),
-    /// Compare an estimated trajectory with the ground truth: every metric per speed bin, JSON.
-    Eval(cmd::eval::EvalArgs),
-    /// Run the simulated benchmark (scenes a, b, c and non-cube objects; Baseline vs PoseStreamer;
-    /// the paper's ablations) and write results/bench.md, bench.json and plots. Build with --release.
-    Bench(cmd::bench::BenchArgs),
-    /// Track a recorded sequence directory and write the estimate as a TUM trajectory.
-    Track(cmd::track::TrackArgs),
     /// The main job: sensors (the simulated rig by default, or a replayed sequence) -> tracker -> pose
     /// stream over UDP or serial, paced in real time (or --fast), with a live status line and a summary.
     Run(cmd::run::RunArgs),
     /// Generate a simulated stereo RGB + event sequence directory (scenes a, b, c) with ground truth.
     Sim(cmd::sim::SimArgs),
+    /// Track a recorded sequence directory and write the estimate as a TUM trajectory.
+    Track(cmd::track::TrackArgs),
+    /// Compare an estimated trajectory with the ground truth: every metric per speed bin, JSON.
+    Eval(cmd::eval::EvalArgs),
+    /// Run the simulated benchmark (scenes a, b, c and non-cube objects; Baseline vs PoseStreamer;
+    /// the paper's ablations) and write results/bench.md, bench.json and plots. Build with --release.
+    Bench(cmd::bench::BenchArgs),
     /// Inspect and convert event recordings (RPG text, EVT 2.0 / 3.0, AEDAT 4).
     #[command(subcommand)]
     Events(cmd::events::EventsCommand),
+    /// Validate and print board profiles.
+    #[command(subcommand)]
+    Config(cmd::config::ConfigCommand),
 }
 
 /// Parses the arguments, runs the job and maps its error to a message and a non-zero exit code.

@@ -5,7 +5,7 @@ use std::io::{BufWriter, Write as _};
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use posestreamer_drivers::events::text::TextEventReader;
+use posestreamer_drivers::events::{AnyEventReader, OpenOptions};
 use posestreamer_drivers::mesh::MeshData;
 use posestreamer_drivers::seq::{ImageSequenceSource, SequenceDir, Side};
 use posestreamer_drivers::tum::{write_tum_line, TumPose};
@@ -47,10 +47,10 @@ pub struct OpenSequence {
     pub seconds: f64,
     /// Stereo frames.
     pub frames: ImageSequenceSource,
-    /// Left events.
-    pub left: TextEventReader<std::io::BufReader<std::fs::File>>,
+    /// Left events (RPG text, EVT 2.0 / 3.0 or AEDAT 4).
+    pub left: AnyEventReader,
     /// Right events.
-    pub right: TextEventReader<std::io::BufReader<std::fs::File>>,
+    pub right: AnyEventReader,
 }
 
 /// Opens a sequence directory's streams (bounded memory: files are streamed, never loaded whole).
@@ -74,11 +74,35 @@ pub fn open_sequence(root: &Path) -> Result<OpenSequence, CmdError> {
         calib: dir.calib(),
         seconds: dir.info().seconds,
         frames: dir.frames()?,
-        left: dir.events(Side::Left)?,
-        right: dir.events(Side::Right)?,
+        left: open_events(&dir, Side::Left)?,
+        right: open_events(&dir, Side::Right)?,
         mesh,
         symmetry,
     })
+}
+
+/// Event file names a camera folder may hold, in order of preference: the sequence directory's RPG text,
+/// or a recording in its camera's own format (Prophesee RAW EVT 2.0 / 3.0, iniVation AEDAT 4).
+pub const EVENT_FILES: [&str; 3] = ["events.txt", "events.raw", "events.aedat4"];
+
+fn open_events(dir: &SequenceDir, side: Side) -> Result<AnyEventReader, CmdError> {
+    let calib = dir.calib();
+    let options = OpenOptions {
+        resolution: Some((calib.width as u16, calib.height as u16)),
+    };
+    for name in EVENT_FILES {
+        let path = dir.camera_file(side, name);
+        if path.exists() {
+            return AnyEventReader::open(&path, &options)
+                .map_err(|e| format!("{}: {e}", path.display()).into());
+        }
+    }
+    Err(format!(
+        "{}: no event file (expected one of {})",
+        dir.camera_file(side, "").display(),
+        EVENT_FILES.join(", ")
+    )
+    .into())
 }
 
 /// Runs `track`.
