@@ -1,4 +1,4 @@
-//! Metric invariants on random poses: ADD-S ≤ ADD, symmetry only lowers e_r, the cube's symmetric
+//! Metric invariants on random poses: ADD-S ≤ ADD, symmetry only lowers `e_r`, the cube's symmetric
 //! rotation error is bounded, a symmetric rotation leaves ADD-S of the vertices at zero.
 #![allow(clippy::unwrap_used)]
 

@@ -51,6 +51,9 @@ pub struct Headline {
     pub switch: usize,
 }
 
+/// A benchmark sequence to generate: name, scene, optional object file stem and its symmetry.
+type SequenceSpec = (String, SceneKind, Option<(String, Symmetry)>);
+
 const OURS: [u8; 3] = [214, 39, 40];
 const BASE: [u8; 3] = [31, 119, 180];
 
@@ -65,8 +68,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
 
-    let mut specs: Vec<(String, SceneKind, Option<(String, Symmetry)>)> =
-        vec![("a".into(), SceneKind::A, None)];
+    let mut specs: Vec<SequenceSpec> = vec![("a".into(), SceneKind::A, None)];
     if !args.quick {
         specs.push(("b".into(), SceneKind::B, None));
         specs.push(("c".into(), SceneKind::C, None));
@@ -91,7 +93,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         };
         let bar = progress_bar(seconds, &format!("simulating {name}"));
         let seq = generate(&name, scene, args.seed, seconds, object, |t| {
-            bar.set_position(t / 1000)
+            bar.set_position(t / 1000);
         })?;
         bar.finish_and_clear();
         eprintln!(

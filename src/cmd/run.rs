@@ -34,7 +34,7 @@ pub struct RunArgs {
     /// Board profile (default: the built-in simulated rig, firmware-config/boards/sim-default.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Where poses go, overriding the profile: udp://HOST:PORT or serial:///dev/ttyX?baud=921600.
+    /// Where poses go, overriding the profile: `udp://HOST:PORT` or `serial:///dev/ttyX?baud=921600`.
     #[arg(long)]
     pub output: Option<String>,
     /// Pose encoding, overriding the profile.
@@ -300,7 +300,9 @@ fn simulate(profile: &Profile, args: &RunArgs) -> Result<Simulated, CmdError> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_message(scene.to_string());
-    let rec = Recording::record(frames, left, right, |t| bar.set_position(t / 1000))?;
+    let rec = Recording::record(frames, left, right, |t| {
+        bar.set_position(t / 1000);
+    })?;
     bar.finish_and_clear();
     let gt = truth
         .truth_times()
