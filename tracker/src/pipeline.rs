@@ -165,6 +165,9 @@ pub const LOST_AFTER_STEPS: u32 = 25;
 pub const LOST_RESIDUAL_FRACTION: f64 = 0.6;
 /// Fewest observed edge pixels for RPF to run; below, the pose is held (nothing to compare with).
 pub const MIN_OBSERVED_EDGES: usize = 24;
+/// The initial search's best pose is accepted when its cost (−score) is below this share of the
+/// chamfer truncation (good fits measure 0.5–2 px of 8, fits to nothing ≈ 8).
+pub const INIT_MAX_COST_FRACTION: f64 = 0.5;
 /// An RGB pair replaces the event observation when the window lit fewer pixels than this.
 pub const FRAME_PREFERRED_BELOW_EVENT_PIXELS: usize = 400;
 /// The ray search runs when the refined pose's residual exceeds this share of the lost threshold.
@@ -340,7 +343,11 @@ impl Tracker {
                     sc.begin();
                     let r = self.init.initialise(&self.obs, c);
                     sc.end(Stage::Rpf);
-                    if r.valid {
+                    // An initial pose that leaves the observation unexplained (a centre on the
+                    // background, say) is no pose: keep searching.
+                    let max_cost =
+                        INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
+                    if r.valid && r.score > -max_cost {
                         self.pose = r.pose;
                         self.rate = UnitQuaternion::identity();
                         self.velocity = Vector3::zeros();
