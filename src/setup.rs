@@ -6,7 +6,32 @@ use posestreamer_tracker::budget::{Budgets, OverrunPolicy};
 use posestreamer_tracker::pipeline::TrackerConfig;
 use posestreamer_tracker::rpf::Distribution;
 
+use posestreamer_sim::{SceneKind, SimConfig};
+
+use crate::cmd::CmdError;
 use crate::profile::{self, Profile};
+
+/// The simulated rig a profile describes (`[sim]`, `[sensors]` frame rate and exposure,
+/// `[calibration]`), with the scene and seed optionally overridden; validated.
+pub fn sim_config(
+    profile: &Profile,
+    scene: Option<&str>,
+    seed: Option<u64>,
+    seconds: f64,
+) -> Result<SimConfig, CmdError> {
+    let scene: SceneKind = scene.unwrap_or(&profile.sim.scene).parse()?;
+    let mut cfg = SimConfig::new(scene, seed.unwrap_or(profile.sim.seed))
+        .with_seconds(seconds)
+        .with_calib(profile.calibration.to_hal());
+    cfg.rgb.fps = profile.sensors.rgb_fps;
+    cfg.rgb.exposure_us = profile.sensors.rgb_exposure_us;
+    cfg.events.contrast_threshold = profile.sim.contrast_threshold;
+    cfg.events.contrast_sigma = profile.sim.contrast_sigma;
+    cfg.events.refractory_us = profile.sim.refractory_us;
+    cfg.events.noise_rate_hz = profile.sim.noise_rate_hz;
+    cfg.validate()?;
+    Ok(cfg)
+}
 
 /// The tracker configuration a profile describes (every `[tracker]` and `[budget]` key).
 pub fn tracker_config(p: &Profile) -> TrackerConfig {

@@ -15,7 +15,7 @@ use posestreamer_drivers::frame::CameraToWorld;
 use posestreamer_drivers::sink::{self, Encoding, QueuedSink, SinkAddr, SinkConfig};
 use posestreamer_drivers::wire::mav::{MavlinkOptions, MessageSet};
 use posestreamer_hal::{EventSource, PoseFlags, StereoCalib, StereoFrameSource};
-use posestreamer_sim::{SceneKind, SimConfig, SimRig};
+use posestreamer_sim::SimRig;
 use posestreamer_tracker::model::Mesh;
 use posestreamer_tracker::pipeline::{Tracker, TrackerConfig};
 use posestreamer_tracker::symmetry::{Symmetry, SymmetryGroup};
@@ -269,25 +269,12 @@ type Simulated = (
 );
 
 fn simulate(profile: &Profile, args: &RunArgs) -> Result<Simulated, CmdError> {
-    let scene = args.scene.as_deref().unwrap_or(&profile.sim.scene);
-    let kind = match scene {
-        "a" => SceneKind::A,
-        "b" => SceneKind::B,
-        "c" => SceneKind::C,
-        other => return Err(format!("--scene {other:?}: expected a, b or c").into()),
-    };
     let seconds = args.seconds.unwrap_or(5.0);
     if !(seconds > 0.0 && seconds <= 600.0) {
         return Err(format!("--seconds {seconds}: expected 0 < S <= 600").into());
     }
-    let mut cfg = SimConfig::new(kind, args.seed.unwrap_or(profile.sim.seed)).with_seconds(seconds);
-    cfg.calib = profile.calibration.to_hal();
-    cfg.rgb.fps = profile.sensors.rgb_fps;
-    cfg.rgb.exposure_us = profile.sensors.rgb_exposure_us;
-    cfg.events.contrast_threshold = profile.sim.contrast_threshold;
-    cfg.events.contrast_sigma = profile.sim.contrast_sigma;
-    cfg.events.refractory_us = profile.sim.refractory_us;
-    cfg.events.noise_rate_hz = profile.sim.noise_rate_hz;
+    let cfg = crate::setup::sim_config(profile, args.scene.as_deref(), args.seed, seconds)?;
+    let scene = cfg.scene;
     let rig = SimRig::new(cfg).map_err(|e| format!("simulator: {e}"))?;
     let calib = rig.calib();
     let mesh = rig.model().clone();

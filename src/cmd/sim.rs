@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
-use posestreamer_sim::{SceneKind, SimConfig, SimRig};
+use posestreamer_sim::{SimConfig, SimRig};
 
 use super::CmdError;
 use crate::profile::Profile;
@@ -41,21 +41,8 @@ pub struct SimArgs {
 
 /// The simulator configuration a profile and the flags describe.
 pub fn sim_config(args: &SimArgs, profile: &Profile) -> Result<SimConfig, CmdError> {
-    let scene: SceneKind = args
-        .scene
-        .as_deref()
-        .unwrap_or(&profile.sim.scene)
-        .parse()?;
-    let seed = args.seed.unwrap_or(profile.sim.seed);
-    let mut cfg = SimConfig::new(scene, seed)
-        .with_seconds(args.seconds)
-        .with_calib(profile.calibration.to_hal());
-    cfg.rgb.fps = profile.sensors.rgb_fps;
-    cfg.rgb.exposure_us = profile.sensors.rgb_exposure_us;
-    cfg.events.contrast_threshold = profile.sim.contrast_threshold;
-    cfg.events.contrast_sigma = profile.sim.contrast_sigma;
-    cfg.events.refractory_us = profile.sim.refractory_us;
-    cfg.events.noise_rate_hz = profile.sim.noise_rate_hz;
+    let mut cfg =
+        crate::setup::sim_config(profile, args.scene.as_deref(), args.seed, args.seconds)?;
     if let Some(path) = &args.object {
         cfg = cfg.with_object(posestreamer_drivers::mesh::load_mesh(path)?);
     }
