@@ -252,8 +252,13 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
         );
     }
     if let Some(sk) = sink {
+        let last_error = sk.last_error();
         let st = sk.close(Duration::from_millis(500));
         println!("  sink: {st}");
+        if let (true, Some(e)) = (st.errors > 0, last_error) {
+            // A UDP peer that is not listening refuses datagrams: counted, never holding the tracker.
+            println!("  last sink error: {e} (is a receiver listening?)");
+        }
     }
     if stop.load(Ordering::SeqCst) {
         println!("  stopped by Ctrl-C");

@@ -302,24 +302,29 @@ impl Tracker {
 
         // Events and M3D. M3D also runs while searching, whatever the modules: it gives the centre
         // the initialisation starts from.
-        sc.begin();
+        // M3D accumulates the windows into its event frames itself, so its time includes that; the
+        // events stage is the observation (edges + distance transform) RPF scores against.
         let mut have_obs = false;
         let mut obs_from_frame = false;
         if modules.events {
+            sc.begin();
             out_m3d = self
                 .m3d
                 .step_events(input.events_left, input.events_right, input.t_us);
+            sc.end(Stage::M3d);
+            sc.begin();
             let view = self.m3d.event_frame(Side::Left);
             have_obs = self
                 .obs
                 .set_from_event_counts(view.counts, self.calib.width, self.calib.height)
                 .is_ok();
+            sc.end(Stage::Events);
         }
-        sc.end(Stage::Events);
-        sc.begin();
         if let Some((left, right)) = &input.frames {
             if modules.m3d || searching || !modules.events {
+                sc.begin();
                 let f = self.m3d.step_frames(left, right);
+                sc.end(Stage::M3d);
                 if out_m3d.centre_cam_m.is_none() {
                     out_m3d = f;
                 }
@@ -330,11 +335,12 @@ impl Tracker {
                 || !have_obs
                 || self.obs.edge_count() < FRAME_PREFERRED_BELOW_EVENT_PIXELS
             {
+                sc.begin();
                 have_obs = self.obs.set_from_frame(left).is_ok();
                 obs_from_frame = have_obs;
+                sc.end(Stage::Events);
             }
         }
-        sc.end(Stage::M3d);
 
         let centre = out_m3d.centre_cam_m;
         let result = if searching {
