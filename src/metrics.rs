@@ -29,7 +29,8 @@ pub const FACE_SAMPLE_POINTS: usize = 500;
 pub const MAX_DIAMETER_VERTICES: usize = 20_000;
 /// ADD / ADD-S pass below this fraction of the diameter.
 pub const ADD_DIAMETER_FRACTION: f64 = 0.1;
-/// Proj@5pix passes below this mean 2D distance, pixels.
+/// Proj@5pix passes below this mean 2D distance, pixels (for a symmetric object, of the estimate's
+/// symmetric equivalent nearest the truth).
 pub const PROJ_THRESHOLD_PX: f64 = 5.0;
 /// A pair of consecutive poses whose relative rotation is off by more than this is a switch, degrees.
 pub const SWITCH_THRESHOLD_DEG: f64 = 30.0;
@@ -662,7 +663,13 @@ fn score<'a>(
                 f.add_s_m = add_s(model, p, &gt);
                 f.ep_cm = translation_error_cm(p, &gt);
                 f.er_deg = rotation_error_deg(&p.rotation, &gt.rotation, &group);
-                f.proj_px = projection_error_px(model.points(), p, &gt, input.calib);
+                // A symmetric object's equivalent poses project the same shape: compare the
+                // equivalent of the estimate nearest the truth (identity for `Symmetry::None`).
+                let p_sym = Isometry3::from_parts(
+                    p.translation,
+                    group.nearest_equivalent(&p.rotation, &gt.rotation),
+                );
+                f.proj_px = projection_error_px(model.points(), &p_sym, &gt, input.calib);
                 if let Some((ep, gp)) = prev {
                     f.rel_rot_err_deg =
                         relative_rotation_error_deg(&ep, &p.rotation, &gp, &gt.rotation, &group);

@@ -195,6 +195,14 @@ fn flip_counts_one_switch_and_symmetric_flip_none() {
     assert_eq!(cube_quarter.switch, 0);
     assert!(cube_quarter.er_deg_mean < 1e-6);
     assert!((cube_quarter.add_s_pct - 100.0).abs() < 1e-9);
+    // Proj@5pix compares the symmetric equivalent nearest the truth: the quarter turn projects the
+    // same cube (100 %); without the symmetry half the frames are a quarter turn off (50 %).
+    assert!(
+        (cube_quarter.proj5_pct - 100.0).abs() < 1e-9,
+        "{}",
+        cube_quarter.proj5_pct
+    );
+    assert!((run(&quarter, Symmetry::None).proj5_pct - 50.0).abs() < 1e-9);
     let eighth = flipped(rot([1.0, 0.0, 0.0], 45.0));
     assert_eq!(run(&eighth, Symmetry::Cube).switch, 1);
     // 25° is below the 30° threshold.
