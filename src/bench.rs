@@ -6,16 +6,16 @@
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use posestreamer_drivers::mesh::MeshData;
-use posestreamer_hal::{Clock, PoseFlags, PoseSample, StereoCalib};
+use posestreamer_hal::{PoseFlags, PoseSample, StereoCalib};
 use posestreamer_sim::{SceneKind, SimConfig, SimRig};
 use posestreamer_tracker::budget::{Stage, STAGE_COUNT};
-use posestreamer_tracker::model::Mesh;
-use posestreamer_tracker::pipeline::{Tracker, TrackerConfig};
+use posestreamer_tracker::pipeline::TrackerConfig;
 use posestreamer_tracker::symmetry::Symmetry;
 
 use crate::metrics::{score_at_frames, EvalInput, EvalReport, Model, TimedPose};
 use crate::recording::Recording;
 use crate::runner::Runner;
+use crate::setup::{build_tracker, truth_poses, StdClock};
 
 /// One benchmark sequence: sensor data in memory plus what scoring needs.
 pub struct BenchSequence {
@@ -45,10 +45,7 @@ pub enum BenchError {
     /// The simulator refused its configuration or failed.
     #[error("simulator: {0}")]
     Sim(String),
-    /// The model could not be used.
-    #[error("model: {0}")]
-    Model(String),
-    /// The tracker could not be built.
+    /// The tracker could not be built (model or configuration).
     #[error("tracker: {0}")]
     Tracker(String),
     /// Feeding the tracker failed.
@@ -86,17 +83,7 @@ pub fn generate(
     let (frames, left, right, truth) = rig.split();
     let counts = truth.speed_bin_counts();
     let recording = Recording::record(frames, left, right, progress)?;
-    let truth_poses = truth
-        .truth_times()
-        .iter()
-        .map(|&t| {
-            let (r, p) = truth.pose_at(t);
-            TimedPose {
-                t_us: t,
-                pose: Isometry3::from_parts(Translation3::from(p), r),
-            }
-        })
-        .collect();
+    let truth_poses = truth_poses(&truth);
     Ok(BenchSequence {
         name: name.to_string(),
         frame_times: recording.frame_times(),
@@ -143,15 +130,6 @@ impl RunResult {
     }
 }
 
-/// A clock that counts the time spent in the tracker (µs since creation).
-struct TimingClock(std::time::Instant);
-
-impl Clock for TimingClock {
-    fn now_us(&mut self) -> u64 {
-        u64::try_from(self.0.elapsed().as_micros()).unwrap_or(u64::MAX)
-    }
-}
-
 /// The pose of a sample as an isometry.
 pub fn sample_pose(s: &PoseSample) -> Isometry3<f64> {
     let [w, x, y, z] = s.orientation_wxyz;
@@ -164,10 +142,8 @@ pub fn sample_pose(s: &PoseSample) -> Isometry3<f64> {
 
 /// Runs `config` on `seq` and scores it.
 pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, BenchError> {
-    let mesh = Mesh::from_triangles(&seq.mesh.positions, &seq.mesh.triangles, seq.symmetry)
-        .map_err(|e| BenchError::Model(format!("{e:?}")))?;
-    let mut tracker =
-        Tracker::new(config, seq.calib, &mesh).map_err(|e| BenchError::Tracker(e.to_string()))?;
+    let mut tracker = build_tracker(config, seq.calib, &seq.mesh, seq.symmetry)
+        .map_err(|e| BenchError::Tracker(e.to_string()))?;
     let (frames, left, right) = seq.recording.sources();
     let events = config.modules.events;
     let mut runner = Runner::new(
@@ -179,7 +155,7 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
         0,
     )
     .with_modalities(events, true);
-    let mut clock = TimingClock(std::time::Instant::now());
+    let mut clock = StdClock::new();
     let (mut stage_us, mut step_us, mut init_us, mut estimates) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut busy_us = 0u64;

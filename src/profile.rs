@@ -469,6 +469,11 @@ impl Profile {
         Self::parse(&text, path)
     }
 
+    /// The profile at `path`, or the built-in default when there is none.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ProfileError> {
+        path.map_or_else(|| Ok(Self::builtin_default()), Self::load)
+    }
+
     /// The built-in default profile (the simulated rig).
     pub fn builtin_default() -> Self {
         // The embedded file is checked by a test, so failing here is a build defect.

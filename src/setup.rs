@@ -6,9 +6,16 @@ use posestreamer_tracker::budget::{Budgets, OverrunPolicy};
 use posestreamer_tracker::pipeline::TrackerConfig;
 use posestreamer_tracker::rpf::Distribution;
 
-use posestreamer_sim::{SceneKind, SimConfig};
+use nalgebra::{Isometry3, Translation3};
+use posestreamer_drivers::mesh::MeshData;
+use posestreamer_hal::StereoCalib;
+use posestreamer_sim::{GroundTruth, SceneKind, SimConfig};
+use posestreamer_tracker::model::Mesh;
+use posestreamer_tracker::pipeline::Tracker;
+use posestreamer_tracker::symmetry::Symmetry;
 
 use crate::cmd::CmdError;
+use crate::metrics::TimedPose;
 use crate::profile::{self, Profile};
 
 /// The simulated rig a profile describes (`[sim]`, `[sensors]` frame rate and exposure,
@@ -83,6 +90,33 @@ pub fn tracker_config(p: &Profile) -> TrackerConfig {
         },
     };
     c
+}
+
+/// The tracker for a model read from a file (`MeshData`, metres) with its symmetry.
+pub fn build_tracker(
+    config: TrackerConfig,
+    calib: StereoCalib,
+    mesh: &MeshData,
+    symmetry: Symmetry,
+) -> Result<Tracker, CmdError> {
+    let mesh = Mesh::from_triangles(&mesh.positions, &mesh.triangles, symmetry)
+        .map_err(|e| format!("object model: {e:?}"))?;
+    Ok(Tracker::new(config, calib, &mesh)?)
+}
+
+/// The simulator's ground truth on its grid (1 kHz plus the frame times), for scoring only.
+pub fn truth_poses(truth: &GroundTruth) -> Vec<TimedPose> {
+    truth
+        .truth_times()
+        .iter()
+        .map(|&t| {
+            let (r, p) = truth.pose_at(t);
+            TimedPose {
+                t_us: t,
+                pose: Isometry3::from_parts(Translation3::from(p), r),
+            }
+        })
+        .collect()
 }
 
 /// A monotonic clock in µs since its creation, from `std::time::Instant`.

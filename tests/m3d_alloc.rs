@@ -7,39 +7,10 @@ mod m3d_support;
 use m3d_support::{event_windows, Scene};
 use posestreamer_hal::camera::{FrameMeta, ImageFrame, PixelFormat};
 use posestreamer_tracker::m3d::{M3d, M3dConfig};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY-free wrapper is impossible: GlobalAlloc is an unsafe trait; this only forwards to System.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "support/alloc_counter.rs"]
+mod alloc_counter;
+use alloc_counter::counting;
 
 #[test]
 fn no_allocation_per_step() {
@@ -55,33 +26,32 @@ fn no_allocation_per_step() {
         frames.push((k * 20_000, l, r));
     }
     let mut m3d = M3d::new(M3dConfig::default(), c).unwrap();
-    COUNTING.store(true, Ordering::SeqCst);
     let mut centres = 0usize;
     let mut detected = 0usize;
-    for (i, (t_us, el, er)) in windows.iter().enumerate() {
-        let out = m3d.step_events(el, er, *t_us);
-        centres += usize::from(out.centre_cam_m.is_some());
-        detected += out.detected;
-        if i % 10 == 0 {
-            let (t, l, r) = &frames[i / 10];
-            let meta = FrameMeta {
-                width: c.width,
-                height: c.height,
-                stride: w,
-                format: PixelFormat::Gray8,
-                t_us: *t,
-                exposure_us: 0,
-            };
-            let out = m3d.step_frames(
-                &ImageFrame::new(meta, l).unwrap(),
-                &ImageFrame::new(meta, r).unwrap(),
-            );
+    let ((), n) = counting(|| {
+        for (i, (t_us, el, er)) in windows.iter().enumerate() {
+            let out = m3d.step_events(el, er, *t_us);
             centres += usize::from(out.centre_cam_m.is_some());
             detected += out.detected;
+            if i % 10 == 0 {
+                let (t, l, r) = &frames[i / 10];
+                let meta = FrameMeta {
+                    width: c.width,
+                    height: c.height,
+                    stride: w,
+                    format: PixelFormat::Gray8,
+                    t_us: *t,
+                    exposure_us: 0,
+                };
+                let out = m3d.step_frames(
+                    &ImageFrame::new(meta, l).unwrap(),
+                    &ImageFrame::new(meta, r).unwrap(),
+                );
+                centres += usize::from(out.centre_cam_m.is_some());
+                detected += out.detected;
+            }
         }
-    }
-    COUNTING.store(false, Ordering::SeqCst);
-    let n = ALLOCS.load(Ordering::SeqCst);
+    });
     // The steps did real work: detection, tracking and triangulation all ran.
     assert!(
         centres > 100 && detected > 50,

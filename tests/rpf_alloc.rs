@@ -1,9 +1,6 @@
 //! The RPF step and the initial search allocate nothing after construction (counting allocator).
 #![allow(clippy::unwrap_used)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use posestreamer_hal::StereoCalib;
 use posestreamer_tracker::init::{InitConfig, Initialiser};
@@ -11,41 +8,9 @@ use posestreamer_tracker::model::Mesh;
 use posestreamer_tracker::raster::{Camera, Passes, Rasterizer, RenderTarget};
 use posestreamer_tracker::rpf::{Distribution, Observation, Rpf, RpfConfig};
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Only allocations of the test's own thread count (the harness may allocate on others).
-    static COUNTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count() {
-    if COUNTING.with(std::cell::Cell::get) {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwards to the system allocator with the caller's layout.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: forwards to the system allocator with the caller's pointer and layout.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwards to the system allocator with the caller's arguments.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
-#[global_allocator]
-static A: Counting = Counting;
+#[path = "support/alloc_counter.rs"]
+mod alloc_counter;
+use alloc_counter::counting;
 
 const CALIB: StereoCalib = StereoCalib {
     width: 346,
@@ -96,18 +61,16 @@ fn steps_and_initialisation_do_not_allocate() {
     })
     .collect();
     let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
-    COUNTING.with(|c| c.set(true));
-    let before = ALLOCS.load(Ordering::SeqCst);
-    for k in 0..20 {
-        obs.set_from_event_counts(&counts, CALIB.width, CALIB.height)
-            .unwrap();
-        let c = truth.translation.vector * (1.0 + 0.01 * f64::from(k % 5));
-        for rpf in &mut rpfs {
-            std::hint::black_box(rpf.step(&obs, c, truth.rotation));
+    let ((), allocs) = counting(|| {
+        for k in 0..20 {
+            obs.set_from_event_counts(&counts, CALIB.width, CALIB.height)
+                .unwrap();
+            let c = truth.translation.vector * (1.0 + 0.01 * f64::from(k % 5));
+            for rpf in &mut rpfs {
+                std::hint::black_box(rpf.step(&obs, c, truth.rotation));
+            }
         }
-    }
-    std::hint::black_box(init.initialise(&obs, truth.translation.vector));
-    let after = ALLOCS.load(Ordering::SeqCst);
-    COUNTING.with(|c| c.set(false));
-    assert_eq!(after - before, 0, "allocations during steps");
+        std::hint::black_box(init.initialise(&obs, truth.translation.vector));
+    });
+    assert_eq!(allocs, 0, "allocations during steps");
 }

@@ -3,9 +3,6 @@
 //! re-initialised / tracking flags that make sense.
 #![allow(clippy::unwrap_used)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
 
 use posestreamer::recording::Recording;
@@ -17,41 +14,9 @@ use posestreamer_tracker::model::Mesh;
 use posestreamer_tracker::pipeline::{Tracker, TrackerConfig};
 use posestreamer_tracker::symmetry::Symmetry;
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Only the test thread's allocations count (the harness allocates on its own threads).
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNTING.with(Cell::get) {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwards to the system allocator with the caller's layout.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: forwards to the system allocator with the caller's pointer and layout.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwards to the system allocator with the caller's pointer, layout and size.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "support/alloc_counter.rs"]
+mod alloc_counter;
+use alloc_counter::counting;
 
 struct Fixture {
     recording: Recording,
@@ -89,27 +54,28 @@ fn config() -> TrackerConfig {
 }
 
 /// Runs the tracker over the fixture; returns every sample and the allocations counted during steps.
-fn run_once(count_allocs: bool) -> (Vec<PoseSample>, usize) {
+fn run_once() -> (Vec<PoseSample>, u64) {
     let f = fixture();
     let mut tracker = Tracker::new(config(), f.calib, &f.mesh).unwrap();
     let (frames, l, r) = f.recording.sources();
     let mut runner = Runner::new(frames, l, r, 2000, 20_000, 0);
     let mut clock = ManualClock::new(0, 7);
     let mut samples = Vec::with_capacity(4096);
-    ALLOCS.store(0, Ordering::SeqCst);
+    let mut allocs = 0;
     loop {
-        COUNTING.with(|c| c.set(count_allocs));
-        let out = runner.step(&mut tracker, &mut clock).unwrap();
-        COUNTING.with(|c| c.set(false));
+        let (out, n) = counting(|| runner.step(&mut tracker, &mut clock).unwrap());
+        allocs += n;
         let Some(out) = out else { break };
         samples.push(out.sample);
     }
-    (samples, ALLOCS.load(Ordering::SeqCst))
+    (samples, allocs)
 }
 
 #[test]
 fn steps_allocate_nothing_after_construction() {
-    let (samples, allocs) = run_once(true);
+    // The counter counts: one vector is one allocation.
+    assert_eq!(counting(|| std::hint::black_box(vec![0u8; 16])).1, 1);
+    let (samples, allocs) = run_once();
     assert!(samples.len() >= 1000, "only {} steps", samples.len());
     let tracked = samples
         .iter()
@@ -130,8 +96,8 @@ fn steps_allocate_nothing_after_construction() {
 
 #[test]
 fn two_runs_are_bit_identical() {
-    let (a, _) = run_once(false);
-    let (b, _) = run_once(false);
+    let (a, _) = run_once();
+    let (b, _) = run_once();
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.t_us, y.t_us);
@@ -153,7 +119,7 @@ fn two_runs_are_bit_identical() {
 
 #[test]
 fn flags_tell_lost_then_initialised_then_tracking() {
-    let (s, _) = run_once(false);
+    let (s, _) = run_once();
     assert!(
         s[0].flags.contains(PoseFlags::LOST),
         "no pose before the first centre"

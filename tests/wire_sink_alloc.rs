@@ -3,8 +3,6 @@
 
 #![allow(clippy::unwrap_used)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::io;
 use std::sync::mpsc;
 
@@ -13,32 +11,9 @@ use posestreamer_drivers::sink::{Encoding, Framing, Link, QueueConfig, QueuedSin
 use posestreamer_drivers::wire::mav::{MavlinkOptions, MessageSet};
 use posestreamer_hal::{PoseFlags, PoseSample};
 
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-/// Counts allocations made by the thread that switched counting on.
-struct Counting;
-
-// SAFETY: forwards to the system allocator; only bumps a thread-local counter besides.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCS.with(|a| a.set(a.get() + 1));
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "support/alloc_counter.rs"]
+mod alloc_counter;
+use alloc_counter::counting;
 
 /// A link that accepts a fixed number of messages, then stalls until the test ends (so the queue
 /// fills and the drop path runs too).
@@ -61,11 +36,7 @@ impl Link for StallAfter {
 }
 
 fn count_allocs(f: impl FnOnce()) -> u64 {
-    ALLOCS.with(|a| a.set(0));
-    COUNTING.with(|c| c.set(true));
-    f();
-    COUNTING.with(|c| c.set(false));
-    ALLOCS.with(Cell::get)
+    counting(f).1
 }
 
 #[test]

@@ -13,7 +13,7 @@ use serde_json::json;
 
 use super::CmdError;
 use crate::bench::{generate, run, stage_names, BenchSequence, RunResult};
-use crate::metrics::EvalReport;
+use crate::metrics::{BinMetrics, EvalReport};
 use crate::profile::Profile;
 use crate::report::{self, plot, table};
 use crate::setup::tracker_config;
@@ -59,10 +59,7 @@ const BASE: [u8; 3] = [31, 119, 180];
 
 /// Runs the benchmark.
 pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
-    let profile = match &args.config {
-        Some(p) => Profile::load(p)?,
-        None => Profile::builtin_default(),
-    };
+    let profile = Profile::load_or_default(args.config.as_deref())?;
     let ours_cfg = tracker_config(&profile);
     let seconds = args.seconds.unwrap_or(if args.quick { 1.0 } else { 4.0 });
     std::fs::create_dir_all(&args.out)
@@ -331,26 +328,29 @@ fn headline(
     base: &[(String, RunResult)],
     steps_per_s: f64,
 ) -> Headline {
-    let pooled = |runs: &[(String, RunResult)]| {
-        let (mut hit, mut n) = (0.0, 0usize);
-        for (_, r) in runs {
-            let o = &r.report.overall;
-            if o.count > 0 && o.add_or_s_pct.is_finite() {
-                hit += o.add_or_s_pct * o.count as f64;
-                n += o.count;
-            }
-        }
-        if n == 0 {
-            0.0
-        } else {
-            hit / n as f64
-        }
-    };
+    let pooled = |runs: &[(String, RunResult)]| pooled_add_s(runs, |r| &r.overall);
     Headline {
         ours_add_s_pct: pooled(ours),
         baseline_add_s_pct: pooled(base),
         steps_per_s,
         switch: ours.iter().map(|(_, r)| r.report.overall.switch).sum(),
+    }
+}
+
+/// ADD(S)@0.1d pooled over runs (weighted by scored instants) in the bin `bin` picks; 0 when empty.
+fn pooled_add_s(runs: &[(String, RunResult)], bin: impl Fn(&EvalReport) -> &BinMetrics) -> f64 {
+    let (mut hit, mut n) = (0.0, 0usize);
+    for (_, r) in runs {
+        let b = bin(&r.report);
+        if b.count > 0 && b.add_or_s_pct.is_finite() {
+            hit += b.add_or_s_pct * b.count as f64;
+            n += b.count;
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        hit / n as f64
     }
 }
 
@@ -418,24 +418,13 @@ fn write_plots(
         plot::save_png(&pix, &file).map_err(|e| format!("{}: {e:?}", file.display()))?;
     }
     let pooled = |runs: &[(String, RunResult)], name: &str, color| {
-        let mut s = report::bin_bar_series(name, color, &runs[0].1.report);
-        for (i, v) in s.values.iter_mut().enumerate() {
-            let (mut hit, mut n) = (0.0, 0usize);
-            for (_, r) in runs {
-                let b = [
-                    &r.report.regular,
-                    &r.report.medium,
-                    &r.report.faster,
-                    &r.report.extreme,
-                ][i];
-                if b.count > 0 && b.add_or_s_pct.is_finite() {
-                    hit += b.add_or_s_pct * b.count as f64;
-                    n += b.count;
-                }
-            }
-            *v = if n == 0 { 0.0 } else { hit / n as f64 };
+        let bins: [fn(&EvalReport) -> &BinMetrics; 4] =
+            [|r| &r.regular, |r| &r.medium, |r| &r.faster, |r| &r.extreme];
+        plot::BarSeries {
+            name: name.to_string(),
+            color,
+            values: bins.iter().map(|bin| pooled_add_s(runs, bin)).collect(),
         }
-        s
     };
     let bars = plot::BarPlot {
         title: "ADD(S)@0.1D PER SPEED BIN, ALL SEQUENCES".into(),

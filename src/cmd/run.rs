@@ -16,8 +16,7 @@ use posestreamer_drivers::sink::{self, Encoding, QueuedSink, SinkAddr, SinkConfi
 use posestreamer_drivers::wire::mav::{MavlinkOptions, MessageSet};
 use posestreamer_hal::{EventSource, PoseFlags, StereoCalib, StereoFrameSource};
 use posestreamer_sim::SimRig;
-use posestreamer_tracker::model::Mesh;
-use posestreamer_tracker::pipeline::{Tracker, TrackerConfig};
+use posestreamer_tracker::pipeline::Tracker;
 use posestreamer_tracker::symmetry::{Symmetry, SymmetryGroup};
 
 use super::{track, CmdError};
@@ -26,7 +25,7 @@ use crate::metrics::{interpolate, TimedPose};
 use crate::profile::{self, Profile, SensorSource};
 use crate::recording::Recording;
 use crate::runner::Runner;
-use crate::setup::{tracker_config, StdClock};
+use crate::setup::{build_tracker, tracker_config, truth_poses, StdClock};
 
 /// Arguments of `run`.
 #[derive(Debug, Args)]
@@ -62,13 +61,11 @@ pub struct RunArgs {
 
 /// Runs the live pipeline.
 pub fn run(args: RunArgs) -> Result<(), CmdError> {
-    let (profile, name) = match &args.config {
-        Some(p) => (Profile::load(p)?, p.display().to_string()),
-        None => (
-            Profile::builtin_default(),
-            profile::DEFAULT_PROFILE_NAME.to_string(),
-        ),
-    };
+    let profile = Profile::load_or_default(args.config.as_deref())?;
+    let name = args.config.as_ref().map_or_else(
+        || profile::DEFAULT_PROFILE_NAME.to_string(),
+        |p| p.display().to_string(),
+    );
     let sink = open_sink(&profile, &args)?;
     let config = tracker_config(&profile);
 
@@ -78,7 +75,7 @@ pub fn run(args: RunArgs) -> Result<(), CmdError> {
     match profile.sensors.source {
         SensorSource::Sim => {
             let (recording, calib, mesh, truth) = simulate(&profile, &args)?;
-            let tracker = build_tracker(&config, calib, &mesh, Symmetry::Cube)?;
+            let tracker = build_tracker(config, calib, &mesh, Symmetry::Cube)?;
             let (f, l, r) = recording.sources();
             let runner = Runner::new(f, l, r, window_us, max_events, 0)
                 .with_end(end_us.min(recording.end_us()));
@@ -95,7 +92,7 @@ pub fn run(args: RunArgs) -> Result<(), CmdError> {
         SensorSource::Replay => {
             let root = PathBuf::from(&profile.sensors.replay_path);
             let seq = track::open_sequence(&root)?;
-            let tracker = build_tracker(&config, seq.calib, &seq.mesh, seq.symmetry)?;
+            let tracker = build_tracker(config, seq.calib, &seq.mesh, seq.symmetry)?;
             let runner = Runner::new(seq.frames, seq.left, seq.right, window_us, max_events, 0)
                 .with_end(end_us);
             live(runner, tracker, sink, None, seq.symmetry, &args, &name)
@@ -106,17 +103,6 @@ pub fn run(args: RunArgs) -> Result<(), CmdError> {
         )
         .into()),
     }
-}
-
-fn build_tracker(
-    config: &TrackerConfig,
-    calib: StereoCalib,
-    mesh: &posestreamer_drivers::mesh::MeshData,
-    symmetry: Symmetry,
-) -> Result<Tracker, CmdError> {
-    let mesh = Mesh::from_triangles(&mesh.positions, &mesh.triangles, symmetry)
-        .map_err(|e| format!("object model: {e:?}"))?;
-    Ok(Tracker::new(*config, calib, &mesh)?)
 }
 
 /// The live loop: steps, pacing, sink, status line, summary.
@@ -296,18 +282,7 @@ fn simulate(profile: &Profile, args: &RunArgs) -> Result<Simulated, CmdError> {
         bar.set_position(t / 1000);
     })?;
     bar.finish_and_clear();
-    let gt = truth
-        .truth_times()
-        .iter()
-        .map(|&t| {
-            let (r, p) = truth.pose_at(t);
-            TimedPose {
-                t_us: t,
-                pose: nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(p), r),
-            }
-        })
-        .collect();
-    Ok((rec, calib, mesh, gt))
+    Ok((rec, calib, mesh, truth_poses(&truth)))
 }
 
 fn open_sink(profile: &Profile, args: &RunArgs) -> Result<Option<QueuedSink>, CmdError> {

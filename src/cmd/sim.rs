@@ -52,10 +52,7 @@ pub fn sim_config(args: &SimArgs, profile: &Profile) -> Result<SimConfig, CmdErr
 
 /// Runs `sim`.
 pub fn run(args: SimArgs) -> Result<(), CmdError> {
-    let profile = match &args.config {
-        Some(p) => Profile::load(p)?,
-        None => Profile::builtin_default(),
-    };
+    let profile = Profile::load_or_default(args.config.as_deref())?;
     let cfg = sim_config(&args, &profile)?;
     let name = args
         .name

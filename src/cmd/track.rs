@@ -10,14 +10,12 @@ use posestreamer_drivers::mesh::MeshData;
 use posestreamer_drivers::seq::{ImageSequenceSource, SequenceDir, Side};
 use posestreamer_drivers::tum::{write_tum_line, TumPose};
 use posestreamer_hal::{PoseFlags, StereoCalib};
-use posestreamer_tracker::model::Mesh;
-use posestreamer_tracker::pipeline::Tracker;
 use posestreamer_tracker::symmetry::Symmetry;
 
 use super::CmdError;
 use crate::profile::Profile;
 use crate::runner::Runner;
-use crate::setup::{tracker_config, StdClock};
+use crate::setup::{build_tracker, tracker_config, StdClock};
 
 /// Arguments of `track`.
 #[derive(Debug, Args)]
@@ -107,14 +105,9 @@ fn open_events(dir: &SequenceDir, side: Side) -> Result<AnyEventReader, CmdError
 
 /// Runs `track`.
 pub fn run(args: TrackArgs) -> Result<(), CmdError> {
-    let profile = match &args.config {
-        Some(p) => Profile::load(p)?,
-        None => Profile::builtin_default(),
-    };
+    let profile = Profile::load_or_default(args.config.as_deref())?;
     let seq = open_sequence(&args.seq)?;
-    let mesh = Mesh::from_triangles(&seq.mesh.positions, &seq.mesh.triangles, seq.symmetry)
-        .map_err(|e| format!("object model: {e:?}"))?;
-    let mut tracker = Tracker::new(tracker_config(&profile), seq.calib, &mesh)?;
+    let mut tracker = build_tracker(tracker_config(&profile), seq.calib, &seq.mesh, seq.symmetry)?;
     let mut runner = Runner::new(
         seq.frames,
         seq.left,
