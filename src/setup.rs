@@ -80,6 +80,7 @@ pub fn tracker_config(p: &Profile) -> TrackerConfig {
     c.rpf_every_k = t.rpf_every_k;
     c.lost_min_confidence = t.lost_min_confidence;
     c.lost_max_jump_m = t.lost_max_jump_m;
+    c.event_window_us = u64::from(t.event_window_us);
     let b = &p.budget;
     c.budgets = Budgets {
         stage_us: [b.events_us, b.m3d_us, b.amq_us, b.rpf_us],

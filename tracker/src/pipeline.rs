@@ -4,7 +4,8 @@
 //! Per step (full configuration):
 //! 1. **events**: the left and right event windows are accumulated by M3D into event frames, and the
 //!    left one becomes RPF's observation (edges where events fired recently: the object's moving edges,
-//!    not the static background);
+//!    not the static background; a sparse window looks back over earlier ones, see
+//!    [`EVENT_LOOKBACK_DOUBLINGS`]);
 //! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
 //!    pair is due, M3D also runs on it (the event centre wins when both exist, it is newer);
 //! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction;
@@ -33,7 +34,7 @@ use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, S
 use crate::init::{InitConfig, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
-use crate::rpf::{Observation, Rpf, RpfConfig, RpfResult};
+use crate::rpf::{LookBack, Observation, Rpf, RpfConfig, RpfResult};
 
 /// Which modules run (the cumulative ablation of the paper's Table IV).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -90,6 +91,9 @@ pub struct TrackerConfig {
     pub lost_max_jump_m: f64,
     /// Which modules run.
     pub modules: Modules,
+    /// Length of one event window (the step period on events), µs; the observation looks back
+    /// further when a window lights too few pixels.
+    pub event_window_us: u64,
 }
 
 impl Default for TrackerConfig {
@@ -106,6 +110,7 @@ impl Default for TrackerConfig {
             lost_min_confidence: 0.2,
             lost_max_jump_m: 0.1,
             modules: Modules::FULL,
+            event_window_us: 2000,
         }
     }
 }
@@ -174,6 +179,9 @@ pub const FRAME_PREFERRED_BELOW_EVENT_PIXELS: usize = 400;
 pub const RAY_SEARCH_RESIDUAL_FRACTION: f64 = 0.5;
 /// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
 pub const MIN_EVENT_PIXELS: usize = 300;
+/// A window lighting fewer than [`MIN_EVENT_PIXELS`] is observed over up to `2^this` windows back
+/// (slow motion: the object moved little meanwhile, and a full outline beats a fragment).
+pub const EVENT_LOOKBACK_DOUBLINGS: u32 = 3;
 /// Fewest observed edge pixels for the global initialisation to run.
 pub const MIN_INIT_EDGES: usize = 200;
 
@@ -316,7 +324,17 @@ impl Tracker {
             let view = self.m3d.event_frame(Side::Left);
             have_obs = self
                 .obs
-                .set_from_event_counts(view.counts, self.calib.width, self.calib.height)
+                .set_from_time_surface(
+                    view.last_t_us,
+                    self.calib.width,
+                    self.calib.height,
+                    input.t_us,
+                    LookBack {
+                        window_us: self.config.event_window_us,
+                        min_pixels: MIN_EVENT_PIXELS,
+                        max_doublings: EVENT_LOOKBACK_DOUBLINGS,
+                    },
+                )
                 .is_ok();
             sc.end(Stage::Events);
         }

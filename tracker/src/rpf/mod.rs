@@ -26,7 +26,7 @@ use posestreamer_hal::StereoCalib;
 use crate::model::Mesh;
 use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
 use crate::rng::Rng;
-pub use observation::{Observation, ObservationError};
+pub use observation::{LookBack, Observation, ObservationError};
 pub use score::{ChamferScorer, RenderView, Scorer};
 
 /// How the depth offsets `x ∈ [−1, 1]` of the hypotheses are drawn (`[tracker] rpf_distribution`).

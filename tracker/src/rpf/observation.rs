@@ -18,6 +18,20 @@ pub const DEFAULT_FRAME_EDGE_THRESHOLD: f32 = 60.0;
 /// Large value standing for "infinitely far" in the squared-distance passes, px².
 const FAR_SQ: f32 = 1.0e10;
 
+/// Most doublings of the event window [`Observation::set_from_time_surface`] looks back.
+pub const MAX_LOOKBACK_DOUBLINGS: usize = 8;
+
+/// How far back [`Observation::set_from_time_surface`] may look for event pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LookBack {
+    /// The event window, µs: the first look-back.
+    pub window_us: u64,
+    /// Look further back (doubling) while fewer pixels than this are lit.
+    pub min_pixels: usize,
+    /// Most doublings (0 = the window only; capped at [`MAX_LOOKBACK_DOUBLINGS`]).
+    pub max_doublings: u32,
+}
+
 /// Why an observation could not be set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ObservationError {
@@ -164,6 +178,57 @@ impl Observation {
         self.subpixel.fill([0.0; 2]);
         self.update_distance();
         Ok(())
+    }
+
+    /// Edges from a time surface (each pixel's latest event time, µs, 0 = never; row-major
+    /// `width × height`): the pixels that fired in the last `window_us · 2^k` before `t_us`, for the
+    /// smallest k allowed by `look` that lights at least `look.min_pixels`. A slow object fires few
+    /// events per window; looking further back gives it a full outline instead of a fragment (it
+    /// moved little meanwhile). Returns the look-back used, µs.
+    pub fn set_from_time_surface(
+        &mut self,
+        last_t_us: &[u64],
+        width: u32,
+        height: u32,
+        t_us: u64,
+        look: LookBack,
+    ) -> Result<u64, ObservationError> {
+        self.check(last_t_us.len(), width, height)?;
+        let levels = (look.max_doublings as usize).min(MAX_LOOKBACK_DOUBLINGS);
+        let min_pixels = look.min_pixels;
+        let window = look.window_us.max(1);
+        // Pixels per look-back bucket k: age in [w·2^(k−1), w·2^k) (bucket 0: age < w).
+        let mut per_bucket = [0usize; MAX_LOOKBACK_DOUBLINGS + 1];
+        for &t in last_t_us {
+            if t == 0 || t > t_us {
+                continue;
+            }
+            let age = (t_us - t) / window;
+            let k = if age == 0 {
+                0
+            } else {
+                (u64::BITS - age.leading_zeros()) as usize
+            };
+            if k <= levels {
+                per_bucket[k] += 1;
+            }
+        }
+        let mut k_used = levels;
+        let mut lit = 0;
+        for (k, &c) in per_bucket.iter().enumerate().take(levels + 1) {
+            lit += c;
+            if lit >= min_pixels {
+                k_used = k;
+                break;
+            }
+        }
+        let look_back = window << k_used;
+        for (e, &t) in self.edges.iter_mut().zip(last_t_us) {
+            *e = u8::from(t != 0 && t <= t_us && t_us - t < look_back);
+        }
+        self.subpixel.fill([0.0; 2]);
+        self.update_distance();
+        Ok(look_back)
     }
 
     /// Edges given directly (non-zero = edge), row-major `width × height`.
@@ -494,6 +559,76 @@ mod test {
         let (v, _) = o.sample(16.0, 11.5).unwrap();
         assert!((v - (1.0f32 + 0.25).sqrt()).abs() < 1e-5);
         assert!(o.sample(-1.0, 0.0).is_none() && o.sample(37.0, 0.0).is_none());
+    }
+
+    #[test]
+    fn time_surface_looks_back_only_as_far_as_needed() {
+        let (w, h) = (10u32, 10u32);
+        // Pixel i fired last at 10 000 − 500·i µs (0..=99); pixel 99 never fired.
+        let mut ts: alloc::vec::Vec<u64> = (0..100u64).map(|i| 10_000 - 500 * i).collect();
+        ts[99] = 0;
+        let mut o = Observation::new(w, h);
+        // 1 ms windows ending at 10 ms: the first window holds pixels 0..=1 (ages 0 and 500 µs).
+        let look = o
+            .set_from_time_surface(
+                &ts,
+                w,
+                h,
+                10_000,
+                LookBack {
+                    window_us: 1000,
+                    min_pixels: 2,
+                    max_doublings: 3,
+                },
+            )
+            .unwrap();
+        assert_eq!((look, o.edge_count()), (1000, 2));
+        // Five pixels need the 4 ms look-back (ages < 4000 µs: pixels 0..=7).
+        let look = o
+            .set_from_time_surface(
+                &ts,
+                w,
+                h,
+                10_000,
+                LookBack {
+                    window_us: 1000,
+                    min_pixels: 5,
+                    max_doublings: 3,
+                },
+            )
+            .unwrap();
+        assert_eq!((look, o.edge_count()), (4000, 8));
+        // Capped at 2^3 windows (8 ms: pixels 0..=15) however many are asked for.
+        let look = o
+            .set_from_time_surface(
+                &ts,
+                w,
+                h,
+                10_000,
+                LookBack {
+                    window_us: 1000,
+                    min_pixels: 90,
+                    max_doublings: 3,
+                },
+            )
+            .unwrap();
+        assert_eq!((look, o.edge_count()), (8000, 16));
+        assert!(o.is_edge(5, 1) && !o.is_edge(6, 1));
+        // Events newer than the window end are not in it.
+        let look = o
+            .set_from_time_surface(
+                &ts,
+                w,
+                h,
+                9_000,
+                LookBack {
+                    window_us: 1000,
+                    min_pixels: 1,
+                    max_doublings: 0,
+                },
+            )
+            .unwrap();
+        assert_eq!((look, o.edge_count()), (1000, 2));
     }
 
     #[test]
