@@ -38,12 +38,8 @@ pub const SWITCH_THRESHOLD_DEG: f64 = 30.0;
 pub const MATCH_TOLERANCE_US: u64 = 1_000;
 /// Half of the time step of the central difference that measures the true projected speed, µs.
 pub const SPEED_HALF_STEP_US: u64 = 500;
-/// Medium speed starts here, px/s.
-pub const SPEED_MEDIUM_PX_S: f64 = 45.0;
-/// Faster speed starts here, px/s.
-pub const SPEED_FASTER_PX_S: f64 = 180.0;
-/// Extreme speed (a subset of Faster) starts here, px/s.
-pub const SPEED_EXTREME_PX_S: f64 = 1_000.0;
+/// The paper's speed bins and their edges (px/s): one definition, shared with the simulator's counts.
+pub use posestreamer_sim::speed::{SpeedBin, EXTREME_MIN_PX_S, MEDIUM_MAX_PX_S, REGULAR_MAX_PX_S};
 
 /// Why metrics could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -403,30 +399,6 @@ fn mean(it: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
-/// The paper's speed bins (Extreme is a subset of Faster and reported besides).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-pub enum SpeedBin {
-    /// v < 45 px/s.
-    Regular,
-    /// 45 ≤ v < 180 px/s.
-    Medium,
-    /// v ≥ 180 px/s.
-    Faster,
-}
-
-impl SpeedBin {
-    /// The bin of a projected speed `v_px_s`.
-    pub fn of(v_px_s: f64) -> Self {
-        if v_px_s < SPEED_MEDIUM_PX_S {
-            Self::Regular
-        } else if v_px_s < SPEED_FASTER_PX_S {
-            Self::Medium
-        } else {
-            Self::Faster
-        }
-    }
-}
-
 /// The errors of one scored instant.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct FrameScore {
@@ -694,7 +666,7 @@ fn score<'a>(
         regular: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Regular),
         medium: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Medium),
         faster: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Faster),
-        extreme: bin(&|f| f.speed_px_s >= SPEED_EXTREME_PX_S),
+        extreme: bin(&|f| f.speed_px_s >= EXTREME_MIN_PX_S),
         overall: bin(&|_| true),
         frames,
     })

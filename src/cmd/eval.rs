@@ -163,10 +163,10 @@ pub fn run(args: EvalArgs) -> Result<(), CmdError> {
     println!(
         "# speed bins by the true mean projected vertex speed v (left camera): Regular v < {} px/s, \
          Medium < {} px/s, Faster ≥ {} px/s, Extreme ≥ {} px/s (part of Faster)",
-        crate::metrics::SPEED_MEDIUM_PX_S,
-        crate::metrics::SPEED_FASTER_PX_S,
-        crate::metrics::SPEED_FASTER_PX_S,
-        crate::metrics::SPEED_EXTREME_PX_S
+        crate::metrics::REGULAR_MAX_PX_S,
+        crate::metrics::MEDIUM_MAX_PX_S,
+        crate::metrics::MEDIUM_MAX_PX_S,
+        crate::metrics::EXTREME_MIN_PX_S
     );
     if let Some(r) = &at_frames {
         print_report("At RGB frame times (latest estimate ≤ t + 1 ms)", r);

@@ -526,27 +526,7 @@ impl<W: Write> Evt3Writer<W> {
 #[cfg(test)]
 mod test {
     use super::*;
-
-    fn read_all<S: EventSource>(r: &mut S, chunk: usize) -> (Vec<Event>, Option<S::Error>) {
-        let mut all = Vec::new();
-        let mut buf = vec![Event::default(); chunk];
-        loop {
-            match r.read(&mut buf, u64::MAX) {
-                Ok(0) if r.is_finished() => return (all, None),
-                Ok(n) => all.extend_from_slice(&buf[..n]),
-                Err(e) => return (all, Some(e)),
-            }
-        }
-    }
-
-    fn ev(t_us: u64, x: u16, y: u16, on: bool) -> Event {
-        Event {
-            t_us,
-            x,
-            y,
-            polarity: Polarity::from_bit(u8::from(on)),
-        }
-    }
+    use crate::events::test_support::{ev, read_all};
 
     fn file(words: &[u16]) -> Vec<u8> {
         let mut v = b"% evt 3.0\n% geometry 640x480\n".to_vec();

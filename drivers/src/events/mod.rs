@@ -16,6 +16,38 @@ pub mod evt3;
 pub mod raw_header;
 pub mod text;
 
+/// Helpers the readers' unit tests share.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use posestreamer_hal::{Event, EventSource, Polarity};
+
+    /// An event at `t_us`, pixel (x, y), ON when `on`.
+    pub(crate) fn ev(t_us: u64, x: u16, y: u16, on: bool) -> Event {
+        Event {
+            t_us,
+            x,
+            y,
+            polarity: Polarity::from_bit(u8::from(on)),
+        }
+    }
+
+    /// Drains `r` in reads of `chunk` events: everything read, and the error that stopped it, if any.
+    pub(crate) fn read_all<S: EventSource>(
+        r: &mut S,
+        chunk: usize,
+    ) -> (Vec<Event>, Option<S::Error>) {
+        let mut all = Vec::new();
+        let mut buf = vec![Event::default(); chunk];
+        loop {
+            match r.read(&mut buf, u64::MAX) {
+                Ok(0) if r.is_finished() => return (all, None),
+                Ok(n) => all.extend_from_slice(&buf[..n]),
+                Err(e) => return (all, Some(e)),
+            }
+        }
+    }
+}
+
 pub use any::{
     open_event_file, AnyEventReader, AnyEventWriter, EventFormat, OpenOptions, WriteOptions,
 };

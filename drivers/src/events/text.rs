@@ -189,15 +189,7 @@ impl<W: Write> TextEventWriter<W> {
 #[cfg(test)]
 mod test {
     use super::*;
-
-    fn ev(t_us: u64, x: u16, y: u16, on: bool) -> Event {
-        Event {
-            t_us,
-            x,
-            y,
-            polarity: Polarity::from_bit(u8::from(on)),
-        }
-    }
+    use crate::events::test_support::ev;
 
     fn read_all(text: &str) -> (Vec<Event>, Option<Error>) {
         let mut r = TextEventReader::new(text.as_bytes(), (346, 260));
