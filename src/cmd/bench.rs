@@ -199,6 +199,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
                     m3d: true,
                     amq: false,
                     rpf: false,
+                    stereo_depth: false,
                 },
             ),
             (
@@ -208,9 +209,17 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
                     m3d: true,
                     amq: true,
                     rpf: false,
+                    stereo_depth: false,
                 },
             ),
-            ("+ RPF", Modules::FULL),
+            (
+                "+ RPF",
+                Modules {
+                    stereo_depth: false,
+                    ..Modules::FULL
+                },
+            ),
+            ("+ stereo depth (ours)", Modules::FULL),
         ];
         let mut rows = Vec::new();
         for (name, modules) in steps {

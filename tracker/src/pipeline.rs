@@ -34,7 +34,9 @@ use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, S
 use crate::init::{InitConfig, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
-use crate::rpf::{LookBack, Observation, Rpf, RpfConfig, RpfResult};
+use crate::rpf::{
+    LookBack, Observation, Rpf, RpfConfig, RpfResult, StereoDepth, StereoDepthConfig,
+};
 
 /// Which modules run (the cumulative ablation of the paper's Table IV).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -47,6 +49,9 @@ pub struct Modules {
     pub amq: bool,
     /// RPF samples depth hypotheses along the ray; off = refinement of the pivot pose only.
     pub rpf: bool,
+    /// Ours, beyond the paper: the refined pose's depth is corrected along the ray against the right
+    /// camera's observation ([`crate::rpf::stereo_depth`]).
+    pub stereo_depth: bool,
 }
 
 impl Modules {
@@ -56,6 +61,7 @@ impl Modules {
         m3d: true,
         amq: true,
         rpf: true,
+        stereo_depth: true,
     };
     /// The paper's Baseline: RGB frames only, frame-to-frame refinement from the last pose.
     pub const BASELINE: Self = Self {
@@ -63,6 +69,7 @@ impl Modules {
         m3d: false,
         amq: false,
         rpf: false,
+        stereo_depth: false,
     };
 }
 
@@ -73,6 +80,8 @@ pub struct TrackerConfig {
     pub m3d: M3dConfig,
     /// RPF parameters.
     pub rpf: RpfConfig,
+    /// Right-eye depth search parameters (used when [`Modules::stereo_depth`] is on).
+    pub stereo_depth: StereoDepthConfig,
     /// Initial global search parameters.
     pub init: InitConfig,
     /// AMQ length N (0..=8).
@@ -101,6 +110,7 @@ impl Default for TrackerConfig {
         Self {
             m3d: M3dConfig::default(),
             rpf: RpfConfig::default(),
+            stereo_depth: StereoDepthConfig::default(),
             init: InitConfig::default(),
             amq_len: 4,
             amq_alpha: 0.5,
@@ -203,6 +213,9 @@ pub struct Tracker {
     refine_only: Rpf,
     init: Initialiser,
     obs: Observation,
+    /// The right camera's observation, for the depth search.
+    obs_right: Observation,
+    stereo: StereoDepth,
     state: TrackState,
     pose: Isometry3<f64>,
     /// Rotation per step of the last two refined poses (constant-rate prediction).
@@ -249,6 +262,8 @@ impl Tracker {
         );
         let init = Initialiser::new(config.init, calib, mesh);
         let obs = Observation::new(calib.width, calib.height);
+        let obs_right = Observation::new(calib.width, calib.height);
+        let stereo = StereoDepth::new(config.stereo_depth, calib, mesh);
         Ok(Self {
             config,
             calib,
@@ -258,6 +273,8 @@ impl Tracker {
             refine_only,
             init,
             obs,
+            obs_right,
+            stereo,
             state: TrackState::Searching,
             pose: Isometry3::identity(),
             rate: UnitQuaternion::identity(),
@@ -313,6 +330,7 @@ impl Tracker {
         // M3D accumulates the windows into its event frames itself, so its time includes that; the
         // events stage is the observation (edges + distance transform) RPF scores against.
         let mut have_obs = false;
+        let mut have_right = false;
         let mut obs_from_frame = false;
         if modules.events {
             sc.begin();
@@ -321,21 +339,31 @@ impl Tracker {
                 .step_events(input.events_left, input.events_right, input.t_us);
             sc.end(Stage::M3d);
             sc.begin();
+            let look = LookBack {
+                window_us: self.config.event_window_us,
+                min_pixels: MIN_EVENT_PIXELS,
+                max_doublings: EVENT_LOOKBACK_DOUBLINGS,
+            };
+            let (w, h) = (self.calib.width, self.calib.height);
             let view = self.m3d.event_frame(Side::Left);
-            have_obs = self
+            let left_look = self
                 .obs
-                .set_from_time_surface(
-                    view.last_t_us,
-                    self.calib.width,
-                    self.calib.height,
-                    input.t_us,
-                    LookBack {
-                        window_us: self.config.event_window_us,
-                        min_pixels: MIN_EVENT_PIXELS,
-                        max_doublings: EVENT_LOOKBACK_DOUBLINGS,
-                    },
-                )
-                .is_ok();
+                .set_from_time_surface(view.last_t_us, w, h, input.t_us, look);
+            have_obs = left_look.is_ok();
+            if let (true, Ok(look_back_us)) = (modules.stereo_depth, left_look) {
+                // The same look-back in both eyes: a moving object's edges then lag equally and the
+                // disparity stays that of one instant.
+                let same = LookBack {
+                    window_us: look_back_us,
+                    min_pixels: 0,
+                    max_doublings: 0,
+                };
+                let view = self.m3d.event_frame(Side::Right);
+                have_right = self
+                    .obs_right
+                    .set_from_time_surface(view.last_t_us, w, h, input.t_us, same)
+                    .is_ok();
+            }
             sc.end(Stage::Events);
         }
         if let Some((left, right)) = &input.frames {
@@ -356,6 +384,9 @@ impl Tracker {
                 sc.begin();
                 have_obs = self.obs.set_from_frame(left).is_ok();
                 obs_from_frame = have_obs;
+                if modules.stereo_depth {
+                    have_right = self.obs_right.set_from_frame(right).is_ok();
+                }
                 sc.end(Stage::Events);
             }
         }
@@ -373,10 +404,18 @@ impl Tracker {
                         INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
                     if r.valid && r.score > -max_cost {
                         self.pose = r.pose;
+                        if have_right {
+                            if let Some(fix) =
+                                self.stereo
+                                    .search(self.rpf.mesh(), &r.pose, &self.obs_right)
+                            {
+                                self.pose = fix.pose;
+                            }
+                        }
                         self.rate = UnitQuaternion::identity();
                         self.velocity = Vector3::zeros();
                         self.amq.clear();
-                        self.amq.push(r.pose.rotation);
+                        self.amq.push(self.pose.rotation);
                         self.state = TrackState::Tracking;
                         self.unexplained = 0;
                         self.confidence = 1.0;
@@ -438,6 +477,17 @@ impl Tracker {
                 } else {
                     track
                 });
+                // Depth along the ray from the right eye (the left eye's is biased by inner edges).
+                if let (Some(r), true) = (rpf_out.as_mut(), have_right) {
+                    if r.valid {
+                        if let Some(fix) =
+                            self.stereo
+                                .search(self.rpf.mesh(), &r.pose, &self.obs_right)
+                        {
+                            r.pose = fix.pose;
+                        }
+                    }
+                }
             }
             sc.end(Stage::Rpf);
             Some(rpf_out.unwrap_or_else(|| hold(predicted_centre, pivot)))

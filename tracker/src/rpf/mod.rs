@@ -17,6 +17,7 @@
 pub mod observation;
 pub mod refine;
 pub mod score;
+pub mod stereo_depth;
 
 use alloc::vec::Vec;
 
@@ -28,6 +29,7 @@ use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
 use crate::rng::Rng;
 pub use observation::{LookBack, Observation, ObservationError};
 pub use score::{ChamferScorer, RenderView, Scorer};
+pub use stereo_depth::{DepthFix, StereoDepth, StereoDepthConfig};
 
 /// How the depth offsets `x ∈ [−1, 1]` of the hypotheses are drawn (`[tracker] rpf_distribution`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]

@@ -1,0 +1,271 @@
+//! Stereo depth along the ray: a 1-D search that moves a refined pose along the left camera's ray
+//! until the model's edges land on the right camera's observation.
+//!
+//! Why: the left-eye refinement pins rotation and the image position well, but depth only through
+//! the object's apparent size, and edges just inside the silhouette pull that size down (a Rubik's
+//! cube's black border around the stickers makes the strongest edges ~1 mm inside the outline: the
+//! left-only depth comes out about +10 mm, measured on scene a). Along the left ray the left image
+//! does not change except in scale, while the right image shifts by the disparity `f·b/z`; an
+//! inward bias on opposite sides of the outline cancels in that shift, so the right eye measures
+//! depth nearly unbiased (+2 to +3 mm on the same windows).
+//!
+//! Cost: one render in the right camera, then per candidate depth a projection of the edge samples
+//! and a lookup in the right observation's distance transform; no allocation after construction.
+
+use alloc::vec::Vec;
+
+use nalgebra::{Isometry3, Translation3, Vector3};
+use posestreamer_hal::StereoCalib;
+
+use super::observation::Observation;
+use crate::model::Mesh;
+use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
+
+/// Parameters of [`StereoDepth`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StereoDepthConfig {
+    /// Search half-range along the ray, metres.
+    pub range_m: f64,
+    /// Coarse step of the search, metres.
+    pub coarse_step_m: f64,
+    /// Fine step around the coarse minimum, metres.
+    pub fine_step_m: f64,
+    /// Distances beyond this count as this, pixels.
+    pub truncation_px: f32,
+    /// The shift is taken only when the right view's mean distance at the best depth is below this,
+    /// pixels (the right eye must see the object).
+    pub max_cost_px: f32,
+    /// Fewest model edge samples visible in the right view for a search.
+    pub min_samples: usize,
+    /// Side of the right-view render region, pixels.
+    pub roi_px: u32,
+    /// Most model edge samples.
+    pub max_samples: usize,
+}
+
+impl Default for StereoDepthConfig {
+    fn default() -> Self {
+        Self {
+            range_m: 0.03,
+            coarse_step_m: 0.002,
+            fine_step_m: 0.00025,
+            truncation_px: 8.0,
+            max_cost_px: 2.5,
+            min_samples: 24,
+            roi_px: 160,
+            max_samples: 256,
+        }
+    }
+}
+
+/// A depth correction found by [`StereoDepth::search`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthFix {
+    /// The pose moved along the left ray, object → left camera.
+    pub pose: Isometry3<f64>,
+    /// How far it moved along the ray (positive = farther), metres.
+    pub shift_m: f64,
+    /// Mean truncated distance of the right view at the new depth, pixels.
+    pub cost_px: f32,
+    /// The same at the pose given, pixels.
+    pub cost_before_px: f32,
+}
+
+/// The right-eye depth search with its buffers, sized for one mesh and calibration.
+#[derive(Clone, Debug)]
+pub struct StereoDepth {
+    config: StereoDepthConfig,
+    calib: StereoCalib,
+    camera: Camera,
+    raster: Rasterizer,
+    target: RenderTarget,
+    /// Object-frame points of the edge samples visible in the right view.
+    points: Vec<Vector3<f64>>,
+}
+
+impl StereoDepth {
+    /// Buffers for `mesh` and `calib` (the right camera shares the left intrinsics).
+    pub fn new(config: StereoDepthConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
+        let max_samples = config.max_samples.max(1);
+        let roi = config.roi_px.max(8);
+        Self {
+            config,
+            calib,
+            camera: Camera::from_calib(&calib),
+            raster: Rasterizer::new(mesh, max_samples),
+            target: RenderTarget::new(roi, roi),
+            points: Vec::with_capacity(max_samples),
+        }
+    }
+
+    /// The parameters.
+    pub const fn config(&self) -> &StereoDepthConfig {
+        &self.config
+    }
+
+    /// Moves `pose` (object → left camera) along the left ray to where its edges best match `right`
+    /// (the right camera's observation); `None` when the right view cannot decide (too few visible
+    /// edges, the object off the right image, the best match poor or at the end of the range).
+    pub fn search(
+        &mut self,
+        mesh: &Mesh,
+        pose: &Isometry3<f64>,
+        right: &Observation,
+    ) -> Option<DepthFix> {
+        let c = &self.config;
+        let t = pose.translation.vector;
+        let dist = t.norm();
+        if !(dist.is_finite() && t.z > 0.0 && c.coarse_step_m > 0.0 && c.fine_step_m > 0.0) {
+            return None;
+        }
+        let to_right = Vector3::new(self.calib.baseline_m, 0.0, 0.0);
+        let in_right = Isometry3::from_parts(Translation3::from(t - to_right), pose.rotation);
+        let tr = in_right.translation.vector;
+        let u = f64::from(self.camera.fx) * tr.x / tr.z + f64::from(self.camera.cx);
+        let v = f64::from(self.camera.fy) * tr.y / tr.z + f64::from(self.camera.cy);
+        self.target
+            .set_roi(Roi::centred(u, v, c.roi_px.max(8)))
+            .ok()?;
+        self.raster.render(
+            mesh,
+            &in_right,
+            &self.camera,
+            &mut self.target,
+            Passes::SCORE,
+        );
+        self.points.clear();
+        for s in self.raster.samples() {
+            if self.points.len() == self.points.capacity() {
+                break;
+            }
+            let p = Vector3::new(
+                f64::from(s.p_obj[0]),
+                f64::from(s.p_obj[1]),
+                f64::from(s.p_obj[2]),
+            );
+            self.points.push(pose.rotation * p);
+        }
+        if self.points.len() < c.min_samples {
+            return None;
+        }
+        let ray = t / dist;
+        let cost_at = |shift: f64| -> f32 {
+            let centre = t + ray * shift - to_right;
+            let mut sum = 0.0f32;
+            for q in &self.points {
+                let p = q + centre;
+                let d = if p.z <= 0.0 {
+                    c.truncation_px
+                } else {
+                    let x = self.camera.fx * (p.x / p.z) as f32 + self.camera.cx;
+                    let y = self.camera.fy * (p.y / p.z) as f32 + self.camera.cy;
+                    right
+                        .sample_bilinear(x, y)
+                        .map_or(c.truncation_px, |(d, _)| d.min(c.truncation_px))
+                };
+                sum += d;
+            }
+            sum / self.points.len() as f32
+        };
+        let steps = (c.range_m / c.coarse_step_m).floor() as i32;
+        let mut best = (0.0f64, cost_at(0.0));
+        let cost_before = best.1;
+        let mut best_k = 0;
+        for k in -steps..=steps {
+            if k == 0 {
+                continue;
+            }
+            let s = f64::from(k) * c.coarse_step_m;
+            let cost = cost_at(s);
+            if cost < best.1 {
+                best = (s, cost);
+                best_k = k;
+            }
+        }
+        // A minimum at the end of the range is no minimum: the right view does not bracket it.
+        if best_k.abs() == steps {
+            return None;
+        }
+        let centre = best.0;
+        let fine = (c.coarse_step_m / c.fine_step_m).floor() as i32;
+        for k in -fine..=fine {
+            let s = centre + f64::from(k) * c.fine_step_m;
+            let cost = cost_at(s);
+            if cost < best.1 {
+                best = (s, cost);
+            }
+        }
+        if best.1 > c.max_cost_px {
+            return None;
+        }
+        Some(DepthFix {
+            pose: Isometry3::from_parts(Translation3::from(t + ray * best.0), pose.rotation),
+            shift_m: best.0,
+            cost_px: best.1,
+            cost_before_px: cost_before,
+        })
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::raster::RenderTarget;
+    use crate::rpf::test::{true_pose, CALIB};
+
+    /// The right camera's edge map of `mesh` at `pose` (object → left camera).
+    fn right_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
+        let mut t = RenderTarget::new(CALIB.width, CALIB.height);
+        let mut r = Rasterizer::new(mesh, 256);
+        let in_right = Isometry3::from_parts(
+            Translation3::from(pose.translation.vector - Vector3::new(CALIB.baseline_m, 0.0, 0.0)),
+            pose.rotation,
+        );
+        r.render(
+            mesh,
+            &in_right,
+            &Camera::from_calib(&CALIB),
+            &mut t,
+            Passes::ALL,
+        );
+        let mut o = Observation::new(CALIB.width, CALIB.height);
+        o.set_from_edges(t.edges(), CALIB.width, CALIB.height)
+            .unwrap();
+        o
+    }
+
+    #[test]
+    fn recovers_a_depth_error_along_the_ray_from_the_right_view() {
+        let mesh = Mesh::cube(0.057);
+        let truth = true_pose();
+        let right = right_observation(&mesh, &truth);
+        let mut sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
+        for err in [-0.02, -0.008, 0.0, 0.005, 0.015] {
+            let t = truth.translation.vector;
+            let moved = Isometry3::from_parts(
+                Translation3::from(t * (1.0 + err / t.norm())),
+                truth.rotation,
+            );
+            let fix = sd.search(&mesh, &moved, &right).unwrap();
+            let e = (fix.pose.translation.vector - t).norm();
+            assert!(e < 0.001, "start {err} m: {e} m off");
+            assert!(fix.cost_px <= fix.cost_before_px);
+        }
+    }
+
+    #[test]
+    fn declines_when_the_right_view_is_empty_or_the_minimum_is_out_of_range() {
+        let mesh = Mesh::cube(0.057);
+        let truth = true_pose();
+        let mut sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
+        let empty = Observation::new(CALIB.width, CALIB.height);
+        assert!(sd.search(&mesh, &truth, &empty).is_none());
+        let right = right_observation(&mesh, &truth);
+        let t = truth.translation.vector;
+        let far = Isometry3::from_parts(
+            Translation3::from(t * (1.0 + 0.08 / t.norm())),
+            truth.rotation,
+        );
+        assert!(sd.search(&mesh, &far, &right).is_none());
+    }
+}
