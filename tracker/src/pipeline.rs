@@ -33,6 +33,8 @@ use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, S
 use crate::init::{InitConfig, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
+use crate::raster::{Roi, GUARD_BAND_PX};
+use crate::rpf::observation::REGION_MARGIN_PX;
 use crate::rpf::{Observation, Rpf, RpfConfig, RpfResult};
 
 /// Which modules run (the cumulative ablation of the paper's Table IV).
@@ -209,6 +211,12 @@ pub struct Tracker {
     reinit_count: u32,
     /// The previous step's pose came from RPF (so the step-to-step motion is a rate).
     refined_last: bool,
+    /// Largest distance of a model vertex from its origin, metres (observation region).
+    model_radius_m: f64,
+    /// RPF's depth spread β, metres (observation region).
+    ray_beta_m: f64,
+    /// Nearest depth of an RPF hypothesis's centre, metres (observation region).
+    ray_near_m: f64,
 }
 
 impl Tracker {
@@ -261,6 +269,9 @@ impl Tracker {
             confidence: 0.0,
             reinit_count: 0,
             refined_last: false,
+            model_radius_m: mesh.radius_m(),
+            ray_beta_m: config.rpf.beta_scale * mesh.diameter_m(),
+            ray_near_m: f64::from(crate::raster::DEFAULT_NEAR_M) + mesh.radius_m(),
         })
     }
 
@@ -304,21 +315,12 @@ impl Tracker {
         // the initialisation starts from.
         // M3D accumulates the windows into its event frames itself, so its time includes that; the
         // events stage is the observation (edges + distance transform) RPF scores against.
-        let mut have_obs = false;
-        let mut obs_from_frame = false;
         if modules.events {
             sc.begin();
             out_m3d = self
                 .m3d
                 .step_events(input.events_left, input.events_right, input.t_us);
             sc.end(Stage::M3d);
-            sc.begin();
-            let view = self.m3d.event_frame(Side::Left);
-            have_obs = self
-                .obs
-                .set_from_event_counts(view.counts, self.calib.width, self.calib.height)
-                .is_ok();
-            sc.end(Stage::Events);
         }
         if let Some((left, right)) = &input.frames {
             if modules.m3d || searching || !modules.events {
@@ -329,6 +331,54 @@ impl Tracker {
                     out_m3d = f;
                 }
             }
+        }
+        let centre = out_m3d.centre_cam_m;
+        // Where this step's renders can land: the observation is only computed there.
+        let predicted_centre = self.pose.translation.vector + self.velocity;
+        let centre_in = if modules.m3d {
+            centre.unwrap_or(predicted_centre)
+        } else {
+            self.pose.translation.vector
+        };
+        let region = if searching {
+            self.observation_region(&[RegionSource::at(centre, self.config.init.roi_px)])
+        } else {
+            let ray = if modules.rpf {
+                // The ray search's hypotheses span d ± β (no nearer than the RPF's own limit).
+                let d = centre_in.z;
+                let beta = self.ray_beta_m;
+                RegionSource {
+                    centre: Some(centre_in),
+                    roi_px: self.config.rpf.roi_px,
+                    depth_lo: if d > 0.0 {
+                        ((d - beta) / d).max(self.ray_near_m / d).min(1.0)
+                    } else {
+                        1.0
+                    },
+                    depth_hi: if d > 0.0 { (d + beta) / d } else { 1.0 },
+                }
+            } else {
+                RegionSource::at(None, 0)
+            };
+            self.observation_region(&[
+                RegionSource::at(Some(predicted_centre), self.config.rpf.roi_px),
+                ray,
+            ])
+        };
+        self.obs.set_region(Some(region));
+
+        let mut have_obs = false;
+        let mut obs_from_frame = false;
+        if modules.events {
+            sc.begin();
+            let view = self.m3d.event_frame(Side::Left);
+            have_obs = self
+                .obs
+                .set_from_event_counts(view.counts, self.calib.width, self.calib.height)
+                .is_ok();
+            sc.end(Stage::Events);
+        }
+        if let Some((left, _)) = &input.frames {
             // Slow motion fires few events but leaves the frame sharp: then the frame's edges are the
             // better observation (fast motion: the reverse, the frame blurs and events abound).
             if !modules.events
@@ -342,7 +392,6 @@ impl Tracker {
             }
         }
 
-        let centre = out_m3d.centre_cam_m;
         let result = if searching {
             match centre {
                 Some(c) if have_obs && self.obs.edge_count() >= MIN_INIT_EDGES => {
@@ -381,12 +430,6 @@ impl Tracker {
             };
             sc.end(Stage::Amq);
 
-            let predicted_centre = self.pose.translation.vector + self.velocity;
-            let centre_in = if modules.m3d {
-                centre.unwrap_or(predicted_centre)
-            } else {
-                self.pose.translation.vector
-            };
             let due = self.steps % u64::from(self.config.rpf_every_k.max(1)) == 0;
             let skip_rpf = degrade == Some(Stage::Rpf);
             // A sparse event window (slow motion) says little about the pose: hold the prediction
@@ -467,6 +510,86 @@ impl Tracker {
         }
     }
 
+    /// The observation region of this step: the union, over the given centres, of where the
+    /// model's edge samples can land (the projected bounding cube of the model's sphere about the
+    /// centre, at the nearest and farthest depth hypothesis along the centre's ray) and of the
+    /// `roi_px` render square (where the region term reads edges), grown by the renders' guard band,
+    /// the largest truncation, [`REGION_MARGIN_PX`] and [`REGION_MOTION_MARGIN_PX`], so that every
+    /// distance a render reads equals the whole-image one (see [`crate::rpf::observation`]).
+    /// Unusable centres (behind the camera, not finite) add nothing; none gives an empty region.
+    fn observation_region(&self, sources: &[RegionSource]) -> Roi {
+        let trunc = self
+            .config
+            .rpf
+            .truncation_px
+            .max(self.config.init.truncation_px)
+            .clamp(0.0, 1.0e4);
+        let margin = f64::from(libm::ceilf(trunc + GUARD_BAND_PX)) + f64::from(REGION_MARGIN_PX)
+            + f64::from(REGION_MOTION_MARGIN_PX);
+        let (fx, fy) = (f64::from(self.calib.fx as f32), f64::from(self.calib.fy as f32));
+        let (cx, cy) = (f64::from(self.calib.cx as f32), f64::from(self.calib.cy as f32));
+        let (w, h) = (f64::from(self.calib.width), f64::from(self.calib.height));
+        let r = self.model_radius_m;
+        // Union as x0, y0, x1, y1 (image pixels, exclusive ends), clamped to the image.
+        let mut union: Option<[f64; 4]> = None;
+        for src in sources {
+            let Some(c) = src.centre else { continue };
+            if !c.iter().all(|v| v.is_finite()) || c.z <= 1.0e-6 {
+                continue;
+            }
+            let roi = Roi::centred(fx * c.x / c.z + cx, fy * c.y / c.z + cy, src.roi_px.max(1));
+            let mut b = [
+                f64::from(roi.x0),
+                f64::from(roi.y0),
+                f64::from(roi.x0) + f64::from(roi.width),
+                f64::from(roi.y0) + f64::from(roi.height),
+            ];
+            let mut behind = false;
+            for s in [src.depth_lo, src.depth_hi] {
+                let p = c * s;
+                for k in 0..8 {
+                    let sx = if k & 1 == 0 { -r } else { r };
+                    let sy = if k & 2 == 0 { -r } else { r };
+                    let sz = if k & 4 == 0 { -r } else { r };
+                    let z = p.z + sz;
+                    if z <= 1.0e-3 {
+                        behind = true;
+                        continue;
+                    }
+                    let u = fx * (p.x + sx) / z + cx;
+                    let v = fy * (p.y + sy) / z + cy;
+                    b = [b[0].min(u), b[1].min(v), b[2].max(u + 1.0), b[3].max(v + 1.0)];
+                }
+            }
+            if behind {
+                // The model reaches the camera plane: it can project anywhere.
+                b = [0.0, 0.0, w, h];
+            }
+            let b = [
+                (b[0] - margin).floor().clamp(0.0, w),
+                (b[1] - margin).floor().clamp(0.0, h),
+                (b[2] + margin).ceil().clamp(0.0, w),
+                (b[3] + margin).ceil().clamp(0.0, h),
+            ];
+            if b[0] >= b[2] || b[1] >= b[3] {
+                continue;
+            }
+            union = Some(match union {
+                None => b,
+                Some(u) => [u[0].min(b[0]), u[1].min(b[1]), u[2].max(b[2]), u[3].max(b[3])],
+            });
+        }
+        match union {
+            Some([x0, y0, x1, y1]) => Roi {
+                x0: x0 as i32,
+                y0: y0 as i32,
+                width: (x1 - x0) as u32,
+                height: (y1 - y0) as u32,
+            },
+            None => Roi::default(),
+        }
+    }
+
     /// Takes the step's refined (or held) pose, updates the motion model, the AMQ and the lost test.
     fn update_track(&mut self, r: &RpfResult, refined: bool) {
         let refined_before = core::mem::replace(&mut self.refined_last, refined);
@@ -508,6 +631,34 @@ impl Tracker {
         self.unexplained = 0;
         self.confidence = 0.0;
         self.amq.clear();
+    }
+}
+
+/// Pixels the refinement may move the model's projection beyond its start, on top of the
+/// observation region's truncation margin (a larger move reads "far" at the region's edge).
+pub const REGION_MOTION_MARGIN_PX: i32 = 4;
+
+/// One centre whose renders the observation region must cover.
+#[derive(Clone, Copy, Debug)]
+struct RegionSource {
+    /// The centre (left camera frame, metres), if any.
+    centre: Option<Vector3<f64>>,
+    /// Side of the render square around its projection, pixels.
+    roi_px: u32,
+    /// Nearest and farthest hypothesis along the ray, as factors of the centre's depth.
+    depth_lo: f64,
+    depth_hi: f64,
+}
+
+impl RegionSource {
+    /// Renders at the centre only.
+    const fn at(centre: Option<Vector3<f64>>, roi_px: u32) -> Self {
+        Self {
+            centre,
+            roi_px,
+            depth_lo: 1.0,
+            depth_hi: 1.0,
+        }
     }
 }
 

@@ -2,11 +2,22 @@
 //! gradient edges) and its Euclidean distance transform, both in image pixels.
 //!
 //! Buffers are sized for one image size at construction; setting a new observation allocates nothing.
+//!
+//! The distance transform (and, for frames, the edge detection) covers only the observation's
+//! *region* ([`Observation::set_region`]; the whole image by default): a tracker that knows where the
+//! object can be pays for that rectangle only. Outside the region the distance reads
+//! [`DT_NO_EDGE_PX`] ("far", beyond any truncation) and [`Observation::sample`] finds no edge. Inside
+//! the region the distance is exact with respect to the region's edges, so at points farther than
+//! `m` pixels from the region's border every distance below `m` equals the whole-image one: a
+//! consumer that truncates at `τ` and reads no farther out than its own render region sees the
+//! whole-image result when the region is its render region grown by [`REGION_MARGIN_PX`] + `τ`.
 
 use alloc::vec::Vec;
 use core::fmt;
 
 use posestreamer_hal::{ImageFrame, PixelFormat};
+
+use crate::raster::Roi;
 
 /// Distance stored where no edge exists anywhere in the image, pixels.
 pub const DT_NO_EDGE_PX: f32 = 1.0e4;
@@ -17,6 +28,55 @@ pub const DEFAULT_EVENT_MIN_COUNT: i16 = 1;
 pub const DEFAULT_FRAME_EDGE_THRESHOLD: f32 = 60.0;
 /// Large value standing for "infinitely far" in the squared-distance passes, px².
 const FAR_SQ: f32 = 1.0e10;
+/// Pixels to add to a consumer's truncation when growing its render region into an observation
+/// region: the bilinear neighbour (1 px), the sub-pixel edge offset (< 1 px) and rounding (1 px), px.
+pub const REGION_MARGIN_PX: i32 = 3;
+/// Extra rows/columns of luma, gradient and suppression computed around a frame region so that its
+/// edges equal the whole-image ones (Sobel 1 px + non-maximum suppression 1 px + the edges' 1 px).
+const FRAME_HALO_PX: usize = 3;
+
+/// A clamped pixel rectangle `x0..x1 × y0..y1` (exclusive ends).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Rect {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+impl Rect {
+    const EMPTY: Self = Self {
+        x0: 0,
+        y0: 0,
+        x1: 0,
+        y1: 0,
+    };
+
+    fn is_empty(&self) -> bool {
+        self.x0 >= self.x1 || self.y0 >= self.y1
+    }
+
+    /// Grown by `d` on every side, clamped to `w × h` (empty stays empty).
+    fn grown(&self, d: usize, w: usize, h: usize) -> Self {
+        if self.is_empty() {
+            return Self::EMPTY;
+        }
+        Self {
+            x0: self.x0.saturating_sub(d),
+            y0: self.y0.saturating_sub(d),
+            x1: (self.x1 + d).min(w),
+            y1: (self.y1 + d).min(h),
+        }
+    }
+
+    fn area(&self) -> usize {
+        if self.is_empty() {
+            0
+        } else {
+            (self.x1 - self.x0) * (self.y1 - self.y0)
+        }
+    }
+}
 
 /// Why an observation could not be set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -77,6 +137,10 @@ pub struct Observation {
     line_d: Vec<f32>,
     hull_v: Vec<i32>,
     hull_z: Vec<f32>,
+    /// Where the next `set_from_*` computes the distance transform (clamped to the image).
+    region: Rect,
+    /// Where the last distance transform was computed (everything else holds "far").
+    dt_region: Rect,
     /// A pixel with `|count| >= event_min_count` events is an edge.
     pub event_min_count: i16,
     /// Gradient threshold for frame edges, see [`DEFAULT_FRAME_EDGE_THRESHOLD`].
@@ -105,6 +169,13 @@ impl Observation {
             line_d: alloc::vec![0.0; m],
             hull_v: alloc::vec![0; m],
             hull_z: alloc::vec![0.0; m + 1],
+            region: Rect {
+                x0: 0,
+                y0: 0,
+                x1: width as usize,
+                y1: height as usize,
+            },
+            dt_region: Rect::EMPTY,
             event_min_count: DEFAULT_EVENT_MIN_COUNT,
             frame_edge_threshold: DEFAULT_FRAME_EDGE_THRESHOLD,
         }
@@ -130,9 +201,72 @@ impl Observation {
         &self.dt
     }
 
-    /// Number of edge pixels.
+    /// Number of edge pixels: of the whole image for event counts and given edges, of the region
+    /// (grown by one pixel) for frames, whose edges are only detected there.
     pub fn edge_count(&self) -> usize {
         self.edge_count
+    }
+
+    /// Sets the region the next `set_from_*` computes the distance transform in (image pixels,
+    /// clamped to the image; an empty rectangle computes none); `None` = the whole image.
+    pub fn set_region(&mut self, roi: Option<Roi>) {
+        let (w, h) = (i64::from(self.width), i64::from(self.height));
+        self.region = match roi {
+            None => Rect {
+                x0: 0,
+                y0: 0,
+                x1: w as usize,
+                y1: h as usize,
+            },
+            Some(r) => {
+                let x0 = i64::from(r.x0).clamp(0, w);
+                let y0 = i64::from(r.y0).clamp(0, h);
+                let x1 = (i64::from(r.x0) + i64::from(r.width)).clamp(0, w);
+                let y1 = (i64::from(r.y0) + i64::from(r.height)).clamp(0, h);
+                if x0 >= x1 || y0 >= y1 {
+                    Rect::EMPTY
+                } else {
+                    Rect {
+                        x0: x0 as usize,
+                        y0: y0 as usize,
+                        x1: x1 as usize,
+                        y1: y1 as usize,
+                    }
+                }
+            }
+        };
+    }
+
+    /// The region the last distance transform covers (image pixels; width 0 when none).
+    pub fn region(&self) -> Roi {
+        let r = self.dt_region;
+        if r.is_empty() {
+            return Roi::default();
+        }
+        Roi {
+            x0: r.x0 as i32,
+            y0: r.y0 as i32,
+            width: (r.x1 - r.x0) as u32,
+            height: (r.y1 - r.y0) as u32,
+        }
+    }
+
+    /// Pixels of the region the next `set_from_*` computes the distance transform in.
+    pub fn region_area(&self) -> usize {
+        self.region.area()
+    }
+
+    /// Zeroes the sub-pixel offsets of the region (event and given edges sit on pixel centres; only
+    /// the region's edges can be anyone's nearest).
+    fn clear_subpixel(&mut self) {
+        let r = self.region;
+        let w = self.width as usize;
+        if r.is_empty() {
+            return;
+        }
+        for y in r.y0..r.y1 {
+            self.subpixel[y * w + r.x0..y * w + r.x1].fill([0.0; 2]);
+        }
     }
 
     fn check(&self, len: usize, width: u32, height: u32) -> Result<(), ObservationError> {
@@ -157,11 +291,15 @@ impl Observation {
         height: u32,
     ) -> Result<(), ObservationError> {
         self.check(counts.len(), width, height)?;
-        let min = self.event_min_count.max(1);
+        let min = self.event_min_count.max(1).unsigned_abs();
+        let mut count = 0usize;
         for (e, &c) in self.edges.iter_mut().zip(counts) {
-            *e = u8::from(c.unsigned_abs() >= min.unsigned_abs());
+            let edge = c.unsigned_abs() >= min;
+            *e = u8::from(edge);
+            count += usize::from(edge);
         }
-        self.subpixel.fill([0.0; 2]);
+        self.edge_count = count;
+        self.clear_subpixel();
         self.update_distance();
         Ok(())
     }
@@ -174,32 +312,49 @@ impl Observation {
         height: u32,
     ) -> Result<(), ObservationError> {
         self.check(edges.len(), width, height)?;
+        let mut count = 0usize;
         for (e, &c) in self.edges.iter_mut().zip(edges) {
             *e = u8::from(c != 0);
+            count += usize::from(c != 0);
         }
-        self.subpixel.fill([0.0; 2]);
+        self.edge_count = count;
+        self.clear_subpixel();
         self.update_distance();
         Ok(())
     }
 
     /// Edges from an RGB or grey frame: Sobel gradient, thinned by non-maximum suppression along the
-    /// gradient direction, thresholded at `frame_edge_threshold`.
+    /// gradient direction, thresholded at `frame_edge_threshold`; detected in the region (grown by
+    /// one pixel) only, identical there to a whole-image detection; none elsewhere.
     pub fn set_from_frame(&mut self, frame: &ImageFrame<'_>) -> Result<(), ObservationError> {
         let (w, h) = (frame.width(), frame.height());
         self.check(w as usize * h as usize, w, h)?;
         let (wu, hu) = (w as usize, h as usize);
+        self.edges.fill(0);
+        let edge_rect = self.region.grown(1, wu, hu);
+        if edge_rect.is_empty() {
+            self.edge_count = 0;
+            self.update_distance();
+            return Ok(());
+        }
+        let mag_rect = self.region.grown(FRAME_HALO_PX - 1, wu, hu);
+        let luma_rect = self.region.grown(FRAME_HALO_PX, wu, hu);
         // Luma into `sq` (reused as scratch before the distance transform).
-        for y in 0..h {
-            let row = frame.row(y);
-            let out = &mut self.sq[y as usize * wu..(y as usize + 1) * wu];
-            match frame.meta().format {
+        let format = frame.meta().format;
+        for y in luma_rect.y0..luma_rect.y1 {
+            let row = frame.row(y as u32);
+            let out = &mut self.sq[y * wu + luma_rect.x0..y * wu + luma_rect.x1];
+            match format {
                 PixelFormat::Gray8 => {
-                    for (o, &p) in out.iter_mut().zip(row) {
+                    for (o, &p) in out.iter_mut().zip(&row[luma_rect.x0..]) {
                         *o = f32::from(p);
                     }
                 }
                 PixelFormat::Rgb8 => {
-                    for (o, p) in out.iter_mut().zip(row.chunks_exact(3)) {
+                    for (o, p) in out
+                        .iter_mut()
+                        .zip(row[3 * luma_rect.x0..].chunks_exact(3))
+                    {
                         *o = 0.299 * f32::from(p[0])
                             + 0.587 * f32::from(p[1])
                             + 0.114 * f32::from(p[2]);
@@ -207,11 +362,10 @@ impl Observation {
                 }
             }
         }
-        self.mag.fill(0.0);
-        self.dir.fill(0);
+        // Gradient of the interior pixels of the halo (the image border keeps magnitude 0).
         let l = &self.sq;
-        for y in 1..hu.saturating_sub(1) {
-            for x in 1..wu.saturating_sub(1) {
+        for y in mag_rect.y0.max(1)..mag_rect.y1.min(hu.saturating_sub(1)) {
+            for x in mag_rect.x0.max(1)..mag_rect.x1.min(wu.saturating_sub(1)) {
                 let i = y * wu + x;
                 let gx = (l[i - wu + 1] + 2.0 * l[i + 1] + l[i + wu + 1])
                     - (l[i - wu - 1] + 2.0 * l[i - 1] + l[i + wu - 1]);
@@ -232,8 +386,9 @@ impl Observation {
             }
         }
         let t = self.frame_edge_threshold;
-        for y in 0..hu {
-            for x in 0..wu {
+        let mut count = 0usize;
+        for y in edge_rect.y0..edge_rect.y1 {
+            for x in edge_rect.x0..edge_rect.x1 {
                 let i = y * wu + x;
                 let m = self.mag[i];
                 let mut edge = false;
@@ -267,34 +422,51 @@ impl Observation {
                     self.subpixel[i] = [0.0; 2];
                 }
                 self.edges[i] = u8::from(edge);
+                count += usize::from(edge);
             }
         }
+        self.edge_count = count;
         self.update_distance();
         Ok(())
     }
 
-    /// Recomputes the distance transform from the edge map (exact Euclidean, Felzenszwalb–Huttenlocher).
+    /// Recomputes the distance transform of the region from the region's edges (exact Euclidean,
+    /// Felzenszwalb–Huttenlocher); the previous region is reset to "far" first.
     fn update_distance(&mut self) {
-        let (w, h) = (self.width as usize, self.height as usize);
-        self.edge_count = self.edges.iter().filter(|&&e| e != 0).count();
-        if self.edge_count == 0 {
-            self.dt.fill(DT_NO_EDGE_PX);
-            self.nearest.fill(u32::MAX);
+        let w = self.width as usize;
+        let old = core::mem::replace(&mut self.dt_region, Rect::EMPTY);
+        if !old.is_empty() {
+            for y in old.y0..old.y1 {
+                self.dt[y * w + old.x0..y * w + old.x1].fill(DT_NO_EDGE_PX);
+                self.nearest[y * w + old.x0..y * w + old.x1].fill(u32::MAX);
+            }
+        }
+        let r = self.region;
+        if r.is_empty() {
             return;
         }
+        let any = (r.y0..r.y1).any(|y| self.edges[y * w + r.x0..y * w + r.x1].contains(&1));
+        if !any {
+            return;
+        }
+        self.dt_region = r;
+        let rw = r.x1 - r.x0;
         // Columns, for a binary image: distance to the nearest edge above or below, by two
         // row-major scans (cache friendly), squared into `sq` (FAR_SQ where a column has none).
         const NONE: i32 = i32::MIN / 2;
-        let last = &mut self.hull_v[..w];
+        let last = &mut self.hull_v[..rw];
         last.fill(NONE);
-        for y in 0..h {
-            let row = y * w;
-            for (x, l) in last.iter_mut().enumerate() {
-                if self.edges[row + x] != 0 {
+        for y in r.y0..r.y1 {
+            let row = y * w + r.x0;
+            let edges = &self.edges[row..row + rw];
+            let near = &mut self.near_row[row..row + rw];
+            let sq = &mut self.sq[row..row + rw];
+            for (((l, &e), n), s) in last.iter_mut().zip(edges).zip(near).zip(sq) {
+                if e != 0 {
                     *l = y as i32;
                 }
-                self.near_row[row + x] = *l;
-                self.sq[row + x] = if *l == NONE {
+                *n = *l;
+                *s = if *l == NONE {
                     FAR_SQ
                 } else {
                     let d = (y as i32 - *l) as f32;
@@ -303,41 +475,45 @@ impl Observation {
             }
         }
         last.fill(NONE);
-        for y in (0..h).rev() {
-            let row = y * w;
-            for (x, l) in last.iter_mut().enumerate() {
-                if self.edges[row + x] != 0 {
+        for y in (r.y0..r.y1).rev() {
+            let row = y * w + r.x0;
+            let edges = &self.edges[row..row + rw];
+            let near = &mut self.near_row[row..row + rw];
+            let sq = &mut self.sq[row..row + rw];
+            for (((l, &e), n), s) in last.iter_mut().zip(edges).zip(near).zip(sq) {
+                if e != 0 {
                     *l = y as i32;
                 }
                 if *l != NONE {
                     let d = (*l - y as i32) as f32;
                     let d2 = d * d;
-                    if d2 < self.sq[row + x] {
-                        self.sq[row + x] = d2;
-                        self.near_row[row + x] = *l;
+                    if d2 < *s {
+                        *s = d2;
+                        *n = *l;
                     }
                 }
             }
         }
         // Rows.
-        for y in 0..h {
-            self.line_f[..w].copy_from_slice(&self.sq[y * w..(y + 1) * w]);
+        for y in r.y0..r.y1 {
+            let row = y * w + r.x0;
+            self.line_f[..rw].copy_from_slice(&self.sq[row..row + rw]);
             edt_1d(
-                &self.line_f[..w],
-                &mut self.line_d[..w],
-                &mut self.line_arg[..w],
+                &self.line_f[..rw],
+                &mut self.line_d[..rw],
+                &mut self.line_arg[..rw],
                 &mut self.hull_v,
                 &mut self.hull_z,
             );
-            for x in 0..w {
+            for x in 0..rw {
                 let s = self.line_d[x];
-                self.dt[y * w + x] = libm::sqrtf(s).min(DT_NO_EDGE_PX);
+                self.dt[row + x] = libm::sqrtf(s).min(DT_NO_EDGE_PX);
                 let p = self.line_arg[x];
-                self.nearest[y * w + x] = if s >= FAR_SQ || p < 0 {
+                self.nearest[row + x] = if s >= FAR_SQ || p < 0 {
                     u32::MAX
                 } else {
-                    let row = self.near_row[y * w + p as usize];
-                    (row as usize * w + p as usize) as u32
+                    let nr = self.near_row[row + p as usize];
+                    (nr as usize * w + r.x0 + p as usize) as u32
                 };
             }
         }
@@ -536,5 +712,111 @@ mod test {
                 needed: 1200
             })
         );
+    }
+
+    /// A region's distances equal the whole image's wherever they matter: at points at least
+    /// `τ + REGION_MARGIN_PX` inside the region, every distance below `τ` (and the nearest edge of
+    /// every sample below `τ`); outside the region everything is far.
+    #[test]
+    fn region_distance_matches_the_whole_image_inside() {
+        let (w, h) = (120u32, 90u32);
+        let mut rng = crate::rng::Rng::new(7);
+        let mut counts = alloc::vec![0i16; (w * h) as usize];
+        for c in counts.iter_mut() {
+            if rng.uniform() < 0.03 {
+                *c = 1;
+            }
+        }
+        let mut full = Observation::new(w, h);
+        full.set_from_event_counts(&counts, w, h).unwrap();
+        let mut part = Observation::new(w, h);
+        // A first region elsewhere, to check it is reset.
+        part.set_region(Some(Roi {
+            x0: 0,
+            y0: 0,
+            width: 30,
+            height: 30,
+        }));
+        part.set_from_event_counts(&counts, w, h).unwrap();
+        let roi = Roi {
+            x0: 40,
+            y0: 20,
+            width: 50,
+            height: 44,
+        };
+        part.set_region(Some(roi));
+        part.set_from_event_counts(&counts, w, h).unwrap();
+        assert_eq!(part.edge_count(), full.edge_count());
+        assert_eq!(part.region(), roi);
+        let tau = 8.0f32;
+        let m = tau as i32 + REGION_MARGIN_PX;
+        for y in 0..h as i32 {
+            for x in 0..w as i32 {
+                let inside = roi.contains(x, y);
+                let inner = x >= roi.x0 + m
+                    && y >= roi.y0 + m
+                    && x < roi.x0 + roi.width as i32 - m
+                    && y < roi.y0 + roi.height as i32 - m;
+                let (a, b) = (full.distance_at(x, y), part.distance_at(x, y));
+                if !inside {
+                    assert_eq!(b, Some(DT_NO_EDGE_PX), "{x},{y}");
+                    assert!(part.sample(x as f32, y as f32).is_none());
+                } else if inner {
+                    let (a, b) = (a.unwrap().min(tau), b.unwrap().min(tau));
+                    assert_eq!(a.to_bits(), b.to_bits(), "{x},{y}");
+                    let (sa, sb) = (
+                        full.sample(x as f32 + 0.3, y as f32 - 0.2),
+                        part.sample(x as f32 + 0.3, y as f32 - 0.2),
+                    );
+                    if sa.is_some_and(|s| s.0 < tau) {
+                        assert_eq!(sa, sb, "{x},{y}");
+                    }
+                }
+            }
+        }
+        // An empty region computes nothing: everything far.
+        part.set_region(Some(Roi::default()));
+        part.set_from_event_counts(&counts, w, h).unwrap();
+        assert_eq!(part.distance_at(60, 40), Some(DT_NO_EDGE_PX));
+        assert_eq!(part.region(), Roi::default());
+    }
+
+    /// Frame edges of a region equal the whole-image detection inside it.
+    #[test]
+    fn region_frame_edges_match_the_whole_image() {
+        let (w, h) = (64u32, 48u32);
+        let mut rng = crate::rng::Rng::new(3);
+        let px: Vec<u8> = (0..w * h * 3)
+            .map(|_| (rng.uniform() * 255.0) as u8)
+            .collect();
+        let meta = FrameMeta {
+            width: w,
+            height: h,
+            stride: 3 * w as usize,
+            format: PixelFormat::Rgb8,
+            t_us: 0,
+            exposure_us: 0,
+        };
+        let frame = ImageFrame::new(meta, &px).unwrap();
+        let mut full = Observation::new(w, h);
+        full.set_from_frame(&frame).unwrap();
+        let mut part = Observation::new(w, h);
+        let roi = Roi {
+            x0: -5,
+            y0: 10,
+            width: 40,
+            height: 30,
+        };
+        part.set_region(Some(roi));
+        part.set_from_frame(&frame).unwrap();
+        let mut n = 0;
+        for y in 10..40 {
+            for x in 0..35 {
+                assert_eq!(part.is_edge(x, y), full.is_edge(x, y), "{x},{y}");
+                n += usize::from(full.is_edge(x, y));
+            }
+        }
+        assert!(n > 50, "{n} edges");
+        assert!(!part.is_edge(50, 5) && part.distance_at(50, 5) == Some(DT_NO_EDGE_PX));
     }
 }
