@@ -340,30 +340,15 @@ impl Tracker {
         } else {
             self.pose.translation.vector
         };
+        // The refinement from the prediction reads around the predicted centre; the ray search
+        // (rare: only when that refinement fails) extends the region when it runs.
         let region = if searching {
             self.observation_region(&[RegionSource::at(centre, self.config.init.roi_px)])
         } else {
-            let ray = if modules.rpf {
-                // The ray search's hypotheses span d ± β (no nearer than the RPF's own limit).
-                let d = centre_in.z;
-                let beta = self.ray_beta_m;
-                RegionSource {
-                    centre: Some(centre_in),
-                    roi_px: self.config.rpf.roi_px,
-                    depth_lo: if d > 0.0 {
-                        ((d - beta) / d).max(self.ray_near_m / d).min(1.0)
-                    } else {
-                        1.0
-                    },
-                    depth_hi: if d > 0.0 { (d + beta) / d } else { 1.0 },
-                }
-            } else {
-                RegionSource::at(None, 0)
-            };
-            self.observation_region(&[
-                RegionSource::at(Some(predicted_centre), self.config.rpf.roi_px),
-                ray,
-            ])
+            self.observation_region(&[RegionSource::at(
+                Some(predicted_centre),
+                self.config.rpf.roi_px,
+            )])
         };
         self.obs.set_region(Some(region));
 
@@ -454,6 +439,14 @@ impl Tracker {
                     && (!track.valid
                         || track.mean_residual_px > RAY_SEARCH_RESIDUAL_FRACTION * lost_px);
                 rpf_out = Some(if search {
+                    // The ray's hypotheses span d ± β (no nearer than RPF's own limit): extend
+                    // the observation over them (timed as the events stage).
+                    sc.end(Stage::Rpf);
+                    sc.begin();
+                    let ray_region = self.observation_region(&[self.ray_source(centre_in)]);
+                    self.obs.extend_region(ray_region);
+                    sc.end(Stage::Events);
+                    sc.begin();
                     let ray = self.rpf.step(&self.obs, centre_in, pivot);
                     if ray.valid && ray.score > track.score {
                         ray
@@ -507,6 +500,27 @@ impl Tracker {
             m3d: out_m3d,
             initialised,
             rpf: rpf_out,
+        }
+    }
+
+    /// Where RPF's ray search through `centre` renders: its hypotheses span `d ± β`, no nearer than
+    /// RPF's own limit.
+    fn ray_source(&self, centre: Vector3<f64>) -> RegionSource {
+        let d = centre.z;
+        let beta = self.ray_beta_m;
+        let (depth_lo, depth_hi) = if d > 0.0 {
+            (
+                ((d - beta) / d).max(self.ray_near_m / d).min(1.0),
+                ((d + beta) / d).max(1.0),
+            )
+        } else {
+            (1.0, 1.0)
+        };
+        RegionSource {
+            centre: Some(centre),
+            roi_px: self.config.rpf.roi_px,
+            depth_lo,
+            depth_hi,
         }
     }
 

@@ -141,6 +141,11 @@ pub struct Observation {
     region: Rect,
     /// Where the last distance transform was computed (everything else holds "far").
     dt_region: Rect,
+    /// Where the edge map is valid (whole image for events and given edges, the grown region for
+    /// frames).
+    edges_rect: Rect,
+    /// The edges sit on pixel centres (events, given edges): zero sub-pixel offsets.
+    centred_edges: bool,
     /// A pixel with `|count| >= event_min_count` events is an edge.
     pub event_min_count: i16,
     /// Gradient threshold for frame edges, see [`DEFAULT_FRAME_EDGE_THRESHOLD`].
@@ -176,6 +181,8 @@ impl Observation {
                 y1: height as usize,
             },
             dt_region: Rect::EMPTY,
+            edges_rect: Rect::EMPTY,
+            centred_edges: true,
             event_min_count: DEFAULT_EVENT_MIN_COUNT,
             frame_edge_threshold: DEFAULT_FRAME_EDGE_THRESHOLD,
         }
@@ -237,6 +244,46 @@ impl Observation {
         };
     }
 
+    /// Grows the current observation's region to also cover `roi` (clamped to where its edges were
+    /// detected: the whole image for event counts and given edges) and recomputes the distance
+    /// transform there if that added anything; returns true when it did. Allocates nothing.
+    pub fn extend_region(&mut self, roi: Roi) -> bool {
+        let current = self.region;
+        self.set_region(Some(roi));
+        let e = self.edges_rect;
+        let add = Rect {
+            x0: self.region.x0.max(e.x0),
+            y0: self.region.y0.max(e.y0),
+            x1: self.region.x1.min(e.x1),
+            y1: self.region.y1.min(e.y1),
+        };
+        if add.is_empty()
+            || (!current.is_empty()
+                && add.x0 >= current.x0
+                && add.y0 >= current.y0
+                && add.x1 <= current.x1
+                && add.y1 <= current.y1)
+        {
+            self.region = current;
+            return false;
+        }
+        self.region = if current.is_empty() {
+            add
+        } else {
+            Rect {
+                x0: current.x0.min(add.x0),
+                y0: current.y0.min(add.y0),
+                x1: current.x1.max(add.x1),
+                y1: current.y1.max(add.y1),
+            }
+        };
+        if self.centred_edges {
+            self.clear_subpixel();
+        }
+        self.update_distance();
+        true
+    }
+
     /// The region the last distance transform covers (image pixels; width 0 when none).
     pub fn region(&self) -> Roi {
         let r = self.dt_region;
@@ -254,6 +301,15 @@ impl Observation {
     /// Pixels of the region the next `set_from_*` computes the distance transform in.
     pub fn region_area(&self) -> usize {
         self.region.area()
+    }
+
+    fn full_rect(&self) -> Rect {
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: self.width as usize,
+            y1: self.height as usize,
+        }
     }
 
     /// Zeroes the sub-pixel offsets of the region (event and given edges sit on pixel centres; only
@@ -299,6 +355,8 @@ impl Observation {
             count += usize::from(edge);
         }
         self.edge_count = count;
+        self.edges_rect = self.full_rect();
+        self.centred_edges = true;
         self.clear_subpixel();
         self.update_distance();
         Ok(())
@@ -318,6 +376,8 @@ impl Observation {
             count += usize::from(c != 0);
         }
         self.edge_count = count;
+        self.edges_rect = self.full_rect();
+        self.centred_edges = true;
         self.clear_subpixel();
         self.update_distance();
         Ok(())
@@ -332,6 +392,8 @@ impl Observation {
         let (wu, hu) = (w as usize, h as usize);
         self.edges.fill(0);
         let edge_rect = self.region.grown(1, wu, hu);
+        self.edges_rect = edge_rect;
+        self.centred_edges = false;
         if edge_rect.is_empty() {
             self.edge_count = 0;
             self.update_distance();
@@ -774,6 +836,20 @@ mod test {
                 }
             }
         }
+        // Extending to a larger region equals computing it directly.
+        let big = Roi {
+            x0: 10,
+            y0: 5,
+            width: 100,
+            height: 70,
+        };
+        assert!(part.extend_region(big));
+        assert!(!part.extend_region(roi), "already covered");
+        let mut direct = Observation::new(w, h);
+        direct.set_region(Some(big));
+        direct.set_from_event_counts(&counts, w, h).unwrap();
+        assert_eq!(part.distance(), direct.distance());
+        assert_eq!(part.region(), big);
         // An empty region computes nothing: everything far.
         part.set_region(Some(Roi::default()));
         part.set_from_event_counts(&counts, w, h).unwrap();
