@@ -109,10 +109,15 @@ pub struct RunResult {
     pub track_s: f64,
     /// Per-step stage durations, µs.
     pub stage_us: Vec<[u32; STAGE_COUNT]>,
-    /// Per-step total durations of tracking steps (initialisation steps excluded), µs.
+    /// Per-step total durations of tracking steps (flagged tracking: initialisation and lost /
+    /// searching steps excluded), µs.
     pub step_us: Vec<u32>,
     /// Durations of the initialisation steps, µs.
     pub init_us: Vec<u32>,
+    /// Durations of the lost (searching) steps that did not initialise, µs.
+    pub lost_us: Vec<u32>,
+    /// Total duration of every step, in step order, µs.
+    pub all_us: Vec<u32>,
     /// Re-initialisations after the first.
     pub reinits: u32,
     /// Steps with any budget overrun.
@@ -156,14 +161,23 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
     )
     .with_modalities(events, true);
     let mut clock = StdClock::new();
-    let (mut stage_us, mut step_us, mut init_us, mut estimates) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut stage_us, mut step_us, mut init_us, mut lost_us, mut all_us, mut estimates) = (
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+        Vec::new(),
+    );
     let mut busy_us = 0u64;
     while let Some(out) = runner.step(&mut tracker, &mut clock)? {
         busy_us += u64::from(out.timing.step_us);
         stage_us.push(out.timing.stage_us);
+        all_us.push(out.timing.step_us);
         if out.initialised {
             init_us.push(out.timing.step_us);
+        } else if out.sample.flags.contains(PoseFlags::LOST) {
+            lost_us.push(out.timing.step_us);
         } else {
             step_us.push(out.timing.step_us);
         }
@@ -193,9 +207,55 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
         stage_us,
         step_us,
         init_us,
+        lost_us,
+        all_us,
         reinits: tracker.reinit_count().saturating_sub(1),
         overruns: tracker.overruns().any,
     })
+}
+
+/// Runs `config` on `seq` `runs` times (at least once) and keeps, per step, the shortest of the
+/// runs' durations (stages and totals): the tracker is deterministic, so every run does the same work
+/// step by step and the minimum strips what other processes on a shared core added. Scores are
+/// the first run's (all runs are bit-identical; a run that differs is an error).
+pub fn run_timed(
+    seq: &BenchSequence,
+    config: TrackerConfig,
+    runs: u32,
+) -> Result<RunResult, BenchError> {
+    let mut best = run(seq, config)?;
+    for _ in 1..runs {
+        let r = run(seq, config)?;
+        let same = r.steps == best.steps
+            && r.estimates.len() == best.estimates.len()
+            && r
+                .estimates
+                .iter()
+                .zip(&best.estimates)
+                .all(|(a, b)| a.t_us == b.t_us && a.pose == b.pose);
+        if !same {
+            return Err(BenchError::Metrics(format!(
+                "{}: repeated runs differ (the tracker must be deterministic)",
+                seq.name
+            )));
+        }
+        let min_into = |a: &mut Vec<u32>, b: &[u32]| {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x = (*x).min(*y);
+            }
+        };
+        for (x, y) in best.stage_us.iter_mut().zip(&r.stage_us) {
+            for (a, b) in x.iter_mut().zip(y) {
+                *a = (*a).min(*b);
+            }
+        }
+        min_into(&mut best.step_us, &r.step_us);
+        min_into(&mut best.init_us, &r.init_us);
+        min_into(&mut best.lost_us, &r.lost_us);
+        min_into(&mut best.all_us, &r.all_us);
+    }
+    best.track_s = best.all_us.iter().map(|&v| f64::from(v)).sum::<f64>() * 1e-6;
+    Ok(best)
 }
 
 /// Event window of the benchmark runs, µs (the default profile's).

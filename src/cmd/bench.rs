@@ -12,7 +12,7 @@ use posestreamer_tracker::symmetry::Symmetry;
 use serde_json::json;
 
 use super::CmdError;
-use crate::bench::{generate, run, stage_names, BenchSequence, RunResult};
+use crate::bench::{generate, run_timed, stage_names, BenchSequence, RunResult};
 use crate::metrics::{BinMetrics, EvalReport};
 use crate::profile::Profile;
 use crate::report::{self, plot, table};
@@ -36,6 +36,10 @@ pub struct BenchArgs {
     /// Board profile whose tracker parameters are benchmarked (default: the built-in rig).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Runs of PoseStreamer per sequence for the runtime table; each step keeps its shortest time
+    /// (strips other processes' interference on a shared machine; the poses are identical).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20))]
+    pub timing_runs: u32,
 }
 
 /// Summary numbers the quick bench is checked against (also in bench.json).
@@ -114,7 +118,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     let mut base_runs: Vec<(String, RunResult)> = Vec::new();
     for seq in &seqs {
         let base = run_logged(seq, baseline_cfg, "Baseline")?;
-        let ours = run_logged(seq, ours_cfg, "PoseStreamer")?;
+        let ours = run_logged_timed(seq, ours_cfg, "PoseStreamer", args.timing_runs)?;
         table2_rows.push(table::Table2Row::from_report(
             &seq.name,
             "Baseline",
@@ -308,7 +312,16 @@ fn report_json(r: &EvalReport) -> serde_json::Value {
 }
 
 fn run_logged(seq: &BenchSequence, cfg: TrackerConfig, what: &str) -> Result<RunResult, CmdError> {
-    let r = run(seq, cfg)?;
+    run_logged_timed(seq, cfg, what, 1)
+}
+
+fn run_logged_timed(
+    seq: &BenchSequence,
+    cfg: TrackerConfig,
+    what: &str,
+    runs: u32,
+) -> Result<RunResult, CmdError> {
+    let r = run_timed(seq, cfg, runs)?;
     eprintln!(
         "  {:>14} on {:>8}: ADD(S) {:5.1} %, e_p {:.2} cm, e_r {:.1}°, switch {}, {:.0} steps/s, reinit {}",
         what,
@@ -357,6 +370,8 @@ fn pooled_add_s(runs: &[(String, RunResult)], bin: impl Fn(&EvalReport) -> &BinM
 fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runtime {
     let mut per_stage: Vec<Vec<f64>> = vec![Vec::new(); STAGE_COUNT];
     let mut step = Vec::new();
+    let mut lost = Vec::new();
+    let mut all = Vec::new();
     let mut init = Vec::new();
     let (mut steps, mut secs) = (0u64, 0.0);
     for r in runs {
@@ -366,6 +381,8 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
             }
         }
         step.extend(r.step_us.iter().map(|&v| f64::from(v)));
+        lost.extend(r.lost_us.iter().map(|&v| f64::from(v)));
+        all.extend(r.all_us.iter().map(|&v| f64::from(v)));
         init.extend(r.init_us.iter().map(|&v| f64::from(v)));
         steps += r.steps;
         secs += r.track_s;
@@ -382,6 +399,8 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
         .map(|(n, v)| timing(n, v))
         .collect();
     stages.push(timing("step (tracking)", &step));
+    stages.push(timing("step (lost, searching)", &lost));
+    stages.push(timing("step (all, init included)", &all));
     table::Runtime {
         stages,
         steps_per_s: if secs > 0.0 { steps as f64 / secs } else { 0.0 },

@@ -6,7 +6,13 @@
 //!    left one becomes RPF's observation (edges where events fired recently: the object's moving edges,
 //!    not the static background);
 //! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
-//!    pair is due, M3D also runs on it (the event centre wins when both exist, it is newer);
+//!    pair is due, M3D also runs on it only where the event M3D gave no centre, while searching, or
+//!    without events (the event centre wins when both exist, it is newer; running the frame M3D
+//!    every frame made every frame step about three times as slow as an event step: the tail);
+//!    the observation (edges and distance transform) is then computed only in the region where this
+//!    step's renders can land (the model's projected bounding cube around the predicted centre, or
+//!    around the initialisation's centre, grown by truncation and margins; the ray search extends it
+//!    when it runs): the poses are those of a whole-image observation, at a fraction of the cost;
 //! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction;
 //! 4. **rpf**: depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
 //! 5. the refined rotation goes into the AMQ.
@@ -323,7 +329,7 @@ impl Tracker {
             sc.end(Stage::M3d);
         }
         if let Some((left, right)) = &input.frames {
-            if modules.m3d || searching || !modules.events {
+            if !modules.events || searching || (modules.m3d && out_m3d.centre_cam_m.is_none()) {
                 sc.begin();
                 let f = self.m3d.step_frames(left, right);
                 sc.end(Stage::M3d);
