@@ -39,7 +39,7 @@ use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, S
 use crate::init::{InitConfig, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
-use crate::raster::{Roi, GUARD_BAND_PX};
+use crate::raster::Roi;
 use crate::rpf::observation::REGION_MARGIN_PX;
 use crate::rpf::{Observation, Rpf, RpfConfig, RpfResult};
 
@@ -346,42 +346,43 @@ impl Tracker {
         } else {
             self.pose.translation.vector
         };
+        // Slow motion fires few events but leaves the frame sharp: then the frame's edges are the
+        // better observation (fast motion: the reverse, the frame blurs and events abound). The
+        // choice needs only the event pixel count, so only the chosen observation is computed.
+        let mut have_obs = false;
+        let mut obs_from_frame = false;
+        sc.begin();
+        let view = self.m3d.event_frame(Side::Left);
+        let use_frame = input.frames.is_some()
+            && (!modules.events
+                || self.obs.count_event_edges(view.counts) < FRAME_PREFERRED_BELOW_EVENT_PIXELS);
         // The refinement from the prediction reads around the predicted centre; the ray search
-        // (rare: only when that refinement fails) extends the region when it runs.
+        // (rare: only when that refinement fails) extends the region when it runs. Frame edges are
+        // only detected in the region, so it then also covers the render square, whose edges the
+        // region term reads (event edges cover the whole image).
+        let square = |px: u32| if use_frame || !modules.events { px } else { 0 };
         let region = if searching {
-            self.observation_region(&[RegionSource::at(centre, self.config.init.roi_px)])
+            self.observation_region(&[RegionSource::at(centre, square(self.config.init.roi_px))])
         } else {
             self.observation_region(&[RegionSource::at(
                 Some(predicted_centre),
-                self.config.rpf.roi_px,
+                square(self.config.rpf.roi_px),
             )])
         };
         self.obs.set_region(Some(region));
-
-        let mut have_obs = false;
-        let mut obs_from_frame = false;
-        if modules.events {
-            sc.begin();
-            let view = self.m3d.event_frame(Side::Left);
+        if modules.events && !use_frame {
             have_obs = self
                 .obs
                 .set_from_event_counts(view.counts, self.calib.width, self.calib.height)
                 .is_ok();
-            sc.end(Stage::Events);
         }
         if let Some((left, _)) = &input.frames {
-            // Slow motion fires few events but leaves the frame sharp: then the frame's edges are the
-            // better observation (fast motion: the reverse, the frame blurs and events abound).
-            if !modules.events
-                || !have_obs
-                || self.obs.edge_count() < FRAME_PREFERRED_BELOW_EVENT_PIXELS
-            {
-                sc.begin();
+            if use_frame || !have_obs {
                 have_obs = self.obs.set_from_frame(left).is_ok();
                 obs_from_frame = have_obs;
-                sc.end(Stage::Events);
             }
         }
+        sc.end(Stage::Events);
 
         let result = if searching {
             match centre {
@@ -524,7 +525,8 @@ impl Tracker {
         };
         RegionSource {
             centre: Some(centre),
-            roi_px: self.config.rpf.roi_px,
+            // The search runs on event observations only, whose edges cover the whole image.
+            roi_px: 0,
             depth_lo,
             depth_hi,
         }
@@ -533,8 +535,8 @@ impl Tracker {
     /// The observation region of this step: the union, over the given centres, of where the
     /// model's edge samples can land (the projected bounding cube of the model's sphere about the
     /// centre, at the nearest and farthest depth hypothesis along the centre's ray) and of the
-    /// `roi_px` render square (where the region term reads edges), grown by the renders' guard band,
-    /// the largest truncation, [`REGION_MARGIN_PX`] and [`REGION_MOTION_MARGIN_PX`], so that every
+    /// `roi_px` render square (where the region term reads edges; 0 = none), grown by the largest
+    /// truncation, [`REGION_MARGIN_PX`] and [`REGION_MOTION_MARGIN_PX`], so that every
     /// distance a render reads equals the whole-image one (see [`crate::rpf::observation`]).
     /// Unusable centres (behind the camera, not finite) add nothing; none gives an empty region.
     fn observation_region(&self, sources: &[RegionSource]) -> Roi {
@@ -544,7 +546,8 @@ impl Tracker {
             .truncation_px
             .max(self.config.init.truncation_px)
             .clamp(0.0, 1.0e4);
-        let margin = f64::from(libm::ceilf(trunc + GUARD_BAND_PX)) + f64::from(REGION_MARGIN_PX)
+        let margin = f64::from(libm::ceilf(trunc))
+            + f64::from(REGION_MARGIN_PX)
             + f64::from(REGION_MOTION_MARGIN_PX);
         let (fx, fy) = (f64::from(self.calib.fx as f32), f64::from(self.calib.fy as f32));
         let (cx, cy) = (f64::from(self.calib.cx as f32), f64::from(self.calib.cy as f32));
@@ -557,13 +560,22 @@ impl Tracker {
             if !c.iter().all(|v| v.is_finite()) || c.z <= 1.0e-6 {
                 continue;
             }
-            let roi = Roi::centred(fx * c.x / c.z + cx, fy * c.y / c.z + cy, src.roi_px.max(1));
-            let mut b = [
-                f64::from(roi.x0),
-                f64::from(roi.y0),
-                f64::from(roi.x0) + f64::from(roi.width),
-                f64::from(roi.y0) + f64::from(roi.height),
-            ];
+            let mut b = if src.roi_px > 0 {
+                let roi = Roi::centred(fx * c.x / c.z + cx, fy * c.y / c.z + cy, src.roi_px);
+                [
+                    f64::from(roi.x0),
+                    f64::from(roi.y0),
+                    f64::from(roi.x0) + f64::from(roi.width),
+                    f64::from(roi.y0) + f64::from(roi.height),
+                ]
+            } else {
+                [
+                    f64::INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                ]
+            };
             let mut behind = false;
             for s in [src.depth_lo, src.depth_hi] {
                 let p = c * s;

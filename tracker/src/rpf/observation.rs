@@ -362,6 +362,17 @@ impl Observation {
         Ok(())
     }
 
+    /// How many pixels of an event frame (signed counts, row-major) would be edges, without
+    /// setting anything (to choose between event and frame observations before paying for one).
+    pub fn count_event_edges(&self, counts: &[i16]) -> usize {
+        let min = self.event_min_count.max(1).unsigned_abs();
+        counts
+            .iter()
+            .take(self.width as usize * self.height as usize)
+            .filter(|c| c.unsigned_abs() >= min)
+            .count()
+    }
+
     /// Edges given directly (non-zero = edge), row-major `width × height`.
     pub fn set_from_edges(
         &mut self,
