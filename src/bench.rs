@@ -228,8 +228,7 @@ pub fn run_timed(
         let r = run(seq, config)?;
         let same = r.steps == best.steps
             && r.estimates.len() == best.estimates.len()
-            && r
-                .estimates
+            && r.estimates
                 .iter()
                 .zip(&best.estimates)
                 .all(|(a, b)| a.t_us == b.t_us && a.pose == b.pose);

@@ -356,9 +356,9 @@ pub enum OverrunPolicy {
 pub struct Budget {
     /// What happens on an overrun.
     pub policy: OverrunPolicy,
-    /// Event slicing and accumulation, µs.
+    /// The observation (edge map + distance transform), µs.
     pub events_us: u32,
-    /// M3D (features, LK, clustering, triangulation), µs.
+    /// M3D (event accumulation, features, LK, clustering, triangulation), µs.
     pub m3d_us: u32,
     /// AMQ, µs.
     pub amq_us: u32,
@@ -372,11 +372,11 @@ impl Default for Budget {
     fn default() -> Self {
         Self {
             policy: OverrunPolicy::Report,
-            events_us: 100,
-            m3d_us: 500,
+            events_us: 150,
+            m3d_us: 450,
             amq_us: 20,
-            rpf_us: 1000,
-            step_us: 2000,
+            rpf_us: 350,
+            step_us: 1000,
         }
     }
 }

@@ -55,8 +55,12 @@ fn config() -> TrackerConfig {
 
 /// Runs the tracker over the fixture; returns every sample and the allocations counted during steps.
 fn run_once() -> (Vec<PoseSample>, u64) {
+    run_with(config())
+}
+
+fn run_with(config: TrackerConfig) -> (Vec<PoseSample>, u64) {
     let f = fixture();
-    let mut tracker = Tracker::new(config(), f.calib, &f.mesh).unwrap();
+    let mut tracker = Tracker::new(config, f.calib, &f.mesh).unwrap();
     let (frames, l, r) = f.recording.sources();
     let mut runner = Runner::new(frames, l, r, 2000, 20_000, 0);
     let mut clock = ManualClock::new(0, 7);
@@ -94,12 +98,9 @@ fn steps_allocate_nothing_after_construction() {
     );
 }
 
-#[test]
-fn two_runs_are_bit_identical() {
-    let (a, _) = run_once();
-    let (b, _) = run_once();
+fn assert_bit_identical(a: &[PoseSample], b: &[PoseSample]) {
     assert_eq!(a.len(), b.len());
-    for (x, y) in a.iter().zip(&b) {
+    for (x, y) in a.iter().zip(b) {
         assert_eq!(x.t_us, y.t_us);
         assert_eq!(
             x.flags.0 & !PoseFlags::BUDGET_OVERRUN.0,
@@ -115,6 +116,25 @@ fn two_runs_are_bit_identical() {
         );
         assert_eq!(x.confidence.to_bits(), y.confidence.to_bits());
     }
+}
+
+#[test]
+fn two_runs_are_bit_identical() {
+    let (a, _) = run_once();
+    let (b, _) = run_once();
+    assert_bit_identical(&a, &b);
+}
+
+/// The observation computed only in the region where the renders land gives the poses of the
+/// whole-image observation, bit for bit (the region is a speed-up, not an approximation).
+#[test]
+fn region_observation_matches_the_whole_image() {
+    let (a, _) = run_once();
+    let (b, _) = run_with(TrackerConfig {
+        observation_region: false,
+        ..config()
+    });
+    assert_bit_identical(&a, &b);
 }
 
 #[test]

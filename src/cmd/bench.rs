@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use posestreamer_sim::SceneKind;
-use posestreamer_tracker::budget::STAGE_COUNT;
+use posestreamer_tracker::budget::{Budgets, STAGE_COUNT};
 use posestreamer_tracker::pipeline::{Modules, TrackerConfig};
 use posestreamer_tracker::rpf::Distribution;
 use posestreamer_tracker::symmetry::Symmetry;
@@ -269,6 +269,8 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     let runtime = runtime_summary(ours_runs.iter().map(|(_, r)| r));
     let _ = writeln!(md, "\n## Runtime (one core, PoseStreamer, all sequences)\n");
     md.push_str(&table::runtime(&runtime));
+    let over = overrun_share(ours_runs.iter().map(|(_, r)| r), &ours_cfg.budgets);
+    let _ = writeln!(md, "\n{}", over.line(&ours_cfg.budgets));
 
     let headline = headline(&ours_runs, &base_runs, runtime.steps_per_s);
     let _ = writeln!(
@@ -295,6 +297,12 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             "steps_per_s": runtime.steps_per_s,
             "init_ms": runtime.init_ms,
             "stages": runtime.stages.iter().map(|s| json!({"stage": s.stage, "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})).collect::<Vec<_>>(),
+            "timing_runs": args.timing_runs,
+            "budgets_us": {"stages": ours_cfg.budgets.stage_us, "step": ours_cfg.budgets.step_us},
+            "overrun_steps": over.any,
+            "overrun_stage_steps": over.stage,
+            "overrun_step_total": over.step,
+            "steps": over.steps,
         },
     });
     let md_path = args.out.join("bench.md");
@@ -365,6 +373,56 @@ fn pooled_add_s(runs: &[(String, RunResult)], bin: impl Fn(&EvalReport) -> &BinM
     } else {
         hit / n as f64
     }
+}
+
+/// Steps over their budgets, counted on the (minimum) timings the runtime table shows.
+struct OverrunShare {
+    steps: u64,
+    any: u64,
+    step: u64,
+    stage: [u64; STAGE_COUNT],
+}
+
+impl OverrunShare {
+    fn line(&self, b: &Budgets) -> String {
+        let pct = |n: u64| 100.0 * n as f64 / self.steps.max(1) as f64;
+        let mut s = format!(
+            "Budget overruns (budgets µs: events {}, m3d {}, amq {}, rpf {}, step {}): {} of {} steps ({:.1} %); step total over {:.1} %",
+            b.stage_us[0], b.stage_us[1], b.stage_us[2], b.stage_us[3], b.step_us,
+            self.any, self.steps, pct(self.any), pct(self.step)
+        );
+        for (name, n) in stage_names().iter().zip(self.stage) {
+            let _ = write!(s, ", {name} {:.1} %", pct(n));
+        }
+        s
+    }
+}
+
+fn overrun_share<'a>(runs: impl Iterator<Item = &'a RunResult>, b: &Budgets) -> OverrunShare {
+    let mut o = OverrunShare {
+        steps: 0,
+        any: 0,
+        step: 0,
+        stage: [0; STAGE_COUNT],
+    };
+    for r in runs {
+        for (st, &total) in r.stage_us.iter().zip(&r.all_us) {
+            o.steps += 1;
+            let mut any = false;
+            for (i, (&v, &budget)) in st.iter().zip(&b.stage_us).enumerate() {
+                if v > budget {
+                    o.stage[i] += 1;
+                    any = true;
+                }
+            }
+            if total > b.step_us {
+                o.step += 1;
+                any = true;
+            }
+            o.any += u64::from(any);
+        }
+    }
+    o
 }
 
 fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runtime {

@@ -9,9 +9,10 @@ use posestreamer_hal::Clock;
 /// The stages of a step, in pipeline order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Stage {
-    /// Event slicing and accumulation into event frames.
+    /// The observation RPF scores against: edge map and distance transform (of the event frame, or
+    /// of an RGB frame when the window is sparse).
     Events,
-    /// M3D: features, LK, clustering, triangulation.
+    /// M3D: event accumulation, features, LK, clustering, triangulation.
     M3d,
     /// AMQ: pivot rotation from the pose history.
     Amq,
@@ -63,11 +64,16 @@ pub struct Budgets {
     pub policy: OverrunPolicy,
 }
 
+/// The default budgets: the design of 1000 steps/s on one core at 346 × 260 (1000 µs a step),
+/// split by stage — observation 150, M3D 450, AMQ 20, RPF 350 µs (970 µs; the rest is slack for the
+/// step's own bookkeeping).
+pub const DESIGN_BUDGETS_US: ([u32; STAGE_COUNT], u32) = ([150, 450, 20, 350], 1000);
+
 impl Default for Budgets {
     fn default() -> Self {
         Self {
-            stage_us: [100, 500, 20, 1000],
-            step_us: 2000,
+            stage_us: DESIGN_BUDGETS_US.0,
+            step_us: DESIGN_BUDGETS_US.1,
             policy: OverrunPolicy::Report,
         }
     }

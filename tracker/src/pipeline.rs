@@ -98,6 +98,9 @@ pub struct TrackerConfig {
     pub lost_max_jump_m: f64,
     /// Which modules run.
     pub modules: Modules,
+    /// Compute the observation only where this step's renders can land (see the module docs); off
+    /// = the whole image every step (the reference the region reproduces, bit for bit).
+    pub observation_region: bool,
 }
 
 impl Default for TrackerConfig {
@@ -114,6 +117,7 @@ impl Default for TrackerConfig {
             lost_min_confidence: 0.2,
             lost_max_jump_m: 0.1,
             modules: Modules::FULL,
+            observation_region: true,
         }
     }
 }
@@ -369,7 +373,8 @@ impl Tracker {
                 square(self.config.rpf.roi_px),
             )])
         };
-        self.obs.set_region(Some(region));
+        self.obs
+            .set_region(self.config.observation_region.then_some(region));
         if modules.events && !use_frame {
             have_obs = self
                 .obs
@@ -450,8 +455,10 @@ impl Tracker {
                     // the observation over them (timed as the events stage).
                     sc.end(Stage::Rpf);
                     sc.begin();
-                    let ray_region = self.observation_region(&[self.ray_source(centre_in)]);
-                    self.obs.extend_region(ray_region);
+                    if self.config.observation_region {
+                        let ray_region = self.observation_region(&[self.ray_source(centre_in)]);
+                        self.obs.extend_region(ray_region);
+                    }
                     sc.end(Stage::Events);
                     sc.begin();
                     let ray = self.rpf.step(&self.obs, centre_in, pivot);
@@ -549,8 +556,14 @@ impl Tracker {
         let margin = f64::from(libm::ceilf(trunc))
             + f64::from(REGION_MARGIN_PX)
             + f64::from(REGION_MOTION_MARGIN_PX);
-        let (fx, fy) = (f64::from(self.calib.fx as f32), f64::from(self.calib.fy as f32));
-        let (cx, cy) = (f64::from(self.calib.cx as f32), f64::from(self.calib.cy as f32));
+        let (fx, fy) = (
+            f64::from(self.calib.fx as f32),
+            f64::from(self.calib.fy as f32),
+        );
+        let (cx, cy) = (
+            f64::from(self.calib.cx as f32),
+            f64::from(self.calib.cy as f32),
+        );
         let (w, h) = (f64::from(self.calib.width), f64::from(self.calib.height));
         let r = self.model_radius_m;
         // Union as x0, y0, x1, y1 (image pixels, exclusive ends), clamped to the image.
@@ -590,7 +603,12 @@ impl Tracker {
                     }
                     let u = fx * (p.x + sx) / z + cx;
                     let v = fy * (p.y + sy) / z + cy;
-                    b = [b[0].min(u), b[1].min(v), b[2].max(u + 1.0), b[3].max(v + 1.0)];
+                    b = [
+                        b[0].min(u),
+                        b[1].min(v),
+                        b[2].max(u + 1.0),
+                        b[3].max(v + 1.0),
+                    ];
                 }
             }
             if behind {
@@ -608,7 +626,12 @@ impl Tracker {
             }
             union = Some(match union {
                 None => b,
-                Some(u) => [u[0].min(b[0]), u[1].min(b[1]), u[2].max(b[2]), u[3].max(b[3])],
+                Some(u) => [
+                    u[0].min(b[0]),
+                    u[1].min(b[1]),
+                    u[2].max(b[2]),
+                    u[3].max(b[3]),
+                ],
             });
         }
         match union {

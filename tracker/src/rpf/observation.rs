@@ -424,10 +424,7 @@ impl Observation {
                     }
                 }
                 PixelFormat::Rgb8 => {
-                    for (o, p) in out
-                        .iter_mut()
-                        .zip(row[3 * luma_rect.x0..].chunks_exact(3))
-                    {
+                    for (o, p) in out.iter_mut().zip(row[3 * luma_rect.x0..].chunks_exact(3)) {
                         *o = 0.299 * f32::from(p[0])
                             + 0.587 * f32::from(p[1])
                             + 0.114 * f32::from(p[2]);
