@@ -616,10 +616,10 @@ impl Tracker {
                 b = [0.0, 0.0, w, h];
             }
             let b = [
-                (b[0] - margin).floor().clamp(0.0, w),
-                (b[1] - margin).floor().clamp(0.0, h),
-                (b[2] + margin).ceil().clamp(0.0, w),
-                (b[3] + margin).ceil().clamp(0.0, h),
+                libm::floor(b[0] - margin).clamp(0.0, w),
+                libm::floor(b[1] - margin).clamp(0.0, h),
+                libm::ceil(b[2] + margin).clamp(0.0, w),
+                libm::ceil(b[3] + margin).clamp(0.0, h),
             ];
             if b[0] >= b[2] || b[1] >= b[3] {
                 continue;
