@@ -125,7 +125,8 @@ pub struct Observation {
     edge_count: usize,
     /// Index of the nearest edge pixel of each pixel (`u32::MAX` when there is none).
     nearest: Vec<u32>,
-    /// Sub-pixel position of each edge pixel relative to its centre, pixels (0 for event edges).
+    /// Sub-pixel position of each frame edge pixel relative to its centre, pixels (not read for
+    /// event and given edges, which sit on pixel centres).
     subpixel: Vec<[f32; 2]>,
     // Scratch, sized at construction.
     near_row: Vec<i32>,
@@ -277,9 +278,6 @@ impl Observation {
                 y1: current.y1.max(add.y1),
             }
         };
-        if self.centred_edges {
-            self.clear_subpixel();
-        }
         self.update_distance();
         true
     }
@@ -312,19 +310,6 @@ impl Observation {
         }
     }
 
-    /// Zeroes the sub-pixel offsets of the region (event and given edges sit on pixel centres; only
-    /// the region's edges can be anyone's nearest).
-    fn clear_subpixel(&mut self) {
-        let r = self.region;
-        let w = self.width as usize;
-        if r.is_empty() {
-            return;
-        }
-        for y in r.y0..r.y1 {
-            self.subpixel[y * w + r.x0..y * w + r.x1].fill([0.0; 2]);
-        }
-    }
-
     fn check(&self, len: usize, width: u32, height: u32) -> Result<(), ObservationError> {
         if (width, height) != (self.width, self.height) {
             return Err(ObservationError::SizeMismatch {
@@ -349,15 +334,19 @@ impl Observation {
         self.check(counts.len(), width, height)?;
         let min = self.event_min_count.max(1).unsigned_abs();
         let mut count = 0usize;
-        for (e, &c) in self.edges.iter_mut().zip(counts) {
-            let edge = c.unsigned_abs() >= min;
-            *e = u8::from(edge);
-            count += usize::from(edge);
+        // Chunks with a narrow counter, so the loop vectorises.
+        for (ec, cc) in self.edges.chunks_mut(256).zip(counts.chunks(256)) {
+            let mut n = 0u16;
+            for (e, &c) in ec.iter_mut().zip(cc) {
+                let edge = u8::from(c.unsigned_abs() >= min);
+                *e = edge;
+                n += u16::from(edge);
+            }
+            count += usize::from(n);
         }
         self.edge_count = count;
         self.edges_rect = self.full_rect();
         self.centred_edges = true;
-        self.clear_subpixel();
         self.update_distance();
         Ok(())
     }
@@ -366,11 +355,14 @@ impl Observation {
     /// setting anything (to choose between event and frame observations before paying for one).
     pub fn count_event_edges(&self, counts: &[i16]) -> usize {
         let min = self.event_min_count.max(1).unsigned_abs();
-        counts
-            .iter()
-            .take(self.width as usize * self.height as usize)
-            .filter(|c| c.unsigned_abs() >= min)
-            .count()
+        let n = (self.width as usize * self.height as usize).min(counts.len());
+        counts[..n]
+            .chunks(256)
+            .map(|cc| {
+                let k: u16 = cc.iter().map(|c| u16::from(c.unsigned_abs() >= min)).sum();
+                usize::from(k)
+            })
+            .sum()
     }
 
     /// Edges given directly (non-zero = edge), row-major `width × height`.
@@ -389,7 +381,6 @@ impl Observation {
         self.edge_count = count;
         self.edges_rect = self.full_rect();
         self.centred_edges = true;
-        self.clear_subpixel();
         self.update_distance();
         Ok(())
     }
@@ -603,7 +594,12 @@ impl Observation {
             return None;
         }
         let e = e as usize;
-        let off = self.subpixel[e];
+        // Event and given edges sit on pixel centres (their offsets are not stored).
+        let off = if self.centred_edges {
+            [0.0; 2]
+        } else {
+            self.subpixel[e]
+        };
         let ex = (e % w) as f32 + off[0];
         let ey = (e / w) as f32 + off[1];
         let (dx, dy) = (u - ex, v - ey);
