@@ -7,12 +7,16 @@
 //!    not the static background);
 //! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
 //!    pair is due, M3D also runs on it only where the event M3D gave no centre, while searching, or
-//!    without events (the event centre wins when both exist, it is newer; running the frame M3D
-//!    every frame made every frame step about three times as slow as an event step: the tail);
+//!    without events (the event centre wins when both exist, it is newer; while tracking, M3D's
+//!    centre only seeds the ray search, and running the frame M3D on every frame made each frame
+//!    step's M3D about three times an event step's: the latency tail);
 //!    the observation (edges and distance transform) is then computed only in the region where this
 //!    step's renders can land (the model's projected bounding cube around the predicted centre, or
-//!    around the initialisation's centre, grown by truncation and margins; the ray search extends it
-//!    when it runs): the poses are those of a whole-image observation, at a fraction of the cost;
+//!    around the initialisation's centre, grown by the truncation and margins; the ray search
+//!    extends it when it runs): the poses are those of a whole-image observation as long as no
+//!    refinement moves the model more than [`REGION_MOTION_MARGIN_PX`] beyond its start (bit for
+//!    bit on the simulated scenes, `TrackerConfig::observation_region = false` is the reference),
+//!    at a fraction of the cost;
 //! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction;
 //! 4. **rpf**: depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
 //! 5. the refined rotation goes into the AMQ.
