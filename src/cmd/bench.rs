@@ -268,6 +268,13 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     // Runtime over every PoseStreamer run.
     let runtime = runtime_summary(ours_runs.iter().map(|(_, r)| r));
     let _ = writeln!(md, "\n## Runtime (one core, PoseStreamer, all sequences)\n");
+    if args.timing_runs > 1 {
+        let _ = writeln!(
+            md,
+            "Per step, the shortest of {} identical runs (strips other processes' interference).\n",
+            args.timing_runs
+        );
+    }
     md.push_str(&table::runtime(&runtime));
     let over = overrun_share(ours_runs.iter().map(|(_, r)| r), &ours_cfg.budgets);
     let _ = writeln!(md, "\n{}", over.line(&ours_cfg.budgets));
