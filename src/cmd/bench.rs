@@ -5,14 +5,14 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use posestreamer_sim::SceneKind;
-use posestreamer_tracker::budget::STAGE_COUNT;
+use posestreamer_tracker::budget::{Budgets, STAGE_COUNT};
 use posestreamer_tracker::pipeline::{Modules, TrackerConfig};
 use posestreamer_tracker::rpf::Distribution;
 use posestreamer_tracker::symmetry::Symmetry;
 use serde_json::json;
 
 use super::CmdError;
-use crate::bench::{generate, run, stage_names, BenchSequence, RunResult};
+use crate::bench::{generate, run_timed, stage_names, BenchSequence, RunResult};
 use crate::metrics::{BinMetrics, EvalReport};
 use crate::profile::Profile;
 use crate::report::{self, plot, table};
@@ -36,6 +36,10 @@ pub struct BenchArgs {
     /// Board profile whose tracker parameters are benchmarked (default: the built-in rig).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Runs of PoseStreamer per sequence for the runtime table; each step keeps its shortest time
+    /// (strips other processes' interference on a shared machine; the poses are identical).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20))]
+    pub timing_runs: u32,
 }
 
 /// Summary numbers the quick bench is checked against (also in bench.json).
@@ -114,7 +118,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     let mut base_runs: Vec<(String, RunResult)> = Vec::new();
     for seq in &seqs {
         let base = run_logged(seq, baseline_cfg, "Baseline")?;
-        let ours = run_logged(seq, ours_cfg, "PoseStreamer")?;
+        let ours = run_logged_timed(seq, ours_cfg, "PoseStreamer", args.timing_runs)?;
         table2_rows.push(table::Table2Row::from_report(
             &seq.name,
             "Baseline",
@@ -273,7 +277,16 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     // Runtime over every PoseStreamer run.
     let runtime = runtime_summary(ours_runs.iter().map(|(_, r)| r));
     let _ = writeln!(md, "\n## Runtime (one core, PoseStreamer, all sequences)\n");
+    if args.timing_runs > 1 {
+        let _ = writeln!(
+            md,
+            "Per step, the shortest of {} identical runs (strips other processes' interference).\n",
+            args.timing_runs
+        );
+    }
     md.push_str(&table::runtime(&runtime));
+    let over = overrun_share(ours_runs.iter().map(|(_, r)| r), &ours_cfg.budgets);
+    let _ = writeln!(md, "\n{}", over.line(&ours_cfg.budgets));
 
     let headline = headline(&ours_runs, &base_runs, runtime.steps_per_s);
     let _ = writeln!(
@@ -300,6 +313,12 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             "steps_per_s": runtime.steps_per_s,
             "init_ms": runtime.init_ms,
             "stages": runtime.stages.iter().map(|s| json!({"stage": s.stage, "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})).collect::<Vec<_>>(),
+            "timing_runs": args.timing_runs,
+            "budgets_us": {"stages": ours_cfg.budgets.stage_us, "step": ours_cfg.budgets.step_us},
+            "overrun_steps": over.any,
+            "overrun_stage_steps": over.stage,
+            "overrun_step_total": over.step,
+            "steps": over.steps,
         },
     });
     let md_path = args.out.join("bench.md");
@@ -317,7 +336,16 @@ fn report_json(r: &EvalReport) -> serde_json::Value {
 }
 
 fn run_logged(seq: &BenchSequence, cfg: TrackerConfig, what: &str) -> Result<RunResult, CmdError> {
-    let r = run(seq, cfg)?;
+    run_logged_timed(seq, cfg, what, 1)
+}
+
+fn run_logged_timed(
+    seq: &BenchSequence,
+    cfg: TrackerConfig,
+    what: &str,
+    runs: u32,
+) -> Result<RunResult, CmdError> {
+    let r = run_timed(seq, cfg, runs)?;
     eprintln!(
         "  {:>14} on {:>8}: ADD(S) {:5.1} %, e_p {:.2} cm, e_r {:.1}°, switch {}, {:.0} steps/s, reinit {}",
         what,
@@ -363,9 +391,61 @@ fn pooled_add_s(runs: &[(String, RunResult)], bin: impl Fn(&EvalReport) -> &BinM
     }
 }
 
+/// Steps over their budgets, counted on the (minimum) timings the runtime table shows.
+struct OverrunShare {
+    steps: u64,
+    any: u64,
+    step: u64,
+    stage: [u64; STAGE_COUNT],
+}
+
+impl OverrunShare {
+    fn line(&self, b: &Budgets) -> String {
+        let pct = |n: u64| 100.0 * n as f64 / self.steps.max(1) as f64;
+        let mut s = format!(
+            "Budget overruns (budgets µs: events {}, m3d {}, amq {}, rpf {}, step {}): {} of {} steps ({:.1} %); step total over {:.1} %",
+            b.stage_us[0], b.stage_us[1], b.stage_us[2], b.stage_us[3], b.step_us,
+            self.any, self.steps, pct(self.any), pct(self.step)
+        );
+        for (name, n) in stage_names().iter().zip(self.stage) {
+            let _ = write!(s, ", {name} {:.1} %", pct(n));
+        }
+        s
+    }
+}
+
+fn overrun_share<'a>(runs: impl Iterator<Item = &'a RunResult>, b: &Budgets) -> OverrunShare {
+    let mut o = OverrunShare {
+        steps: 0,
+        any: 0,
+        step: 0,
+        stage: [0; STAGE_COUNT],
+    };
+    for r in runs {
+        for (st, &total) in r.stage_us.iter().zip(&r.all_us) {
+            o.steps += 1;
+            let mut any = false;
+            for (i, (&v, &budget)) in st.iter().zip(&b.stage_us).enumerate() {
+                if v > budget {
+                    o.stage[i] += 1;
+                    any = true;
+                }
+            }
+            if total > b.step_us {
+                o.step += 1;
+                any = true;
+            }
+            o.any += u64::from(any);
+        }
+    }
+    o
+}
+
 fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runtime {
     let mut per_stage: Vec<Vec<f64>> = vec![Vec::new(); STAGE_COUNT];
     let mut step = Vec::new();
+    let mut lost = Vec::new();
+    let mut all = Vec::new();
     let mut init = Vec::new();
     let (mut steps, mut secs) = (0u64, 0.0);
     for r in runs {
@@ -375,6 +455,8 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
             }
         }
         step.extend(r.step_us.iter().map(|&v| f64::from(v)));
+        lost.extend(r.lost_us.iter().map(|&v| f64::from(v)));
+        all.extend(r.all_us.iter().map(|&v| f64::from(v)));
         init.extend(r.init_us.iter().map(|&v| f64::from(v)));
         steps += r.steps;
         secs += r.track_s;
@@ -391,6 +473,8 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
         .map(|(n, v)| timing(n, v))
         .collect();
     stages.push(timing("step (tracking)", &step));
+    stages.push(timing("step (lost, searching)", &lost));
+    stages.push(timing("step (all, init included)", &all));
     table::Runtime {
         stages,
         steps_per_s: if secs > 0.0 { steps as f64 / secs } else { 0.0 },

@@ -7,7 +7,17 @@
 //!    not the static background; a sparse window looks back over earlier ones, see
 //!    [`EVENT_LOOKBACK_DOUBLINGS`]);
 //! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
-//!    pair is due, M3D also runs on it (the event centre wins when both exist, it is newer);
+//!    pair is due, M3D also runs on it only where the event M3D gave no centre, while searching, or
+//!    without events (the event centre wins when both exist, it is newer; while tracking, M3D's
+//!    centre only seeds the ray search, and running the frame M3D on every frame made each frame
+//!    step's M3D about three times an event step's: the latency tail);
+//!    the observation (edges and distance transform) is then computed only in the region where this
+//!    step's renders can land (the model's projected bounding cube around the predicted centre, or
+//!    around the initialisation's centre, grown by the truncation and margins; the ray search
+//!    extends it when it runs): the poses are those of a whole-image observation as long as no
+//!    refinement moves the model more than [`REGION_MOTION_MARGIN_PX`] beyond its start (bit for
+//!    bit on the simulated scenes, `TrackerConfig::observation_region = false` is the reference),
+//!    at a fraction of the cost;
 //! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction;
 //! 4. **rpf**: depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
 //! 5. the refined rotation goes into the AMQ.
@@ -34,6 +44,8 @@ use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, S
 use crate::init::{InitConfig, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
+use crate::raster::Roi;
+use crate::rpf::observation::REGION_MARGIN_PX;
 use crate::rpf::{
     LookBack, Observation, Rpf, RpfConfig, RpfResult, StereoDepth, StereoDepthConfig,
 };
@@ -103,6 +115,9 @@ pub struct TrackerConfig {
     /// Length of one event window (the step period on events), µs; the observation looks back
     /// further when a window lights too few pixels.
     pub event_window_us: u64,
+    /// Compute the observation only where this step's renders can land (see the module docs); off
+    /// = the whole image every step (the reference the region reproduces, bit for bit).
+    pub observation_region: bool,
 }
 
 impl Default for TrackerConfig {
@@ -121,6 +136,7 @@ impl Default for TrackerConfig {
             lost_max_jump_m: 0.1,
             modules: Modules::FULL,
             event_window_us: 2000,
+            observation_region: true,
         }
     }
 }
@@ -230,6 +246,12 @@ pub struct Tracker {
     reinit_count: u32,
     /// The previous step's pose came from RPF (so the step-to-step motion is a rate).
     refined_last: bool,
+    /// Largest distance of a model vertex from its origin, metres (observation region).
+    model_radius_m: f64,
+    /// RPF's depth spread β, metres (observation region).
+    ray_beta_m: f64,
+    /// Nearest depth of an RPF hypothesis's centre, metres (observation region).
+    ray_near_m: f64,
 }
 
 impl Tracker {
@@ -286,6 +308,9 @@ impl Tracker {
             confidence: 0.0,
             reinit_count: 0,
             refined_last: false,
+            model_radius_m: mesh.radius_m(),
+            ray_beta_m: config.rpf.beta_scale * mesh.diameter_m(),
+            ray_near_m: f64::from(crate::raster::DEFAULT_NEAR_M) + mesh.radius_m(),
         })
     }
 
@@ -329,45 +354,15 @@ impl Tracker {
         // the initialisation starts from.
         // M3D accumulates the windows into its event frames itself, so its time includes that; the
         // events stage is the observation (edges + distance transform) RPF scores against.
-        let mut have_obs = false;
-        let mut have_right = false;
-        let mut obs_from_frame = false;
         if modules.events {
             sc.begin();
             out_m3d = self
                 .m3d
                 .step_events(input.events_left, input.events_right, input.t_us);
             sc.end(Stage::M3d);
-            sc.begin();
-            let look = LookBack {
-                window_us: self.config.event_window_us,
-                min_pixels: MIN_EVENT_PIXELS,
-                max_doublings: EVENT_LOOKBACK_DOUBLINGS,
-            };
-            let (w, h) = (self.calib.width, self.calib.height);
-            let view = self.m3d.event_frame(Side::Left);
-            let left_look = self
-                .obs
-                .set_from_time_surface(view.last_t_us, w, h, input.t_us, look);
-            have_obs = left_look.is_ok();
-            if let (true, Ok(look_back_us)) = (modules.stereo_depth, left_look) {
-                // The same look-back in both eyes: a moving object's edges then lag equally and the
-                // disparity stays that of one instant.
-                let same = LookBack {
-                    window_us: look_back_us,
-                    min_pixels: 0,
-                    max_doublings: 0,
-                };
-                let view = self.m3d.event_frame(Side::Right);
-                have_right = self
-                    .obs_right
-                    .set_from_time_surface(view.last_t_us, w, h, input.t_us, same)
-                    .is_ok();
-            }
-            sc.end(Stage::Events);
         }
         if let Some((left, right)) = &input.frames {
-            if modules.m3d || searching || !modules.events {
+            if !modules.events || searching || (modules.m3d && out_m3d.centre_cam_m.is_none()) {
                 sc.begin();
                 let f = self.m3d.step_frames(left, right);
                 sc.end(Stage::M3d);
@@ -375,23 +370,90 @@ impl Tracker {
                     out_m3d = f;
                 }
             }
-            // Slow motion fires few events but leaves the frame sharp: then the frame's edges are the
-            // better observation (fast motion: the reverse, the frame blurs and events abound).
-            if !modules.events
-                || !have_obs
-                || self.obs.edge_count() < FRAME_PREFERRED_BELOW_EVENT_PIXELS
-            {
-                sc.begin();
+        }
+        let centre = out_m3d.centre_cam_m;
+        // Where this step's renders can land: the observation is only computed there.
+        let predicted_centre = self.pose.translation.vector + self.velocity;
+        let centre_in = if modules.m3d {
+            centre.unwrap_or(predicted_centre)
+        } else {
+            self.pose.translation.vector
+        };
+        // Slow motion fires few events but leaves the frame sharp: then the frame's edges are the
+        // better observation (fast motion: the reverse, the frame blurs and events abound). The
+        // choice needs only the event pixel count, so only the chosen observation is computed.
+        let mut have_obs = false;
+        let mut have_right = false;
+        let mut obs_from_frame = false;
+        sc.begin();
+        let (w, h) = (self.calib.width, self.calib.height);
+        let view = self.m3d.event_frame(Side::Left);
+        let (look_back_us, event_pixels) = if modules.events {
+            let look = LookBack {
+                window_us: self.config.event_window_us,
+                min_pixels: MIN_EVENT_PIXELS,
+                max_doublings: EVENT_LOOKBACK_DOUBLINGS,
+            };
+            self.obs
+                .time_surface_look_back(view.last_t_us, input.t_us, look)
+        } else {
+            (0, 0)
+        };
+        let use_frame = input.frames.is_some()
+            && (!modules.events || event_pixels < FRAME_PREFERRED_BELOW_EVENT_PIXELS);
+        // The refinement from the prediction reads around the predicted centre; the ray search
+        // (rare: only when that refinement fails) extends the region when it runs. Frame edges are
+        // only detected in the region, so it then also covers the render square, whose edges the
+        // region term reads (event edges cover the whole image).
+        let square = |px: u32| if use_frame || !modules.events { px } else { 0 };
+        let region = if searching {
+            self.observation_region(&[RegionSource::at(centre, square(self.config.init.roi_px))])
+        } else {
+            self.observation_region(&[RegionSource::at(
+                Some(predicted_centre),
+                square(self.config.rpf.roi_px),
+            )])
+        };
+        self.obs
+            .set_region(self.config.observation_region.then_some(region));
+        // The right eye's observation, for the depth search: around the same centre seen from the
+        // right camera, over the search's depth range.
+        let right_region = self.config.observation_region.then(|| {
+            let c = if searching {
+                centre
+            } else {
+                Some(predicted_centre)
+            };
+            self.observation_region(&[self.stereo_region_source(c)])
+        });
+        if modules.events && !use_frame {
+            have_obs = self
+                .obs
+                .set_from_time_surface(view.last_t_us, w, h, input.t_us, look_back_us)
+                .is_ok();
+            if modules.stereo_depth {
+                // The same look-back in both eyes: a moving object's edges then lag equally and
+                // the disparity stays that of one instant.
+                self.obs_right.set_region(right_region);
+                let view = self.m3d.event_frame(Side::Right);
+                have_right = self
+                    .obs_right
+                    .set_from_time_surface(view.last_t_us, w, h, input.t_us, look_back_us)
+                    .is_ok();
+            }
+        }
+        if let Some((left, right)) = &input.frames {
+            if use_frame || !have_obs {
                 have_obs = self.obs.set_from_frame(left).is_ok();
                 obs_from_frame = have_obs;
                 if modules.stereo_depth {
+                    self.obs_right.set_region(right_region);
                     have_right = self.obs_right.set_from_frame(right).is_ok();
                 }
-                sc.end(Stage::Events);
             }
         }
+        sc.end(Stage::Events);
 
-        let centre = out_m3d.centre_cam_m;
         let result = if searching {
             match centre {
                 Some(c) if have_obs && self.obs.edge_count() >= MIN_INIT_EDGES => {
@@ -438,12 +500,6 @@ impl Tracker {
             };
             sc.end(Stage::Amq);
 
-            let predicted_centre = self.pose.translation.vector + self.velocity;
-            let centre_in = if modules.m3d {
-                centre.unwrap_or(predicted_centre)
-            } else {
-                self.pose.translation.vector
-            };
             let due = self.steps % u64::from(self.config.rpf_every_k.max(1)) == 0;
             let skip_rpf = degrade == Some(Stage::Rpf);
             // A sparse event window (slow motion) says little about the pose: hold the prediction
@@ -468,6 +524,16 @@ impl Tracker {
                     && (!track.valid
                         || track.mean_residual_px > RAY_SEARCH_RESIDUAL_FRACTION * lost_px);
                 rpf_out = Some(if search {
+                    // The ray's hypotheses span d ± β (no nearer than RPF's own limit): extend
+                    // the observation over them (timed as the events stage).
+                    sc.end(Stage::Rpf);
+                    sc.begin();
+                    if self.config.observation_region {
+                        let ray_region = self.observation_region(&[self.ray_source(centre_in)]);
+                        self.obs.extend_region(ray_region);
+                    }
+                    sc.end(Stage::Events);
+                    sc.begin();
                     let ray = self.rpf.step(&self.obs, centre_in, pivot);
                     if ray.valid && ray.score > track.score {
                         ray
@@ -535,6 +601,134 @@ impl Tracker {
         }
     }
 
+    /// Where RPF's ray search through `centre` renders: its hypotheses span `d ± β`, no nearer than
+    /// RPF's own limit.
+    fn ray_source(&self, centre: Vector3<f64>) -> RegionSource {
+        let d = centre.z;
+        let beta = self.ray_beta_m;
+        let (depth_lo, depth_hi) = if d > 0.0 {
+            (
+                ((d - beta) / d).max(self.ray_near_m / d).min(1.0),
+                ((d + beta) / d).max(1.0),
+            )
+        } else {
+            (1.0, 1.0)
+        };
+        RegionSource {
+            centre: Some(centre),
+            // The search runs on event observations only, whose edges cover the whole image.
+            roi_px: 0,
+            depth_lo,
+            depth_hi,
+        }
+    }
+
+    /// The observation region of this step: the union, over the given centres, of where the
+    /// model's edge samples can land (the projected bounding cube of the model's sphere about the
+    /// centre, at the nearest and farthest depth hypothesis along the centre's ray) and of the
+    /// `roi_px` render square (where the region term reads edges; 0 = none), grown by the largest
+    /// truncation, [`REGION_MARGIN_PX`] and [`REGION_MOTION_MARGIN_PX`], so that every
+    /// distance a render reads equals the whole-image one (see [`crate::rpf::observation`]).
+    /// Unusable centres (behind the camera, not finite) add nothing; none gives an empty region.
+    fn observation_region(&self, sources: &[RegionSource]) -> Roi {
+        let trunc = self
+            .config
+            .rpf
+            .truncation_px
+            .max(self.config.init.truncation_px)
+            .clamp(0.0, 1.0e4);
+        let margin = f64::from(libm::ceilf(trunc))
+            + f64::from(REGION_MARGIN_PX)
+            + f64::from(REGION_MOTION_MARGIN_PX);
+        let (fx, fy) = (
+            f64::from(self.calib.fx as f32),
+            f64::from(self.calib.fy as f32),
+        );
+        let (cx, cy) = (
+            f64::from(self.calib.cx as f32),
+            f64::from(self.calib.cy as f32),
+        );
+        let (w, h) = (f64::from(self.calib.width), f64::from(self.calib.height));
+        let r = self.model_radius_m;
+        // Union as x0, y0, x1, y1 (image pixels, exclusive ends), clamped to the image.
+        let mut union: Option<[f64; 4]> = None;
+        for src in sources {
+            let Some(c) = src.centre else { continue };
+            if !c.iter().all(|v| v.is_finite()) || c.z <= 1.0e-6 {
+                continue;
+            }
+            let mut b = if src.roi_px > 0 {
+                let roi = Roi::centred(fx * c.x / c.z + cx, fy * c.y / c.z + cy, src.roi_px);
+                [
+                    f64::from(roi.x0),
+                    f64::from(roi.y0),
+                    f64::from(roi.x0) + f64::from(roi.width),
+                    f64::from(roi.y0) + f64::from(roi.height),
+                ]
+            } else {
+                [
+                    f64::INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                ]
+            };
+            let mut behind = false;
+            for s in [src.depth_lo, src.depth_hi] {
+                let p = c * s;
+                for k in 0..8 {
+                    let sx = if k & 1 == 0 { -r } else { r };
+                    let sy = if k & 2 == 0 { -r } else { r };
+                    let sz = if k & 4 == 0 { -r } else { r };
+                    let z = p.z + sz;
+                    if z <= 1.0e-3 {
+                        behind = true;
+                        continue;
+                    }
+                    let u = fx * (p.x + sx) / z + cx;
+                    let v = fy * (p.y + sy) / z + cy;
+                    b = [
+                        b[0].min(u),
+                        b[1].min(v),
+                        b[2].max(u + 1.0),
+                        b[3].max(v + 1.0),
+                    ];
+                }
+            }
+            if behind {
+                // The model reaches the camera plane: it can project anywhere.
+                b = [0.0, 0.0, w, h];
+            }
+            let b = [
+                libm::floor(b[0] - margin).clamp(0.0, w),
+                libm::floor(b[1] - margin).clamp(0.0, h),
+                libm::ceil(b[2] + margin).clamp(0.0, w),
+                libm::ceil(b[3] + margin).clamp(0.0, h),
+            ];
+            if b[0] >= b[2] || b[1] >= b[3] {
+                continue;
+            }
+            union = Some(match union {
+                None => b,
+                Some(u) => [
+                    u[0].min(b[0]),
+                    u[1].min(b[1]),
+                    u[2].max(b[2]),
+                    u[3].max(b[3]),
+                ],
+            });
+        }
+        match union {
+            Some([x0, y0, x1, y1]) => Roi {
+                x0: x0 as i32,
+                y0: y0 as i32,
+                width: (x1 - x0) as u32,
+                height: (y1 - y0) as u32,
+            },
+            None => Roi::default(),
+        }
+    }
+
     /// Takes the step's refined (or held) pose, updates the motion model, the AMQ and the lost test.
     fn update_track(&mut self, r: &RpfResult, refined: bool) {
         let refined_before = core::mem::replace(&mut self.refined_last, refined);
@@ -576,6 +770,57 @@ impl Tracker {
         self.unexplained = 0;
         self.confidence = 0.0;
         self.amq.clear();
+    }
+}
+
+/// Pixels the refinement may move the model's projection beyond its start, on top of the
+/// observation region's truncation margin (a larger move reads "far" at the region's edge).
+pub const REGION_MOTION_MARGIN_PX: i32 = 4;
+
+/// One centre whose renders the observation region must cover.
+#[derive(Clone, Copy, Debug)]
+struct RegionSource {
+    /// The centre (left camera frame, metres), if any.
+    centre: Option<Vector3<f64>>,
+    /// Side of the render square around its projection, pixels.
+    roi_px: u32,
+    /// Nearest and farthest hypothesis along the ray, as factors of the centre's depth.
+    depth_lo: f64,
+    depth_hi: f64,
+}
+
+impl RegionSource {
+    /// Renders at the centre only.
+    const fn at(centre: Option<Vector3<f64>>, roi_px: u32) -> Self {
+        Self {
+            centre,
+            roi_px,
+            depth_lo: 1.0,
+            depth_hi: 1.0,
+        }
+    }
+}
+
+impl Tracker {
+    /// Where the right eye's depth search reads: `centre` (left camera frame) seen from the right
+    /// camera, over the search's depth range.
+    fn stereo_region_source(&self, centre: Option<Vector3<f64>>) -> RegionSource {
+        let b = Vector3::new(self.calib.baseline_m, 0.0, 0.0);
+        let c = centre.map(|c| c - b);
+        let rel = c.map_or(0.0, |c| {
+            let d = c.norm();
+            if d > 0.0 {
+                self.config.stereo_depth.range_m / d
+            } else {
+                0.0
+            }
+        });
+        RegionSource {
+            centre: c,
+            roi_px: 0,
+            depth_lo: 1.0 - rel,
+            depth_hi: 1.0 + rel,
+        }
     }
 }
 
