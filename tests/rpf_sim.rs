@@ -119,40 +119,46 @@ fn rpf_recovers_the_depth_of_a_centre_moved_3_cm_along_the_ray() {
     }
 }
 
-#[test]
-fn rpf_refines_a_10_degree_rotation_error_scene_a() {
+/// ±10° about each camera axis from the true pose (centre at the truth), refined by one RPF step;
+/// the rotation error must end below 2° (modulo the cube's symmetry).
+fn refines_10_degree_rotation_errors(scene: SceneKind) {
     let g = SymmetryGroup::new(Symmetry::Cube);
-    let s = shot(SceneKind::A, 0);
+    let s = shot(scene, 0);
     let mut rpf = Rpf::new(RpfConfig::default(), s.calib, &s.mesh);
-    for axis in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
-        let pivot = UnitQuaternion::from_axis_angle(&axis, 10f64.to_radians()) * s.truth.rotation;
-        let r = rpf.step(&s.frame_obs, s.truth.translation.vector, pivot);
-        let (e, et) = errors(&g, &r.pose, &s.truth);
-        println!(
-            "A axis {:?}: {e:.2}° {:.2} mm",
-            axis.into_inner().data.0,
-            et * 1e3
-        );
-        assert!(e < 2.0, "axis {axis:?}: {e}°");
+    let mut failed = Vec::new();
+    for (name, axis) in [
+        ("x", Vector3::x_axis()),
+        ("y", Vector3::y_axis()),
+        ("z", Vector3::z_axis()),
+    ] {
+        for sign in [1.0, -1.0] {
+            let angle = sign * 10f64.to_radians();
+            let pivot = UnitQuaternion::from_axis_angle(&axis, angle) * s.truth.rotation;
+            let r = rpf.step(&s.frame_obs, s.truth.translation.vector, pivot);
+            let (e, et) = errors(&g, &r.pose, &s.truth);
+            println!(
+                "{scene:?} {sign:+} {name}: {e:.2}° {:.2} mm ({} LM iterations)",
+                et * 1e3,
+                r.refine_iterations
+            );
+            if e >= 2.0 {
+                failed.push((sign, name, e));
+            }
+        }
     }
+    assert!(failed.is_empty(), "{scene:?}: {failed:?}");
 }
 
-/// Measured (seed 1, frame 0): about the camera's x axis 10.3° (no progress), y 19.4° (diverges into
-/// a local minimum where the cube's creases sit on sticker lines), z 1.7° (passes). The score at the
-/// truth is better than at the minimum found (−0.84 vs −1.2 px), so it is the local search, not the
-/// scorer: a wider ΔR search would fix it at extra cost. Kept honest and ignored.
 #[test]
-#[ignore = "fails for out-of-plane axes in scene b: 10.3° (x), 19.4° (y); see the doc comment"]
+fn rpf_refines_a_10_degree_rotation_error_scene_a() {
+    refines_10_degree_rotation_errors(SceneKind::A);
+}
+
+/// Before the multi-start (`RpfConfig::multistart_*`) and the crease spread this failed about the
+/// camera's x (10.3°, no progress) and y (19.4°: the cube's creases settled on sticker lines).
+#[test]
 fn rpf_refines_a_10_degree_rotation_error_scene_b() {
-    let g = SymmetryGroup::new(Symmetry::Cube);
-    let s = shot(SceneKind::B, 0);
-    let mut rpf = Rpf::new(RpfConfig::default(), s.calib, &s.mesh);
-    for axis in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
-        let pivot = UnitQuaternion::from_axis_angle(&axis, 10f64.to_radians()) * s.truth.rotation;
-        let r = rpf.step(&s.frame_obs, s.truth.translation.vector, pivot);
-        let (e, _) = errors(&g, &r.pose, &s.truth);
-        assert!(e < 2.0, "axis {axis:?}: {e}°");
-    }
+    refines_10_degree_rotation_errors(SceneKind::B);
 }
 
 #[test]

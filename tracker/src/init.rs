@@ -13,8 +13,10 @@ use posestreamer_hal::StereoCalib;
 
 use crate::model::Mesh;
 use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
-use crate::rpf::refine::refine;
-use crate::rpf::score::{ChamferScorer, RenderView, Scorer, DEFAULT_TRUNCATION_PX};
+use crate::rpf::refine::{refine, RefineParams};
+use crate::rpf::score::{
+    ChamferScorer, RenderView, Scorer, DEFAULT_CREASE_SPREAD_PX, DEFAULT_TRUNCATION_PX,
+};
 use crate::rpf::Observation;
 use crate::symmetry::SymmetryGroup;
 
@@ -40,6 +42,8 @@ pub struct InitConfig {
     pub max_edge_samples: usize,
     /// Image pixels per mask pixel (see `RpfConfig::mask_scale`).
     pub mask_scale: u32,
+    /// Crease spread of the score and the refinement, pixels (see `RpfConfig::crease_spread_px`).
+    pub crease_spread_px: f32,
 }
 
 impl Default for InitConfig {
@@ -52,6 +56,7 @@ impl Default for InitConfig {
             truncation_px: DEFAULT_TRUNCATION_PX,
             max_edge_samples: 256,
             mask_scale: 2,
+            crease_spread_px: DEFAULT_CREASE_SPREAD_PX,
         }
     }
 }
@@ -109,6 +114,7 @@ impl Initialiser<ChamferScorer> {
     pub fn new(config: InitConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
         let mut scorer = ChamferScorer::new(config.truncation_px);
         scorer.scale = config.mask_scale.max(1);
+        scorer.crease_spread_px = config.crease_spread_px;
         Self::with_scorer(config, calib, mesh, scorer)
     }
 }
@@ -221,9 +227,14 @@ impl<S: Scorer> Initialiser<S> {
                 obs,
                 &self.obs_points,
                 start,
-                self.config.refine_iterations,
-                self.config.truncation_px,
-                Passes::SCORE,
+                &RefineParams {
+                    iterations: self.config.refine_iterations,
+                    truncation_px: self.config.truncation_px,
+                    crease_weight: 1.0,
+                    crease_spread_px: self.config.crease_spread_px,
+                    obs_truncation_px: crate::rpf::DEFAULT_OBS_TRUNCATION_PX,
+                    ..RefineParams::default()
+                },
             );
             let s = self.score_pose(obs, &refined.pose);
             match best {

@@ -53,6 +53,9 @@ pub const LAPLACE_SCALE: f64 = 0.3;
 pub const BETA_SHAPE: f64 = 2.0;
 /// Redraws of a truncated distribution before falling back to 0.
 const MAX_REDRAWS: usize = 16;
+/// Default reach of the refinement's observation → model term, pixels (see
+/// [`refine::RefineParams::obs_truncation_px`]).
+pub const DEFAULT_OBS_TRUNCATION_PX: f32 = 4.0;
 /// Most hypotheses a filter can be configured with.
 pub const MAX_HYPOTHESES: usize = 1024;
 
@@ -89,6 +92,35 @@ pub struct RpfConfig {
     /// Image pixels per pixel of the hypotheses' mask / z-buffer (1 = full resolution; 2 is about
     /// four times cheaper and is what the region term and occlusion tests need).
     pub mask_scale: u32,
+    /// Weight of crease samples relative to silhouette samples in the score (see
+    /// [`ChamferScorer::crease_weight`]).
+    pub crease_weight: f32,
+    /// Weight of crease samples relative to silhouette samples in the refinement.
+    pub refine_crease_weight: f32,
+    /// Crease samples are matched at the mean distance `±` this along their normal, in the score
+    /// and the refinement, pixels (see [`refine::RefineParams::crease_spread_px`]; 0 = off).
+    pub crease_spread_px: f32,
+    /// Observed edges farther than this from the silhouette are ignored by the refinement's
+    /// observation → model term, pixels (see [`refine::RefineParams::obs_truncation_px`]).
+    pub obs_truncation_px: f32,
+    /// Weight of the refinement's observation → model term.
+    pub obs_weight: f32,
+    /// Rotation offset of the extra refinement starts, degrees (0 disables the multi-start): after
+    /// the first refinement, starts rotated by ± this about the two camera-frame axes
+    /// perpendicular to the viewing ray (and, with 8 starts, the diagonals between them) are each
+    /// refined `multistart_iterations` and the best score wins. Out-of-plane rotation errors are
+    /// what the edge fit cannot see well: a crease can settle on a parallel texture line.
+    pub multistart_deg: f64,
+    /// Extra starts: 0, 4 (± the two perpendicular axes) or 8 (also the four diagonals).
+    pub multistart_starts: u32,
+    /// Refinement iterations of each extra start (the winner then gets `refine_iterations` more).
+    pub multistart_iterations: u32,
+    /// A start replaces the first refinement only when its score is higher by more than this
+    /// (score units, pixels): near-ties are noise, not a better basin.
+    pub multistart_margin_px: f32,
+    /// The multi-start runs only when the first refinement's mean residual exceeds this, pixels
+    /// (0 = always).
+    pub multistart_residual_px: f64,
 }
 
 impl Default for RpfConfig {
@@ -108,6 +140,16 @@ impl Default for RpfConfig {
             mask_scale: 2,
             rotation_search_deg: 8.0,
             rotation_search_levels: 3,
+            crease_weight: score::DEFAULT_CREASE_WEIGHT,
+            refine_crease_weight: 1.0,
+            crease_spread_px: score::DEFAULT_CREASE_SPREAD_PX,
+            obs_truncation_px: DEFAULT_OBS_TRUNCATION_PX,
+            obs_weight: 1.0,
+            multistart_deg: 10.0,
+            multistart_starts: 6,
+            multistart_iterations: 3,
+            multistart_residual_px: 0.6,
+            multistart_margin_px: 0.1,
         }
     }
 }
@@ -155,6 +197,8 @@ impl Rpf<ChamferScorer> {
     pub fn new(config: RpfConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
         let mut scorer = ChamferScorer::new(config.truncation_px);
         scorer.scale = config.mask_scale.max(1);
+        scorer.crease_weight = config.crease_weight;
+        scorer.crease_spread_px = config.crease_spread_px;
         Self::with_scorer(config, calib, mesh, scorer)
     }
 }
@@ -255,6 +299,33 @@ impl<S: Scorer> Rpf<S> {
         self.scorer.score(&view, obs)
     }
 
+    /// At most `iterations` refinement steps from `start`.
+    fn refine(
+        &mut self,
+        obs: &Observation,
+        start: Isometry3<f64>,
+        iterations: u32,
+    ) -> refine::Refined {
+        refine::refine(
+            &mut self.raster,
+            &mut self.target,
+            &self.mesh,
+            &self.camera,
+            obs,
+            &self.obs_points,
+            start,
+            &refine::RefineParams {
+                iterations,
+                truncation_px: self.config.truncation_px,
+                crease_weight: self.config.refine_crease_weight,
+                crease_spread_px: self.config.crease_spread_px,
+                obs_truncation_px: self.config.obs_truncation_px,
+                obs_weight: self.config.obs_weight,
+                passes: Passes::SCORE,
+            },
+        )
+    }
+
     /// One filter step: hypotheses along the ray through `centre_cam_m` (left camera frame, metres)
     /// with rotation `pivot` (object → camera), scored against `obs`, the best refined.
     pub fn step(
@@ -338,19 +409,49 @@ impl<S: Scorer> Rpf<S> {
             }
             step *= 0.5;
         }
-        let refined = refine::refine(
-            &mut self.raster,
-            &mut self.target,
-            &self.mesh,
-            &self.camera,
-            obs,
-            &self.obs_points,
-            start,
-            self.config.refine_iterations,
-            self.config.truncation_px,
-            Passes::SCORE,
-        );
-        let score = self.score_pose(obs, &refined.pose);
+        let mut refined = self.refine(obs, start, self.config.refine_iterations);
+        let mut score = self.score_pose(obs, &refined.pose);
+        let mut iterations = refined.iterations;
+        let ms = &self.config;
+        if ms.multistart_deg > 0.0
+            && ms.multistart_starts > 0
+            && ms.multistart_iterations > 0
+            && refined.mean_residual_px > ms.multistart_residual_px
+        {
+            let ms_margin = ms.multistart_margin_px.max(0.0);
+            let (starts, step, its) = (
+                ms.multistart_starts.min(8),
+                ms.multistart_deg.to_radians(),
+                ms.multistart_iterations,
+            );
+            // Axes perpendicular to the ray through the refined centre.
+            let ray = refined.pose.translation.vector.normalize();
+            let e1 = (Vector3::x() - ray * ray.x).normalize();
+            let e2 = ray.cross(&e1);
+            let base = refined.pose;
+            let mut best_ms: Option<(f32, refine::Refined)> = None;
+            for k in 0..starts {
+                let angle = f64::from(k) * core::f64::consts::TAU / f64::from(starts);
+                let axis = e1 * libm::cos(angle) + e2 * libm::sin(angle);
+                let rot = UnitQuaternion::from_scaled_axis(axis * step) * base.rotation;
+                let cand = self.refine(obs, Isometry3::from_parts(base.translation, rot), its);
+                iterations += cand.iterations;
+                let sc = self.score_pose(obs, &cand.pose);
+                if sc > best_ms.map_or(score + ms_margin, |b| b.0) {
+                    best_ms = Some((sc, cand));
+                }
+            }
+            if let Some((sc_cand, cand)) = best_ms {
+                let more = self.refine(obs, cand.pose, self.config.refine_iterations);
+                iterations += more.iterations;
+                let sc_more = self.score_pose(obs, &more.pose);
+                (score, refined) = if sc_more >= sc_cand {
+                    (sc_more, more)
+                } else {
+                    (sc_cand, cand)
+                };
+            }
+        }
         RpfResult {
             pose: refined.pose,
             confidence,
@@ -358,7 +459,7 @@ impl<S: Scorer> Rpf<S> {
             hypothesis_score: f64::from(best.1),
             hypothesis_depth_m: dj,
             best_index: best.0,
-            refine_iterations: refined.iterations,
+            refine_iterations: iterations,
             mean_residual_px: refined.mean_residual_px,
             valid: true,
         }

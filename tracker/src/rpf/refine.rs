@@ -37,6 +37,43 @@ pub struct Refined {
     pub iterations: u32,
 }
 
+/// What a refinement minimises and for how long.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefineParams {
+    /// Iteration cap (renders after the first).
+    pub iterations: u32,
+    /// Distances are capped at this, pixels.
+    pub truncation_px: f32,
+    /// Weight of crease samples relative to silhouette samples (0 = silhouettes only).
+    pub crease_weight: f32,
+    /// A crease sample's distance is the mean of the distances `±` this far along its normal,
+    /// pixels (0 = at the sample). A crease is often seen as two parallel edges (a bevel, a dark
+    /// band along it): the mean is lowest midway, where a single distance has a ridge.
+    pub crease_spread_px: f32,
+    /// The observation → model term ignores observed edges farther than this from the silhouette,
+    /// pixels (capped at `truncation_px`). It only ever pulls the silhouette outwards (edges inside
+    /// the mask are explained), so clutter near the object biases it: keep it short.
+    pub obs_truncation_px: f32,
+    /// Weight of the observation → model term relative to the model → observation term.
+    pub obs_weight: f32,
+    /// Render passes (fill is needed by the observation → model term).
+    pub passes: Passes,
+}
+
+impl Default for RefineParams {
+    fn default() -> Self {
+        Self {
+            iterations: 8,
+            truncation_px: super::score::DEFAULT_TRUNCATION_PX,
+            crease_weight: 1.0,
+            crease_spread_px: super::score::DEFAULT_CREASE_SPREAD_PX,
+            obs_truncation_px: super::score::DEFAULT_TRUNCATION_PX,
+            obs_weight: 1.0,
+            passes: Passes::SCORE,
+        }
+    }
+}
+
 struct System {
     h: Matrix6<f64>,
     b: Vector6<f64>,
@@ -102,11 +139,11 @@ fn linearise(
     obs: &Observation,
     obs_points: &[[i32; 2]],
     pose: &Isometry3<f64>,
-    truncation_px: f32,
-    passes: Passes,
+    params: &RefineParams,
     subpixel: bool,
 ) -> System {
-    raster.render(mesh, pose, camera, target, passes);
+    let truncation_px = params.truncation_px;
+    raster.render(mesh, pose, camera, target, params.passes);
     let r = pose.rotation.to_rotation_matrix().matrix().cast::<f32>();
     let t = pose.translation.vector.cast::<f32>();
     let mut h = Matrix6::<f64>::zeros();
@@ -114,35 +151,66 @@ fn linearise(
     let mut cost = 0.0;
     let mut resid = 0.0;
     let n = raster.samples().len();
-    let inv_n = 1.0 / n.max(1) as f64;
+    let crease_weight = f64::from(params.crease_weight.max(0.0));
+    let spread = params.crease_spread_px.max(0.0);
+    let at = |u: f32, v: f32| {
+        if subpixel {
+            obs.sample(u, v)
+        } else {
+            obs.sample_bilinear(u, v)
+        }
+    };
+    let weight_sum: f64 = raster
+        .samples()
+        .iter()
+        .map(|s| if s.silhouette { 1.0 } else { crease_weight })
+        .sum();
+    let inv_n = if weight_sum > 0.0 {
+        1.0 / weight_sum
+    } else {
+        0.0
+    };
     for s in raster.samples() {
+        let w = if s.silhouette { 1.0 } else { crease_weight };
         let q = r * Vector3::new(s.p_obj[0], s.p_obj[1], s.p_obj[2]);
         let p = q + t;
-        let sampled = if subpixel {
-            obs.sample(s.uv[0], s.uv[1])
+        let sampled = if s.silhouette || spread == 0.0 {
+            at(s.uv[0], s.uv[1])
         } else {
-            obs.sample_bilinear(s.uv[0], s.uv[1])
+            let [nx, ny] = s.normal;
+            let (u, v) = (s.uv[0], s.uv[1]);
+            match (
+                at(u + spread * nx, v + spread * ny),
+                at(u - spread * nx, v - spread * ny),
+            ) {
+                (Some((d1, g1)), Some((d2, g2))) => Some((
+                    0.5 * (d1 + d2),
+                    [0.5 * (g1[0] + g2[0]), 0.5 * (g1[1] + g2[1])],
+                )),
+                _ => None,
+            }
         };
         let Some((d, g)) = sampled else {
-            cost += huber(truncation_px, HUBER_PX);
-            resid += f64::from(truncation_px);
+            cost += w * huber(truncation_px, HUBER_PX);
+            resid += w * f64::from(truncation_px);
             continue;
         };
         let dc = d.min(truncation_px);
-        cost += huber(dc, HUBER_PX);
-        resid += f64::from(dc);
-        if d < truncation_px {
-            accumulate(&mut h, &mut b, camera, q, p, g, d, inv_n);
+        cost += w * huber(dc, HUBER_PX);
+        resid += w * f64::from(dc);
+        if d < truncation_px && w > 0.0 {
+            accumulate(&mut h, &mut b, camera, q, p, g, d, w * inv_n);
         }
     }
-    let model_cost = if n == 0 {
+    let model_cost = if weight_sum <= 0.0 {
         huber(truncation_px, HUBER_PX)
     } else {
         cost * inv_n
     };
     // Observation → model, for observed edges the mask leaves unexplained.
     let mut obs_cost = 0.0;
-    let inv_m = 1.0 / obs_points.len().max(1) as f64;
+    let obs_trunc = params.obs_truncation_px.min(truncation_px).max(0.0);
+    let inv_m = f64::from(params.obs_weight.max(0.0)) / obs_points.len().max(1) as f64;
     let segs = raster.silhouette_segments();
     for &[x, y] in obs_points {
         if target.covered(x, y) {
@@ -166,9 +234,9 @@ fn linearise(
             }
         }
         let d = libm::sqrtf(best.0);
-        let dc = d.min(truncation_px);
+        let dc = d.min(obs_trunc);
         obs_cost += huber(dc, HUBER_PX);
-        if d < truncation_px && d > 1e-3 {
+        if d < obs_trunc && d > 1e-3 {
             let sg = segs[best.1];
             let u = best.2;
             let po = [
@@ -185,7 +253,7 @@ fn linearise(
         h,
         b,
         cost: model_cost + obs_cost * inv_m,
-        mean_residual: if n == 0 {
+        mean_residual: if weight_sum <= 0.0 {
             f64::from(truncation_px)
         } else {
             resid * inv_n
@@ -201,10 +269,9 @@ fn apply(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(pose.translation.vector + v), rot)
 }
 
-/// Refines `pose` (object → camera) for at most `iterations` Levenberg–Marquardt steps.
+/// Refines `pose` (object → camera) for at most `params.iterations` Levenberg–Marquardt steps.
 /// `obs_points` are observed edge pixels of the target's region (image pixels, see
 /// [`super::score::collect_edge_points`]).
-#[allow(clippy::too_many_arguments)]
 pub fn refine(
     raster: &mut Rasterizer,
     target: &mut RenderTarget,
@@ -213,22 +280,12 @@ pub fn refine(
     obs: &Observation,
     obs_points: &[[i32; 2]],
     pose: Isometry3<f64>,
-    iterations: u32,
-    truncation_px: f32,
-    passes: Passes,
+    params: &RefineParams,
 ) -> Refined {
+    let iterations = params.iterations;
     let mut pose = pose;
     let mut cur = linearise(
-        raster,
-        target,
-        mesh,
-        camera,
-        obs,
-        obs_points,
-        &pose,
-        truncation_px,
-        passes,
-        false,
+        raster, target, mesh, camera, obs, obs_points, &pose, params, false,
     );
     let mut lambda = LM_LAMBDA_INITIAL;
     let mut done = 0;
@@ -238,16 +295,7 @@ pub fn refine(
     for it in 0..iterations {
         if it == switch_at {
             cur = linearise(
-                raster,
-                target,
-                mesh,
-                camera,
-                obs,
-                obs_points,
-                &pose,
-                truncation_px,
-                passes,
-                true,
+                raster, target, mesh, camera, obs, obs_points, &pose, params, true,
             );
             lambda = LM_LAMBDA_INITIAL;
         }
@@ -277,8 +325,7 @@ pub fn refine(
             obs,
             obs_points,
             &cand_pose,
-            truncation_px,
-            passes,
+            params,
             it >= switch_at,
         );
         if cand.cost < cur.cost {

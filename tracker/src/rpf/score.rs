@@ -46,6 +46,8 @@ pub const DEFAULT_REGION_WEIGHT: f32 = 1.0;
 pub const DEFAULT_REGION_TOLERANCE_PX: i32 = 2;
 /// Default weight of crease samples in the chamfer.
 pub const DEFAULT_CREASE_WEIGHT: f32 = 1.0;
+/// Default spread of crease samples (see [`super::refine::RefineParams::crease_spread_px`]), pixels.
+pub const DEFAULT_CREASE_SPREAD_PX: f32 = 0.5;
 /// Most observed edge pixels of the region kept for the region term (subsampled beyond).
 pub const MAX_REGION_POINTS: usize = 512;
 
@@ -99,6 +101,9 @@ pub struct ChamferScorer {
     /// Weight of crease samples relative to silhouette samples in the chamfer (creases inside the
     /// object compete with texture edges; silhouettes have background on one side).
     pub crease_weight: f32,
+    /// A crease sample's distance is the mean of the distances this far either side along its
+    /// normal, pixels (see [`super::refine::RefineParams::crease_spread_px`]).
+    pub crease_spread_px: f32,
     /// Observed edge pixels of the region, as buffer indices of the render target: the pixel itself
     /// and its four neighbours at the tolerance (`usize::MAX` where outside the region).
     points: Vec<[usize; 5]>,
@@ -121,6 +126,7 @@ impl ChamferScorer {
             region_weight: DEFAULT_REGION_WEIGHT,
             region_tolerance_px: DEFAULT_REGION_TOLERANCE_PX,
             crease_weight: DEFAULT_CREASE_WEIGHT,
+            crease_spread_px: DEFAULT_CREASE_SPREAD_PX,
             points: Vec::with_capacity(MAX_REGION_POINTS),
             roi: Roi::default(),
             scale: 2,
@@ -135,14 +141,20 @@ impl ChamferScorer {
         }
         let mut sum = 0.0f32;
         let mut weight = 0.0f32;
+        let at = |u: f32, v: f32| obs.distance_at(round_px(u), round_px(v)).unwrap_or(tau);
+        let h = self.crease_spread_px.max(0.0);
         for s in samples {
-            let d = obs
-                .distance_at(round_px(s.uv[0]), round_px(s.uv[1]))
-                .unwrap_or(tau);
-            let w = if s.silhouette {
-                1.0
+            let (u, v) = (s.uv[0], s.uv[1]);
+            let (d, w) = if s.silhouette {
+                (at(u, v), 1.0)
+            } else if h > 0.0 {
+                let [nx, ny] = s.normal;
+                (
+                    0.5 * (at(u + h * nx, v + h * ny) + at(u - h * nx, v - h * ny)),
+                    self.crease_weight,
+                )
             } else {
-                self.crease_weight
+                (at(u, v), self.crease_weight)
             };
             sum += w * d.min(tau);
             weight += w;
