@@ -206,3 +206,49 @@ fn rpf_on_an_event_window() {
     println!("events rot10 x: {e:.2}° {:.2} mm", et * 1e3);
     assert!(e < 2.0, "{e}°");
 }
+
+/// 10° about oblique axes, refined with the multi-start forced on (whatever the residual): all must
+/// end below 2°. Measured: scene b's case is a sticker-line minimum for the single refinement
+/// (15.8°; multi-start 0.8°); scene a's end at 1.3° and 1.6° either way.
+#[test]
+fn rpf_multistart_escapes_sticker_line_minima() {
+    let g = SymmetryGroup::new(Symmetry::Cube);
+    let single = RpfConfig {
+        multistart_starts: 0,
+        ..RpfConfig::default()
+    };
+    let multi = RpfConfig {
+        multistart_residual_px: 0.0,
+        ..RpfConfig::default()
+    };
+    let mut failed = Vec::new();
+    for (scene, frame, axis) in [
+        (SceneKind::A, 3, Vector3::new(1.0, 1.0, 0.0)),
+        (SceneKind::A, 6, Vector3::new(1.0, 1.0, 1.0)),
+        (SceneKind::B, 0, Vector3::new(-1.0, 0.5, 0.3)),
+    ] {
+        let s = shot(scene, frame);
+        let axis = nalgebra::Unit::new_normalize(axis);
+        let pivot = UnitQuaternion::from_axis_angle(&axis, 10f64.to_radians()) * s.truth.rotation;
+        let c = s.truth.translation.vector;
+        let e_single = errors(
+            &g,
+            &Rpf::new(single, s.calib, &s.mesh)
+                .step(&s.frame_obs, c, pivot)
+                .pose,
+            &s.truth,
+        )
+        .0;
+        let r = Rpf::new(multi, s.calib, &s.mesh).step(&s.frame_obs, c, pivot);
+        let e_multi = errors(&g, &r.pose, &s.truth).0;
+        println!(
+            "{scene:?} frame {frame} axis {:?}: single {e_single:.2}°, multi-start {e_multi:.2}° ({} LM iterations)",
+            axis.into_inner().data.0,
+            r.refine_iterations
+        );
+        if e_multi >= 2.0 {
+            failed.push((scene, frame, e_multi));
+        }
+    }
+    assert!(failed.is_empty(), "{failed:?}");
+}

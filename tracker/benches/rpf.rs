@@ -91,6 +91,49 @@ fn benches(c: &mut Criterion) {
     g.bench_function("step 64 hypotheses 96x96 ROI, no refinement", |b| {
         b.iter(|| no_refine.step(black_box(&obs), moved, pivot));
     });
+    // The multi-start only runs when the first refinement's residual is poor (never on this clean
+    // synthetic observation), so its cost is shown with the rule forced on.
+    let forced = RpfConfig {
+        multistart_residual_px: 0.0,
+        ..RpfConfig::default()
+    };
+    let mut forced_step = Rpf::new(forced, CALIB, &mesh);
+    g.bench_function("step 64 hypotheses 96x96 ROI, multi-start forced", |b| {
+        b.iter(|| forced_step.step(black_box(&obs), moved, pivot));
+    });
+    // What the tracker runs every step: refinement from the predicted pose only.
+    let refine_only = RpfConfig {
+        hypotheses: 1,
+        include_prior: true,
+        ..RpfConfig::default()
+    };
+    let mut track = Rpf::new(refine_only, CALIB, &mesh);
+    g.bench_function("refine-only step (1 hypothesis)", |b| {
+        b.iter(|| track.step(black_box(&obs), c0, pivot));
+    });
+    let mut track_forced = Rpf::new(
+        RpfConfig {
+            multistart_residual_px: 0.0,
+            ..refine_only
+        },
+        CALIB,
+        &mesh,
+    );
+    g.bench_function("refine-only step (1 hypothesis), multi-start forced", |b| {
+        b.iter(|| track_forced.step(black_box(&obs), c0, pivot));
+    });
+    println!(
+        "on-CPU: step, multi-start forced {:.0} µs, refine-only {:.0} µs, refine-only forced {:.0} µs",
+        cpu_us(300, || {
+            black_box(forced_step.step(&obs, moved, pivot));
+        }),
+        cpu_us(300, || {
+            black_box(track.step(&obs, c0, pivot));
+        }),
+        cpu_us(300, || {
+            black_box(track_forced.step(&obs, c0, pivot));
+        }),
+    );
     let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
     println!(
         "on-CPU: observation {:.0} µs, step {:.0} µs, step without refinement {:.0} µs, init {:.0} µs",

@@ -9,7 +9,20 @@
 //! 3. render each `(R̂, Ĉ_j)` into a `roi_px`² region around `(u, v)` and score it ([`Scorer`]);
 //! 4. confidence = softmax of the best score (temperature `softmax_temperature_px`), top-1;
 //! 5. refine ΔC and ΔR of the top-1 by at most `refine_iterations` Levenberg–Marquardt steps on the
-//!    observation's distance transform.
+//!    observation's distance transform;
+//! 6. multi-start, only when that refinement's mean residual exceeds `multistart_residual_px`:
+//!    `multistart_starts` rotations of the refined pose by `multistart_deg` about axes perpendicular
+//!    to the viewing ray (evenly spaced around it), each refined `multistart_iterations`; the best
+//!    start, if it beats the first refinement by more than `multistart_margin_px`, is refined
+//!    `refine_iterations` more and wins when it still scores higher. Out-of-plane rotation errors
+//!    are what an edge fit sees worst: a crease can settle on a parallel texture line (the Rubik's
+//!    cube's sticker rows) and the silhouette barely changes.
+//!
+//! Rule for the multi-start, measured on the simulator (scenes a and b, frames 0–8, 120 random
+//! 3°/10° perturbations): on RGB-frame edges, refinements that found the right basin ended at mean
+//! residuals of 0.39–0.61 px and wrong minima at 0.66–0.85 px, hence the 0.6 px default; event
+//! windows sit at 2–4 px, so the multi-start runs on every event step (6 × 3 + 8 more LM iterations
+//! at most). Set `multistart_starts` to 0 where that cost matters more than the recovery.
 //!
 //! All buffers are sized in [`Rpf::new`]; a step allocates nothing and its work is bounded by the
 //! configuration (hypotheses, region size, edge samples, iterations).
@@ -54,8 +67,10 @@ pub const BETA_SHAPE: f64 = 2.0;
 /// Redraws of a truncated distribution before falling back to 0.
 const MAX_REDRAWS: usize = 16;
 /// Default reach of the refinement's observation → model term, pixels (see
-/// [`refine::RefineParams::obs_truncation_px`]).
-pub const DEFAULT_OBS_TRUNCATION_PX: f32 = 4.0;
+/// [`refine::RefineParams::obs_truncation_px`]). Measured: 4 px halves the along-ray bias of scene b
+/// (2.5 → 1.6 mm) but not scene a's (4.0 → 4.6–5.1 mm, depending on the other settings), so the
+/// full truncation stays.
+pub const DEFAULT_OBS_TRUNCATION_PX: f32 = 8.0;
 /// Most hypotheses a filter can be configured with.
 pub const MAX_HYPOTHESES: usize = 1024;
 
@@ -299,12 +314,13 @@ impl<S: Scorer> Rpf<S> {
         self.scorer.score(&view, obs)
     }
 
-    /// At most `iterations` refinement steps from `start`.
+    /// At most `iterations` refinement steps from `start` (`probe`: distance transform only).
     fn refine(
         &mut self,
         obs: &Observation,
         start: Isometry3<f64>,
         iterations: u32,
+        probe: bool,
     ) -> refine::Refined {
         refine::refine(
             &mut self.raster,
@@ -321,6 +337,7 @@ impl<S: Scorer> Rpf<S> {
                 crease_spread_px: self.config.crease_spread_px,
                 obs_truncation_px: self.config.obs_truncation_px,
                 obs_weight: self.config.obs_weight,
+                subpixel_stage: !probe,
                 passes: Passes::SCORE,
             },
         )
@@ -409,7 +426,7 @@ impl<S: Scorer> Rpf<S> {
             }
             step *= 0.5;
         }
-        let mut refined = self.refine(obs, start, self.config.refine_iterations);
+        let mut refined = self.refine(obs, start, self.config.refine_iterations, false);
         let mut score = self.score_pose(obs, &refined.pose);
         let mut iterations = refined.iterations;
         let ms = &self.config;
@@ -434,7 +451,8 @@ impl<S: Scorer> Rpf<S> {
                 let angle = f64::from(k) * core::f64::consts::TAU / f64::from(starts);
                 let axis = e1 * libm::cos(angle) + e2 * libm::sin(angle);
                 let rot = UnitQuaternion::from_scaled_axis(axis * step) * base.rotation;
-                let cand = self.refine(obs, Isometry3::from_parts(base.translation, rot), its);
+                let cand =
+                    self.refine(obs, Isometry3::from_parts(base.translation, rot), its, true);
                 iterations += cand.iterations;
                 let sc = self.score_pose(obs, &cand.pose);
                 if sc > best_ms.map_or(score + ms_margin, |b| b.0) {
@@ -442,7 +460,7 @@ impl<S: Scorer> Rpf<S> {
                 }
             }
             if let Some((sc_cand, cand)) = best_ms {
-                let more = self.refine(obs, cand.pose, self.config.refine_iterations);
+                let more = self.refine(obs, cand.pose, self.config.refine_iterations, false);
                 iterations += more.iterations;
                 let sc_more = self.score_pose(obs, &more.pose);
                 (score, refined) = if sc_more >= sc_cand {

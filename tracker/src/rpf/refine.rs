@@ -56,6 +56,9 @@ pub struct RefineParams {
     pub obs_truncation_px: f32,
     /// Weight of the observation → model term relative to the model → observation term.
     pub obs_weight: f32,
+    /// Run the second half of the iterations on sub-pixel edge positions (accuracy; one extra
+    /// render at the switch). Off: all on the smooth distance transform (a cheap basin probe).
+    pub subpixel_stage: bool,
     /// Render passes (fill is needed by the observation → model term).
     pub passes: Passes,
 }
@@ -69,6 +72,7 @@ impl Default for RefineParams {
             crease_spread_px: super::score::DEFAULT_CREASE_SPREAD_PX,
             obs_truncation_px: super::score::DEFAULT_TRUNCATION_PX,
             obs_weight: 1.0,
+            subpixel_stage: true,
             passes: Passes::SCORE,
         }
     }
@@ -272,6 +276,7 @@ fn apply(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
 /// Refines `pose` (object → camera) for at most `params.iterations` Levenberg–Marquardt steps.
 /// `obs_points` are observed edge pixels of the target's region (image pixels, see
 /// [`super::score::collect_edge_points`]).
+#[allow(clippy::too_many_arguments)]
 pub fn refine(
     raster: &mut Rasterizer,
     target: &mut RenderTarget,
@@ -291,7 +296,11 @@ pub fn refine(
     let mut done = 0;
     // The first half of the iterations on the smooth, pixel-accurate distance transform (wider
     // basin); the rest on sub-pixel edge positions (accuracy). Costs are compared within a stage.
-    let switch_at = iterations.div_ceil(2);
+    let switch_at = if params.subpixel_stage {
+        iterations.div_ceil(2)
+    } else {
+        u32::MAX
+    };
     for it in 0..iterations {
         if it == switch_at {
             cur = linearise(

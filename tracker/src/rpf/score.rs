@@ -46,8 +46,11 @@ pub const DEFAULT_REGION_WEIGHT: f32 = 1.0;
 pub const DEFAULT_REGION_TOLERANCE_PX: i32 = 2;
 /// Default weight of crease samples in the chamfer.
 pub const DEFAULT_CREASE_WEIGHT: f32 = 1.0;
-/// Default spread of crease samples (see [`super::refine::RefineParams::crease_spread_px`]), pixels.
-pub const DEFAULT_CREASE_SPREAD_PX: f32 = 0.5;
+/// Default spread of crease samples (see [`super::refine::RefineParams::crease_spread_px`]), pixels:
+/// off. Measured: 0.5 px cuts the RGB-frame rotation failures (> 2° from 3°/10° perturbations,
+/// scenes a and b) from 16 to 2–4 of 120, but the full tracker on event windows loses accuracy
+/// (quick bench, scene a regular bin: ADD(S) 92.3 → 76.9 %), so it stays opt-in.
+pub const DEFAULT_CREASE_SPREAD_PX: f32 = 0.0;
 /// Most observed edge pixels of the region kept for the region term (subsampled beyond).
 pub const MAX_REGION_POINTS: usize = 512;
 
