@@ -9,7 +9,20 @@
 //! 3. render each `(R̂, Ĉ_j)` into a `roi_px`² region around `(u, v)` and score it ([`Scorer`]);
 //! 4. confidence = softmax of the best score (temperature `softmax_temperature_px`), top-1;
 //! 5. refine ΔC and ΔR of the top-1 by at most `refine_iterations` Levenberg–Marquardt steps on the
-//!    observation's distance transform.
+//!    observation's distance transform;
+//! 6. multi-start, only when that refinement's mean residual exceeds `multistart_residual_px`:
+//!    `multistart_starts` rotations of the refined pose by `multistart_deg` about axes perpendicular
+//!    to the viewing ray (evenly spaced around it), each refined `multistart_iterations`; the best
+//!    start, if it beats the first refinement by more than `multistart_margin_px`, is refined
+//!    `refine_iterations` more and wins when it still scores higher. Out-of-plane rotation errors
+//!    are what an edge fit sees worst: a crease can settle on a parallel texture line (the Rubik's
+//!    cube's sticker rows) and the silhouette barely changes.
+//!
+//! Rule for the multi-start, measured on the simulator (scenes a and b, frames 0–8, 120 random
+//! 3°/10° perturbations): on RGB-frame edges, refinements that found the right basin ended at mean
+//! residuals of 0.39–0.61 px and wrong minima at 0.66–0.85 px, hence the 0.6 px default; event
+//! windows sit at 2–4 px, so the multi-start runs on every event step (6 × 3 + 8 more LM iterations
+//! at most). Set `multistart_starts` to 0 where that cost matters more than the recovery.
 //!
 //! All buffers are sized in [`Rpf::new`]; a step allocates nothing and its work is bounded by the
 //! configuration (hypotheses, region size, edge samples, iterations).
@@ -55,6 +68,11 @@ pub const LAPLACE_SCALE: f64 = 0.3;
 pub const BETA_SHAPE: f64 = 2.0;
 /// Redraws of a truncated distribution before falling back to 0.
 const MAX_REDRAWS: usize = 16;
+/// Default reach of the refinement's observation → model term, pixels (see
+/// [`refine::RefineParams::obs_truncation_px`]). Measured: 4 px halves the along-ray bias of scene b
+/// (2.5 → 1.6 mm) but not scene a's (4.0 → 4.6–5.1 mm, depending on the other settings), so the
+/// full truncation stays.
+pub const DEFAULT_OBS_TRUNCATION_PX: f32 = 8.0;
 /// Most hypotheses a filter can be configured with.
 pub const MAX_HYPOTHESES: usize = 1024;
 
@@ -91,6 +109,35 @@ pub struct RpfConfig {
     /// Image pixels per pixel of the hypotheses' mask / z-buffer (1 = full resolution; 2 is about
     /// four times cheaper and is what the region term and occlusion tests need).
     pub mask_scale: u32,
+    /// Weight of crease samples relative to silhouette samples in the score (see
+    /// [`ChamferScorer::crease_weight`]).
+    pub crease_weight: f32,
+    /// Weight of crease samples relative to silhouette samples in the refinement.
+    pub refine_crease_weight: f32,
+    /// Crease samples are matched at the mean distance `±` this along their normal, in the score
+    /// and the refinement, pixels (see [`refine::RefineParams::crease_spread_px`]; 0 = off).
+    pub crease_spread_px: f32,
+    /// Observed edges farther than this from the silhouette are ignored by the refinement's
+    /// observation → model term, pixels (see [`refine::RefineParams::obs_truncation_px`]).
+    pub obs_truncation_px: f32,
+    /// Weight of the refinement's observation → model term.
+    pub obs_weight: f32,
+    /// Rotation offset of the extra refinement starts, degrees (0 disables the multi-start): after
+    /// the first refinement, starts rotated by ± this about the two camera-frame axes
+    /// perpendicular to the viewing ray (and, with 8 starts, the diagonals between them) are each
+    /// refined `multistart_iterations` and the best score wins. Out-of-plane rotation errors are
+    /// what the edge fit cannot see well: a crease can settle on a parallel texture line.
+    pub multistart_deg: f64,
+    /// Extra starts: 0, 4 (± the two perpendicular axes) or 8 (also the four diagonals).
+    pub multistart_starts: u32,
+    /// Refinement iterations of each extra start (the winner then gets `refine_iterations` more).
+    pub multistart_iterations: u32,
+    /// A start replaces the first refinement only when its score is higher by more than this
+    /// (score units, pixels): near-ties are noise, not a better basin.
+    pub multistart_margin_px: f32,
+    /// The multi-start runs only when the first refinement's mean residual exceeds this, pixels
+    /// (0 = always).
+    pub multistart_residual_px: f64,
 }
 
 impl Default for RpfConfig {
@@ -110,6 +157,16 @@ impl Default for RpfConfig {
             mask_scale: 2,
             rotation_search_deg: 8.0,
             rotation_search_levels: 3,
+            crease_weight: score::DEFAULT_CREASE_WEIGHT,
+            refine_crease_weight: 1.0,
+            crease_spread_px: score::DEFAULT_CREASE_SPREAD_PX,
+            obs_truncation_px: DEFAULT_OBS_TRUNCATION_PX,
+            obs_weight: 1.0,
+            multistart_deg: 10.0,
+            multistart_starts: 6,
+            multistart_iterations: 3,
+            multistart_residual_px: 0.6,
+            multistart_margin_px: 0.1,
         }
     }
 }
@@ -157,6 +214,8 @@ impl Rpf<ChamferScorer> {
     pub fn new(config: RpfConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
         let mut scorer = ChamferScorer::new(config.truncation_px);
         scorer.scale = config.mask_scale.max(1);
+        scorer.crease_weight = config.crease_weight;
+        scorer.crease_spread_px = config.crease_spread_px;
         Self::with_scorer(config, calib, mesh, scorer)
     }
 }
@@ -257,6 +316,35 @@ impl<S: Scorer> Rpf<S> {
         self.scorer.score(&view, obs)
     }
 
+    /// At most `iterations` refinement steps from `start` (`probe`: distance transform only).
+    fn refine(
+        &mut self,
+        obs: &Observation,
+        start: Isometry3<f64>,
+        iterations: u32,
+        probe: bool,
+    ) -> refine::Refined {
+        refine::refine(
+            &mut self.raster,
+            &mut self.target,
+            &self.mesh,
+            &self.camera,
+            obs,
+            &self.obs_points,
+            start,
+            &refine::RefineParams {
+                iterations,
+                truncation_px: self.config.truncation_px,
+                crease_weight: self.config.refine_crease_weight,
+                crease_spread_px: self.config.crease_spread_px,
+                obs_truncation_px: self.config.obs_truncation_px,
+                obs_weight: self.config.obs_weight,
+                subpixel_stage: !probe,
+                passes: Passes::SCORE,
+            },
+        )
+    }
+
     /// One filter step: hypotheses along the ray through `centre_cam_m` (left camera frame, metres)
     /// with rotation `pivot` (object → camera), scored against `obs`, the best refined.
     pub fn step(
@@ -340,19 +428,50 @@ impl<S: Scorer> Rpf<S> {
             }
             step *= 0.5;
         }
-        let refined = refine::refine(
-            &mut self.raster,
-            &mut self.target,
-            &self.mesh,
-            &self.camera,
-            obs,
-            &self.obs_points,
-            start,
-            self.config.refine_iterations,
-            self.config.truncation_px,
-            Passes::SCORE,
-        );
-        let score = self.score_pose(obs, &refined.pose);
+        let mut refined = self.refine(obs, start, self.config.refine_iterations, false);
+        let mut score = self.score_pose(obs, &refined.pose);
+        let mut iterations = refined.iterations;
+        let ms = &self.config;
+        if ms.multistart_deg > 0.0
+            && ms.multistart_starts > 0
+            && ms.multistart_iterations > 0
+            && refined.mean_residual_px > ms.multistart_residual_px
+        {
+            let ms_margin = ms.multistart_margin_px.max(0.0);
+            let (starts, step, its) = (
+                ms.multistart_starts.min(8),
+                ms.multistart_deg.to_radians(),
+                ms.multistart_iterations,
+            );
+            // Axes perpendicular to the ray through the refined centre.
+            let ray = refined.pose.translation.vector.normalize();
+            let e1 = (Vector3::x() - ray * ray.x).normalize();
+            let e2 = ray.cross(&e1);
+            let base = refined.pose;
+            let mut best_ms: Option<(f32, refine::Refined)> = None;
+            for k in 0..starts {
+                let angle = f64::from(k) * core::f64::consts::TAU / f64::from(starts);
+                let axis = e1 * libm::cos(angle) + e2 * libm::sin(angle);
+                let rot = UnitQuaternion::from_scaled_axis(axis * step) * base.rotation;
+                let cand =
+                    self.refine(obs, Isometry3::from_parts(base.translation, rot), its, true);
+                iterations += cand.iterations;
+                let sc = self.score_pose(obs, &cand.pose);
+                if sc > best_ms.map_or(score + ms_margin, |b| b.0) {
+                    best_ms = Some((sc, cand));
+                }
+            }
+            if let Some((sc_cand, cand)) = best_ms {
+                let more = self.refine(obs, cand.pose, self.config.refine_iterations, false);
+                iterations += more.iterations;
+                let sc_more = self.score_pose(obs, &more.pose);
+                (score, refined) = if sc_more >= sc_cand {
+                    (sc_more, more)
+                } else {
+                    (sc_cand, cand)
+                };
+            }
+        }
         RpfResult {
             pose: refined.pose,
             confidence,
@@ -360,7 +479,7 @@ impl<S: Scorer> Rpf<S> {
             hypothesis_score: f64::from(best.1),
             hypothesis_depth_m: dj,
             best_index: best.0,
-            refine_iterations: refined.iterations,
+            refine_iterations: iterations,
             mean_residual_px: refined.mean_residual_px,
             valid: true,
         }
