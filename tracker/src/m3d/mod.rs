@@ -18,6 +18,7 @@ pub mod event_frame;
 pub mod features;
 pub mod image;
 pub mod lk;
+pub mod outline;
 
 use alloc::vec;
 use alloc::vec::Vec;
@@ -44,14 +45,34 @@ const EVENT_MIN_SUPPORT: u8 = 4;
 const BOX_QUANTILE: f32 = 0.1;
 /// Outline boxes span the `SILHOUETTE_QUANTILE` … `1 − SILHOUETTE_QUANTILE` quantiles of the events.
 const SILHOUETTE_QUANTILE: f32 = 0.03;
-/// The outline region extends the cluster's box by this share of its size on each side (+ 3 px).
-const SILHOUETTE_MARGIN: f32 = 0.25;
 /// Left and right outline centres must lie within this many rows of each other (rectified), px.
 const SILHOUETTE_ROW_TOL_PX: f32 = 3.0;
-/// Weight of the newest window in the averaged feature − outline bias (≈ 10 windows).
-const OUTLINE_EMA: f64 = 0.1;
 /// Fewest events in an outline region.
 const MIN_OUTLINE_EVENTS: usize = 20;
+/// The first outline is sought in the cluster's box grown by this share of its size (+ [`OUTLINE_SEED_PX`]).
+const OUTLINE_SEED_REL: f32 = 0.5;
+/// Absolute growth of the first outline's seed region on each side, px.
+const OUTLINE_SEED_PX: f32 = 8.0;
+/// Later outlines are sought in the last one, moved, grown by this share of its size (+ px below).
+const OUTLINE_GROW_REL: f32 = 0.3;
+/// Absolute growth of an outline region on each side, px.
+const OUTLINE_GROW_PX: f32 = 4.0;
+/// Most boxes per outline while it settles.
+const OUTLINE_ROUNDS: usize = 4;
+/// Variance of one outline centre coordinate from [`OUTLINE_REF_EVENTS`] or more events, px².
+const OUTLINE_VAR_PX2: f64 = 1.0;
+/// With fewer events the variance grows as `OUTLINE_REF_EVENTS / n`.
+const OUTLINE_REF_EVENTS: f64 = 1000.0;
+/// Acceleration noise of the outline filters, px²/s³.
+const OUTLINE_Q_PX2_S3: f64 = 1.0e5;
+/// Prior velocity spread of a new outline filter, px/s.
+const OUTLINE_V0_PX_S: f64 = 300.0;
+/// Measurements whose normalised innovation² exceeds this (any axis) are dropped as outliers.
+const OUTLINE_GATE_NIS: f64 = 25.0;
+/// After this many dropped measurements in a row the filter restarts.
+const OUTLINE_MAX_MISSES: u32 = 5;
+/// The filter's prediction is reported at most this long after its last measurement, µs.
+const OUTLINE_HOLD_US: u64 = 50_000;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
 /// Half side of the search patches at the top pyramid level, px.
@@ -342,9 +363,10 @@ struct Track {
     disps: Vec<f32>,
     new_pts: Vec<[f32; 2]>,
     last_disp: Option<f32>,
-    last_outline: Option<[f64; 2]>,
-    /// Averaged (feature − outline) differences: 2D centre x, y and disparity, px.
-    outline_bias: Option<[f64; 3]>,
+    /// Event frames: the outline filter, live after the first outline measurement.
+    outline: Option<OutlineFilter>,
+    /// End time of the last step, µs.
+    last_t_us: Option<u64>,
     /// How many steps the tracking image lags behind the step's time (see [`event_frame`]).
     lag_steps: f32,
     /// Event frames only: a track whose 3×3 neighbourhood in the new image is all below this grey
@@ -372,12 +394,26 @@ impl Track {
             disps: Vec::with_capacity(n),
             new_pts: Vec::with_capacity(n),
             last_disp: None,
-            last_outline: None,
-            outline_bias: None,
+            outline: None,
+            last_t_us: None,
             lag_steps,
             min_support,
         }
     }
+}
+
+/// Constant-velocity filters of the outline's left centre and disparity (see
+/// `Engine::silhouette_centre`).
+#[derive(Clone, Copy, Debug)]
+struct OutlineFilter {
+    /// u, v (left, px) and d (px), at `t_us`.
+    axes: [outline::Cv1; 3],
+    /// Time of the last fused measurement, µs.
+    t_us: u64,
+    /// The last left and right outline boxes, px.
+    boxes: [[f32; 4]; 2],
+    /// Measurements dropped in a row by the gate.
+    misses: u32,
 }
 
 /// The shared machinery both modalities run through.
@@ -391,8 +427,7 @@ struct Engine {
     search_cost: Vec<u32>,
     qx: Vec<f32>,
     qy: Vec<f32>,
-    ex: Vec<f32>,
-    ey: Vec<f32>,
+    outliner: outline::Outliner,
     d_min_px: f32,
     d_max_px: f32,
 }
@@ -455,8 +490,7 @@ impl M3d {
                 search_cost: vec![0; 2 * ((d_max_px as usize) / top + 2)],
                 qx: Vec::with_capacity(config.max_features),
                 qy: Vec::with_capacity(config.max_features),
-                ex: Vec::with_capacity(config.event_window_max_events),
-                ey: Vec::with_capacity(config.event_window_max_events),
+                outliner: outline::Outliner::new(w, h),
                 d_min_px,
                 d_max_px,
             },
@@ -539,6 +573,8 @@ impl M3d {
             t.feats.clear();
             t.have_prev = false;
             t.last_disp = None;
+            t.outline = None;
+            t.last_t_us = None;
         }
     }
 }
@@ -561,11 +597,11 @@ impl Engine {
             self.select_target(t);
             out.cluster_len = t.members.len();
             self.triangulate(t, cur, &mut out);
-            if let (Some(s), true) = (sites, self.cfg.centre_from_events) {
-                self.silhouette_centre(t, s, &mut out);
-            }
         } else {
             t.members.clear();
+        }
+        if let (Some(s), true) = (sites, self.cfg.centre_from_events) {
+            self.silhouette_centre(t, s, t_us, &mut out);
         }
         t.have_prev = true;
         if t.feats.len() < self.cfg.min_features {
@@ -774,122 +810,156 @@ impl Engine {
     /// object (the cube) the outline in each view is (up to perspective) symmetric about the projection
     /// of the object's centre, so the centres of the left and right event outlines are the projections
     /// of the 3D centre, and their disparity is the centre's — not the visible surface's, which the
-    /// feature disparities measure (a surface is up to half the object nearer). The outline is taken
-    /// as the robust box ([`SILHOUETTE_QUANTILE`]) of this window's filtered events inside a region
-    /// around the cluster (left) and the same region shifted by the feature disparity (right).
+    /// feature disparities measure (a surface is up to half the object nearer). Each outline is the
+    /// robust box ([`outline`]) of this window's filtered events, settled from a seed region: the
+    /// last outline moved by the filter's velocity, or at the start the cluster's box (left) and that
+    /// box shifted by the feature disparity (right). Its centre is the angle bisector of the box edges
+    /// (perspective-free for a sphere).
     ///
-    /// One window's outline is noisy (a few hundred events, integer pixels), the features' centre and
-    /// disparity are precise but biased. So the outline only measures the bias: the differences
-    /// (feature − outline) in disparity and in 2D centre are averaged over windows (exponentially,
-    /// [`OUTLINE_EMA`]) and subtracted from the feature measurements.
-    fn silhouette_centre(&mut self, t: &mut Track, sites: [&[u32]; 2], out: &mut M3dOutput) {
-        let (Some(c_feat), Some(d_feat)) = (out.centroid_left_px, out.disparity_px) else {
-            return;
-        };
-        if let Some(m) = self.outline_measure(t, sites, out) {
-            let now = [c_feat[0] - m[0], c_feat[1] - m[1], d_feat - m[2]];
-            t.outline_bias = Some(match t.outline_bias {
-                Some(b) => [
-                    b[0] + OUTLINE_EMA * (now[0] - b[0]),
-                    b[1] + OUTLINE_EMA * (now[1] - b[1]),
-                    b[2] + OUTLINE_EMA * (now[2] - b[2]),
-                ],
-                None => now,
-            });
-        }
-        let Some(b) = t.outline_bias else {
-            return;
-        };
-        let c = [c_feat[0] - b[0], c_feat[1] - b[1]];
-        let d = d_feat - b[2];
-        let Some(z) = self.calib.depth_from_disparity(d) else {
-            return;
-        };
-        if !(z >= self.cfg.depth_min_m && z <= self.cfg.depth_max_m) {
-            out.centre_cam_m = None;
-            return;
-        }
-        let p = self.calib.unproject(c, z);
-        out.centroid_left_px = Some(c);
-        out.disparity_px = Some(d);
-        out.centre_cam_m = Some(Vector3::new(p[0], p[1], p[2]));
-    }
-
-    /// This window's outline centre (left, px) and outline disparity (px), when both outlines exist
-    /// and agree.
-    fn outline_measure(
+    /// One window's outline is noisy (a few hundred to thousands of events on integer pixels, the
+    /// quantiles move with which edges fired), so the left centre and the disparity, (u, v, d), feed
+    /// constant-velocity Kalman filters; a window's events describe the object on average at its
+    /// mid-time, so the measurement is taken there and the output is the filter's prediction for the
+    /// window's end, `t_us`. Without a measurement the prediction is held for [`OUTLINE_HOLD_US`].
+    fn silhouette_centre(
         &mut self,
         t: &mut Track,
         sites: [&[u32]; 2],
-        out: &M3dOutput,
-    ) -> Option<[f64; 3]> {
-        let (Some(bb), Some(d0)) = (out.bbox_left_px, out.disparity_px) else {
-            return None;
+        t_us: u64,
+        out: &mut M3dOutput,
+    ) {
+        let window_us = t.last_t_us.map_or(0, |p| t_us.saturating_sub(p));
+        t.last_t_us = Some(t_us);
+        let t_meas = t_us - window_us / 2;
+        if let Some(f) = &t.outline {
+            if t_us.saturating_sub(f.t_us) > OUTLINE_HOLD_US || f.misses >= OUTLINE_MAX_MISSES {
+                t.outline = None;
+            }
+        }
+        if let Some((z, r, boxes)) = self.outline_measure(t, sites, t_meas, out) {
+            match &mut t.outline {
+                Some(f) if t_meas >= f.t_us => {
+                    let dt = (t_meas - f.t_us) as f64 * 1e-6;
+                    let mut pred = f.axes;
+                    for a in &mut pred {
+                        a.predict(dt, OUTLINE_Q_PX2_S3);
+                    }
+                    let nis = (0..3).map(|k| pred[k].nis(z[k], r[k])).fold(0.0, f64::max);
+                    if nis <= OUTLINE_GATE_NIS {
+                        for k in 0..3 {
+                            pred[k].update(z[k], r[k]);
+                        }
+                        f.axes = pred;
+                        f.t_us = t_meas;
+                        f.boxes = boxes;
+                        f.misses = 0;
+                    } else {
+                        f.misses += 1;
+                    }
+                }
+                Some(_) => {}
+                None => {
+                    let v_var = OUTLINE_V0_PX_S * OUTLINE_V0_PX_S;
+                    t.outline = Some(OutlineFilter {
+                        axes: [
+                            outline::Cv1::new(z[0], r[0], v_var),
+                            outline::Cv1::new(z[1], r[1], v_var),
+                            outline::Cv1::new(z[2], r[2], v_var),
+                        ],
+                        t_us: t_meas,
+                        boxes,
+                        misses: 0,
+                    });
+                }
+            }
+        }
+        let Some(f) = &t.outline else {
+            return;
         };
-        let d0 = d0 as f32;
-        let (bw, bh) = (bb[2] - bb[0], bb[3] - bb[1]);
-        let mx = bw * SILHOUETTE_MARGIN + 3.0;
-        let my = bh * SILHOUETTE_MARGIN + 3.0;
-        let roi_l = [bb[0] - mx, bb[1] - my, bb[2] + mx, bb[3] + my];
-        // The right outline may sit a few pixels off the surface disparity: widen in x.
-        let dx = 0.1 * d0 + 2.0;
-        let roi_r = [roi_l[0] - d0 - dx, roi_l[1], roi_l[2] - d0 + dx, roi_l[3]];
-        let w = self.calib.width as usize;
+        let dt = t_us.saturating_sub(f.t_us) as f64 * 1e-6;
+        let at = |k: usize| f.axes[k].x + f.axes[k].v * dt;
+        let (c, d) = ([at(0), at(1)], at(2));
+        let z = self.calib.depth_from_disparity(d);
+        match z {
+            Some(z) if z >= self.cfg.depth_min_m && z <= self.cfg.depth_max_m => {
+                let p = self.calib.unproject(c, z);
+                out.centroid_left_px = Some(c);
+                out.disparity_px = Some(d);
+                out.centre_cam_m = Some(Vector3::new(p[0], p[1], p[2]));
+            }
+            _ => out.centre_cam_m = None,
+        }
+    }
+
+    /// This window's outline measurement: (u, v) of the left outline centre and the outline
+    /// disparity d (px), their variances (px²) and the two boxes; `None` when an outline is missing,
+    /// cut by the image border, or the two disagree in row or disparity.
+    fn outline_measure(
+        &mut self,
+        t: &Track,
+        sites: [&[u32]; 2],
+        t_meas: u64,
+        out: &M3dOutput,
+    ) -> Option<([f64; 3], [f64; 3], [[f32; 4]; 2])> {
+        let (seed_l, seed_r) = match &t.outline {
+            Some(f) => {
+                let dt = t_meas.saturating_sub(f.t_us) as f32 * 1e-6;
+                let (du, dv) = (f.axes[0].v as f32 * dt, f.axes[1].v as f32 * dt);
+                let dd = f.axes[2].v as f32 * dt;
+                let mv = |r: [f32; 4], dx: f32| {
+                    outline::grow(
+                        [r[0] + dx, r[1] + dv, r[2] + dx, r[3] + dv],
+                        OUTLINE_GROW_REL,
+                        OUTLINE_GROW_PX,
+                    )
+                };
+                (mv(f.boxes[0], du), mv(f.boxes[1], du - dd))
+            }
+            None => {
+                let (bb, d0) = (out.bbox_left_px?, out.disparity_px? as f32);
+                let l = outline::grow(bb, OUTLINE_SEED_REL, OUTLINE_SEED_PX);
+                let dx = 0.1 * d0 + 2.0;
+                (l, [l[0] - d0 - dx, l[1], l[2] - d0 + dx, l[3]])
+            }
+        };
+        let q = SILHOUETTE_QUANTILE;
+        let g = (OUTLINE_GROW_REL, OUTLINE_GROW_PX);
+        let bl =
+            self.outliner
+                .settle(sites[0], seed_l, q, MIN_OUTLINE_EVENTS, OUTLINE_ROUNDS, g)?;
+        let br =
+            self.outliner
+                .settle(sites[1], seed_r, q, MIN_OUTLINE_EVENTS, OUTLINE_ROUNDS, g)?;
         // An outline cut by the image border is not centred on the object: no measurement.
         let (wf, hf) = (
             self.calib.width as f32 - 1.0,
             self.calib.height as f32 - 1.0,
         );
-        let inside = |r: [f32; 4]| r[0] >= 0.0 && r[1] >= 0.0 && r[2] <= wf && r[3] <= hf;
-        if !inside(roi_l) || !inside(roi_r) {
+        let inside = |r: [f32; 4]| r[0] > 1.0 && r[1] > 1.0 && r[2] < wf - 1.0 && r[3] < hf - 1.0;
+        if !inside(bl.rect) || !inside(br.rect) {
             return None;
         }
-        let cl = self.outline_centre(sites[0], w, roi_l)?;
-        let cr = self.outline_centre(sites[1], w, roi_r)?;
+        let (fx, fy, cx, cy) = (self.calib.fx, self.calib.fy, self.calib.cx, self.calib.cy);
+        let centre = |r: [f32; 4]| {
+            [
+                outline::bisect(f64::from(r[0]), f64::from(r[2]), fx, cx),
+                outline::bisect(f64::from(r[1]), f64::from(r[3]), fy, cy),
+            ]
+        };
+        let (cl, cr) = (centre(bl.rect), centre(br.rect));
         let d = cl[0] - cr[0];
         if (cl[1] - cr[1]).abs() > f64::from(SILHOUETTE_ROW_TOL_PX)
-            || !(d > 0.5 * f64::from(d0) && d < 1.5 * f64::from(d0))
+            || !(d >= f64::from(self.d_min_px) && d <= f64::from(self.d_max_px))
         {
             return None;
         }
-        // This window's events are on average half a window old: advance by the outline's velocity.
-        let c = match t.last_outline {
-            Some(p) => [cl[0] + 0.5 * (cl[0] - p[0]), cl[1] + 0.5 * (cl[1] - p[1])],
-            None => cl,
-        };
-        t.last_outline = Some(cl);
-        Some([c[0], c[1], d])
-    }
-
-    /// Robust box centre of the `sites` (row-major pixel indices, image width `w`) inside `roi`
-    /// `[x0, y0, x1, y1]`; `None` with fewer than [`MIN_OUTLINE_EVENTS`].
-    fn outline_centre(&mut self, sites: &[u32], w: usize, roi: [f32; 4]) -> Option<[f64; 2]> {
-        self.ex.clear();
-        self.ey.clear();
-        for &i in sites {
-            let (x, y) = ((i as usize % w) as f32, (i as usize / w) as f32);
-            if x >= roi[0]
-                && x <= roi[2]
-                && y >= roi[1]
-                && y <= roi[3]
-                && self.ex.len() < self.ex.capacity()
-            {
-                self.ex.push(x);
-                self.ey.push(y);
-            }
-        }
-        let n = self.ex.len();
-        if n < MIN_OUTLINE_EVENTS {
-            return None;
-        }
-        let lo = ((n - 1) as f32 * SILHOUETTE_QUANTILE + 0.5) as usize;
-        let hi = n - 1 - lo;
-        let mid = |v: &mut [f32]| {
-            let a = *v.select_nth_unstable_by(lo, f32::total_cmp).1;
-            let b = *v.select_nth_unstable_by(hi, f32::total_cmp).1;
-            0.5 * (f64::from(a) + f64::from(b))
-        };
-        Some([mid(&mut self.ex), mid(&mut self.ey)])
+        let var = |n: usize| OUTLINE_VAR_PX2 * (OUTLINE_REF_EVENTS / n as f64).max(1.0);
+        let (vl, vr) = (var(bl.n), var(br.n));
+        Some((
+            [cl[0], 0.5 * (cl[1] + cr[1]), d],
+            [vl, 0.5 * (vl + vr), vl + vr],
+            [bl.rect, br.rect],
+        ))
     }
 
     /// The 2D centre ([`Centre2d`]) of the member points, each read by `at(feature, previous position)`.
