@@ -97,6 +97,14 @@ fn windows(scene: SceneKind, name: &str, seconds: f64) -> Windows {
     w
 }
 
+/// CPU time of this thread, ns (Linux schedstat).
+fn cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
+}
+
 fn q(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v[((v.len() - 1) as f64 * p).round() as usize]
@@ -125,9 +133,12 @@ fn diagnose() {
     let mut missing = [0usize; 4];
     let dump = std::env::var_os("M3D_DIAG_DUMP").is_some();
     let start = std::time::Instant::now();
+    let mut cpu = 0u64;
     for (k, (l, r)) in wins.iter().enumerate() {
         let t = (k as u64 + 1) * WINDOW_US;
+        let c0 = cpu_ns();
         let out = m3d.step_events(l, r, t);
+        cpu += cpu_ns() - c0;
         if t < 50_000 {
             continue;
         }
@@ -197,8 +208,19 @@ fn diagnose() {
             rows[b].push(row);
         }
     }
+    let st = m3d.take_lk_stats();
+    let nw = wins.len() as f64;
+    println!(
+        "LK per step: points {:.0} templates {:.0} iterations {:.0}",
+        st.points as f64 / nw,
+        st.templates as f64 / nw,
+        st.iterations as f64 / nw
+    );
     let el = start.elapsed().as_secs_f64() / wins.len() as f64 * 1e3;
-    println!("scene {scene_name}: {el:.3} ms per step (debug info only)");
+    println!(
+        "scene {scene_name}: {el:.3} ms per step wall, {:.3} ms CPU",
+        cpu as f64 / wins.len() as f64 * 1e-6
+    );
     let names = ["Regular", "Medium", "Faster", "Extreme"];
     for b in 0..4 {
         let r = &rows[b];

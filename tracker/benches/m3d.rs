@@ -11,11 +11,39 @@ use posestreamer_tracker::m3d::cluster::{ClusterParams, Clusterer};
 use posestreamer_tracker::m3d::{M3d, M3dConfig};
 use std::hint::black_box;
 
+/// CPU time of this thread, ns (Linux schedstat; 0 elsewhere): a load-independent figure beside
+/// criterion's wall-clock one on a shared machine.
+fn cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
+}
+
 fn bench(cr: &mut Criterion) {
     let scene = Scene::new(5, 6.0);
     let windows = event_windows(&scene, 0, 2000, 200);
     let mut m3d = M3d::new(M3dConfig::default(), scene.calib).unwrap();
     // Warm up the tracks over the first windows, then cycle through the rest.
+    for (t, l, r) in &windows[..20] {
+        m3d.step_events(l, r, *t);
+    }
+    m3d.take_lk_stats();
+    let c0 = cpu_ns();
+    for (t, l, r) in &windows[20..] {
+        m3d.step_events(l, r, *t);
+    }
+    let cpu_ms = (cpu_ns() - c0) as f64 * 1e-6;
+    let st = m3d.take_lk_stats();
+    let steps = (windows.len() - 20) as f64;
+    println!(
+        "one pass: {:.3} ms CPU per step; LK per step: points {:.0}, templates {:.0}, iterations {:.0}",
+        cpu_ms / steps,
+        st.points as f64 / steps,
+        st.templates as f64 / steps,
+        st.iterations as f64 / steps
+    );
+    let mut m3d = M3d::new(M3dConfig::default(), scene.calib).unwrap();
     for (t, l, r) in &windows[..20] {
         m3d.step_events(l, r, *t);
     }

@@ -137,13 +137,29 @@ impl Lk {
         next_pts: &mut [[f32; 2]],
         status: &mut [bool],
     ) {
+        self.track_levels(prev, next, prev_pts, next_pts, status, usize::MAX);
+    }
+
+    /// [`Lk::track`] on at most the `max_levels` finest levels (see [`Lk::track_point_levels`]).
+    ///
+    /// # Panics
+    /// If the three slices differ in length (a caller bug).
+    pub fn track_levels(
+        &mut self,
+        prev: &Pyramid,
+        next: &Pyramid,
+        prev_pts: &[[f32; 2]],
+        next_pts: &mut [[f32; 2]],
+        status: &mut [bool],
+        max_levels: usize,
+    ) {
         assert!(prev_pts.len() == next_pts.len() && prev_pts.len() == status.len());
         for ((p, q), s) in prev_pts
             .iter()
             .zip(next_pts.iter_mut())
             .zip(status.iter_mut())
         {
-            match self.track_point(prev, next, *p, *q) {
+            match self.track_point_levels(prev, next, *p, *q, max_levels) {
                 Ok(r) => {
                     *q = r;
                     *s = true;

@@ -73,6 +73,11 @@ const OUTLINE_GATE_NIS: f64 = 25.0;
 const OUTLINE_MAX_MISSES: u32 = 5;
 /// The filter's prediction is reported at most this long after its last measurement, µs.
 const OUTLINE_HOLD_US: u64 = 50_000;
+/// Pyramid levels of the backward track of the forward–backward check. It starts from the forward
+/// result minus the point's last motion, within a pixel or two of the start for a correct forward
+/// track, so the finest level converges; from a wrong forward match the coarse levels are not
+/// needed to fail the check (the round trip ends far from the start either way).
+const FB_LEVELS: usize = 1;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
 /// Half side of the search patches at the top pyramid level, px.
@@ -596,7 +601,7 @@ impl Engine {
             out.tracked = t.feats.len();
             self.select_target(t);
             out.cluster_len = t.members.len();
-            self.triangulate(t, cur, &mut out);
+            self.triangulate(t, cur, sites.is_some(), &mut out);
         } else {
             t.members.clear();
         }
@@ -627,16 +632,18 @@ impl Engine {
             &mut t.ok_fwd[..n],
         );
         // The backward track starts from the same constant-velocity prediction, reversed, never from
-        // the known answer p (which would pull a wrong forward match back and pass the check).
+        // the known answer p (which would pull a wrong forward match back and pass the check); it
+        // runs on the finest [`FB_LEVELS`] only.
         for (i, f) in t.feats.iter().enumerate() {
             t.back_pts[i] = [t.next_pts[i][0] - f.vel[0], t.next_pts[i][1] - f.vel[1]];
         }
-        self.lk.track(
+        self.lk.track_levels(
             &t.left[cur],
             &t.left[prev],
             &t.next_pts[..n],
             &mut t.back_pts[..n],
             &mut t.ok_back[..n],
+            FB_LEVELS,
         );
         let fb2 = self.cfg.lk_fb_threshold_px * self.cfg.lk_fb_threshold_px;
         let img = t.left[cur].level(0);
@@ -719,8 +726,9 @@ impl Engine {
     }
 
     /// Matches the cluster's points left → right along the epipolar line (LK from the last disparity),
-    /// takes the median disparity and triangulates the centroid with Eq. (2).
-    fn triangulate(&mut self, t: &mut Track, cur: usize, out: &mut M3dOutput) {
+    /// takes the median disparity and triangulates the centroid with Eq. (2). `events`: an event
+    /// window (see the outline filter below).
+    fn triangulate(&mut self, t: &mut Track, cur: usize, events: bool, out: &mut M3dOutput) {
         if t.members.len() < MIN_CLUSTER_POINTS {
             return;
         }
@@ -747,6 +755,21 @@ impl Engine {
         ];
         out.centroid_left_px = Some(centroid);
         out.bbox_left_px = Some(bb);
+        // A live outline filter gives the event window's centre and disparity (see
+        // `silhouette_centre`): the feature disparities would be overwritten, so they are not
+        // measured. The filter's disparity is the prior for when they are needed again (the
+        // object's surface is within its size of the centre: the full pyramid refines it).
+        if let Some(f) = t
+            .outline
+            .as_ref()
+            .filter(|_| events && self.cfg.centre_from_events)
+        {
+            for &m in &t.members {
+                t.feats[usize::from(m)].disp = f32::NAN;
+            }
+            t.last_disp = Some(f.axes[2].x as f32);
+            return;
+        }
         let prior = match t.last_disp {
             Some(d) => Some(d),
             None => self.search_disparity(t, cur),
