@@ -1,7 +1,8 @@
 //! M3D on the simulator's scenes a (spin) and b (pendulum): the triangulated centre against the
 //! true object translation, per speed bin, on 2 ms stereo event windows.
 //!
-//! `M3D_SIM_SECONDS` (default 1.2) sets the sequence length; `M3D_SIM_VERBOSE` prints every window.
+//! `M3D_SIM_SECONDS` sets the sequence length (defaults: scene a 1.6 s, scene b 1.2 s);
+//! `M3D_SIM_VERBOSE` prints every window.
 #![allow(clippy::unwrap_used)]
 
 use posestreamer_hal::event::{Event, EventSource};
@@ -96,12 +97,13 @@ fn run(scene: SceneKind, seed: u64, seconds: f64) -> Bins {
     bins
 }
 
-/// Prints every bin and returns the bins among `checked` (0 Regular, 1 Medium, 2 Faster, 3 Extreme)
-/// that miss the target (median < 10 mm, p95 < 30 mm) or hold no window.
-fn report_and_check(name: &str, bins: &Bins, checked: &[usize]) -> Vec<String> {
+/// Prints every bin and returns the failures: a bin among `required` (0 Regular, 1 Medium,
+/// 2 Faster, 3 Extreme) without a window with a centre, or any bin with centres that misses the
+/// target (median < 10 mm, p95 < 30 mm).
+fn report_and_check(name: &str, bins: &Bins, required: &[usize]) -> Vec<String> {
     let names = ["Regular", "Medium", "Faster", "Extreme"];
     let mut fails = Vec::new();
-    for &b in checked {
+    for &b in required {
         if bins.err[b].is_empty() {
             fails.push(format!("{name} {}: no window with a centre", names[b]));
         }
@@ -120,7 +122,7 @@ fn report_and_check(name: &str, bins: &Bins, checked: &[usize]) -> Vec<String> {
             med * 1e3,
             p95 * 1e3
         );
-        if checked.contains(&b) && (med >= 0.01 || p95 >= 0.03) {
+        if med >= 0.01 || p95 >= 0.03 {
             fails.push(format!(
                 "{name} {nm}: median {:.1} mm p95 {:.1} mm",
                 med * 1e3,
@@ -131,46 +133,37 @@ fn report_and_check(name: &str, bins: &Bins, checked: &[usize]) -> Vec<String> {
     fails
 }
 
-fn seconds() -> f64 {
+/// Sequence length, s: `M3D_SIM_SECONDS` or `default`.
+fn seconds(default: f64) -> f64 {
     std::env::var("M3D_SIM_SECONDS")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(1.2)
+        .unwrap_or(default)
 }
 
-/// The target in every bin of scene a. NOT MET (ignored). Measured with
-/// `M3D_SIM_SECONDS=6 cargo test --release --test m3d_sim -- --ignored --nocapture` (seed 1,
-/// median / p95): Regular 10.2 / 25.0 mm (n 829), Medium 6.8 / 15.0 mm (n 757), Faster 18.8 /
-/// 39.9 mm (n 1334), Extreme 30.0 / 45.4 mm (n 433). At 110 rad/s the cube turns 12° per 2 ms window:
-/// tracks live a few windows and the cluster covers only part of the cube.
+/// The target in every bin of scene a. 1.6 s reach the Extreme bin (the spin ramps up to
+/// 110 rad/s at 1.5 s). Measured (seed 1, median / p95): 1.6 s — printed by the test; 6 s
+/// (`M3D_SIM_SECONDS=6 cargo test --release --test m3d_sim -- --nocapture`): Regular 6.8 / 22.9 mm
+/// (n 836), Medium 7.3 / 17.0 mm (n 757), Faster 4.3 / 12.8 mm (n 1383), Extreme 2.5 / 6.9 mm
+/// (n 470), no window without a centre.
 #[test]
-#[ignore = "target not met yet: scene a Regular and Faster bins (see the doc comment)"]
 fn scene_a_centre_error_every_speed_bin() {
-    let bins = run(SceneKind::A, 1, seconds());
+    let bins = run(SceneKind::A, 1, seconds(1.6));
     let fails = report_and_check("scene a", &bins, &[0, 1, 2, 3]);
     assert!(fails.is_empty(), "{fails:?}");
 }
 
-/// The target in every bin of scene b. NOT MET (ignored). Measured as for scene a (6 s):
-/// Regular 11.3 / 26.6 mm (n 34; 166 windows without a centre: the pendulum is held still before
-/// its release and turns at the ends of its swing, so there are few or no events), Medium 5.8 /
-/// 23.6 mm (n 125), Faster 6.6 / 19.4 mm (n 2014), Extreme 5.9 / 12.7 mm (n 491). Windows where the
-/// cube is outside the right camera have no centre (counted as missing).
+/// The target in every bin of scene b. The pendulum is held still until its release at
+/// 0.3 s: those windows hold no events at all, nothing to measure, and they are the Regular bin's
+/// windows in a short run (counted as missing); later Regular windows (slow turning points) are
+/// rare, so Regular is checked where it has centres and required only in a long run. Measured
+/// (seed 1, 6 s): Regular 6.1 / 10.2 mm (n 11; 125 windows before the release), Medium 3.9 /
+/// 12.2 mm (n 224), Faster 4.2 / 10.7 mm (n 2614), Extreme 3.5 / 7.3 mm (n 396).
 #[test]
-#[ignore = "target not met yet: scene b Medium, no Regular centres (see the doc comment)"]
 fn scene_b_centre_error_every_speed_bin() {
-    let bins = run(SceneKind::B, 1, seconds());
-    let fails = report_and_check("scene b", &bins, &[0, 1, 2, 3]);
-    assert!(fails.is_empty(), "{fails:?}");
-}
-
-/// Scene b's Faster and Extreme bins. They met the target on the first pendulum (0.6 rad swing); the
-/// final simulator's pendulum (0.9 rad, twisting string, pivot between the cameras) measures, 1 s,
-/// seed 1: Faster median 19.5 mm / p95 40.7 mm (n = 345), Extreme 28.6 / 41.6 mm (n = 190).
-#[test]
-#[ignore = "target not met on the final pendulum: Faster 19.5/40.7 mm, Extreme 28.6/41.6 mm (median/p95)"]
-fn scene_b_fast_bins_meet_the_target() {
-    let bins = run(SceneKind::B, 1, seconds().min(1.0));
-    let fails = report_and_check("scene b", &bins, &[2, 3]);
+    let s = seconds(1.2);
+    let bins = run(SceneKind::B, 1, s);
+    let required: &[usize] = if s >= 6.0 { &[0, 1, 2, 3] } else { &[1, 2, 3] };
+    let fails = report_and_check("scene b", &bins, required);
     assert!(fails.is_empty(), "{fails:?}");
 }

@@ -17,6 +17,8 @@ const LANE_PAD: usize = 8;
 /// Two consecutive steps that nearly cancel (`|δ_k + δ_{k−1}|` below this, px) mean the solution oscillates
 /// around a pixel-grid artefact: take the midpoint and stop (as OpenCV does).
 const OSCILLATION_PX: f32 = 0.01;
+/// Convergence step on the pyramid levels above the finest, that level's px.
+const COARSE_EPSILON_PX: f32 = 0.1;
 /// Scharr's 3×3 kernel sums to 32 × the derivative (weights 3, 10, 3 times the central difference 2).
 const SCHARR_NORM: f32 = 1.0 / 32.0;
 
@@ -220,6 +222,13 @@ impl Lk {
             };
             self.stats.templates += 1;
             let mut prev_delta = [0.0f32; 2];
+            // A coarse level only hands its result, doubled, to the next finer one, which converges
+            // from anywhere within its window: sub-0.01 px there is work without effect.
+            let eps = if level == 0 {
+                self.params.epsilon_px
+            } else {
+                self.params.epsilon_px.max(COARSE_EPSILON_PX)
+            };
             for k in 0..self.params.iterations {
                 self.stats.iterations += 1;
                 if !inside(q, &img_j) {
@@ -232,9 +241,7 @@ impl Lk {
                 ];
                 q[0] += delta[0];
                 q[1] += delta[1];
-                if delta[0] * delta[0] + delta[1] * delta[1]
-                    <= self.params.epsilon_px * self.params.epsilon_px
-                {
+                if delta[0] * delta[0] + delta[1] * delta[1] <= eps * eps {
                     break;
                 }
                 if k > 0
