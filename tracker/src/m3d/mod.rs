@@ -78,6 +78,11 @@ const OUTLINE_HOLD_US: u64 = 50_000;
 /// track, so the finest level converges; from a wrong forward match the coarse levels are not
 /// needed to fail the check (the round trip ends far from the start either way).
 const FB_LEVELS: usize = 1;
+/// Pyramid levels of the forward track on event windows. A window lasts a few ms, so a point moves
+/// a few pixels beyond its constant-velocity prediction at most (the cube's fastest vertices in
+/// scene a: about 3 px per 2 ms in all), well inside the ±2 · window / 2 px that two levels
+/// capture; the RGB track keeps the configured pyramid for its larger inter-frame motion.
+const EVENT_LK_LEVELS: usize = 2;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
 /// Half side of the search patches at the top pyramid level, px.
@@ -377,6 +382,8 @@ struct Track {
     /// Event frames only: a track whose 3×3 neighbourhood in the new image is all below this grey
     /// level sits where no event fired recently (it slid off the moving edges) and is dropped; 0 = off.
     min_support: u8,
+    /// Pyramid levels of the forward track (event windows: at most [`EVENT_LK_LEVELS`]).
+    fwd_levels: usize,
 }
 
 impl Track {
@@ -403,6 +410,7 @@ impl Track {
             last_t_us: None,
             lag_steps,
             min_support,
+            fwd_levels: usize::MAX,
         }
     }
 }
@@ -501,13 +509,16 @@ impl M3d {
             },
             ev_left: EventFrame::new(w, h, config.event_window_max_events),
             ev_right: EventFrame::new(w, h, config.event_window_max_events),
-            events: Track::new(
-                w,
-                h,
-                &config,
-                event_frame::TRACE_LAG_WINDOWS,
-                EVENT_MIN_SUPPORT,
-            ),
+            events: Track {
+                fwd_levels: EVENT_LK_LEVELS,
+                ..Track::new(
+                    w,
+                    h,
+                    &config,
+                    event_frame::TRACE_LAG_WINDOWS,
+                    EVENT_MIN_SUPPORT,
+                )
+            },
             frames: Track::new(w, h, &config, 0.0, 0),
             gray: image::GrayImage::new(w, h),
         })
@@ -624,12 +635,13 @@ impl Engine {
             t.prev_pts[i] = f.pos;
             t.next_pts[i] = [f.pos[0] + f.vel[0], f.pos[1] + f.vel[1]];
         }
-        self.lk.track(
+        self.lk.track_levels(
             &t.left[prev],
             &t.left[cur],
             &t.prev_pts[..n],
             &mut t.next_pts[..n],
             &mut t.ok_fwd[..n],
+            t.fwd_levels,
         );
         // The backward track starts from the same constant-velocity prediction, reversed, never from
         // the known answer p (which would pull a wrong forward match back and pass the check); it
