@@ -235,6 +235,44 @@ fn pyr_down(src: &GrayImage, dst: &mut GrayImage, acc: &mut [u16]) {
 mod test {
     use super::*;
 
+    /// The plain definition: blur with reflected borders, then keep the even pixels.
+    fn pyr_down_reference(src: &GrayImage, w: usize, h: usize) -> Vec<u8> {
+        let k = [1u32, 4, 6, 4, 1];
+        let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
+        let mut out = vec![0u8; dw * dh];
+        for y in 0..dh {
+            for x in 0..dw {
+                let mut t = 0u32;
+                for (j, kj) in k.iter().enumerate() {
+                    for (i, ki) in k.iter().enumerate() {
+                        let yy = reflect101(2 * y as isize + j as isize - 2, h);
+                        let xx = reflect101(2 * x as isize + i as isize - 2, w);
+                        t += kj * ki * u32::from(src.data[yy * w + xx]);
+                    }
+                }
+                out[y * dw + x] = ((t + 128) >> 8) as u8;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn pyr_down_matches_the_definition() {
+        for (w, h) in [(346, 260), (33, 20), (5, 5), (6, 7), (2, 3), (1, 1)] {
+            let mut p = Pyramid::new(w, h, 2);
+            let mut s = 7u32;
+            let img: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                    (s >> 23) as u8
+                })
+                .collect();
+            assert!(p.build(&img));
+            let want = pyr_down_reference(&p.levels[0], w, h);
+            assert_eq!(p.level(1).data, &want[..], "{w}x{h}");
+        }
+    }
+
     #[test]
     fn level_sizes_round_up() {
         assert_eq!(level_size(346, 260, 0), (346, 260));
