@@ -429,6 +429,17 @@ struct OutlineFilter {
     misses: u32,
 }
 
+/// One window's outline measurement (see `Engine::outline_measure`).
+#[derive(Clone, Copy, Debug)]
+struct OutlineMeasurement {
+    /// u, v of the left outline centre and the outline disparity d, px.
+    z: [f64; 3],
+    /// Their variances, px².
+    var: [f64; 3],
+    /// The left and right outline boxes, px.
+    boxes: [[f32; 4]; 2],
+}
+
 /// The shared machinery both modalities run through.
 #[derive(Clone, Debug)]
 struct Engine {
@@ -871,7 +882,9 @@ impl Engine {
                 t.outline = None;
             }
         }
-        if let Some((z, r, boxes)) = self.outline_measure(t, sites, t_meas, out) {
+        if let Some(OutlineMeasurement { z, var: r, boxes }) =
+            self.outline_measure(t, sites, t_meas, out)
+        {
             match &mut t.outline {
                 Some(f) if t_meas >= f.t_us => {
                     let dt = (t_meas - f.t_us) as f64 * 1e-6;
@@ -935,7 +948,7 @@ impl Engine {
         sites: [&[u32]; 2],
         t_meas: u64,
         out: &M3dOutput,
-    ) -> Option<([f64; 3], [f64; 3], [[f32; 4]; 2])> {
+    ) -> Option<OutlineMeasurement> {
         let (seed_l, seed_r) = match &t.outline {
             Some(f) => {
                 let dt = t_meas.saturating_sub(f.t_us) as f32 * 1e-6;
@@ -990,11 +1003,11 @@ impl Engine {
         }
         let var = |n: usize| OUTLINE_VAR_PX2 * (OUTLINE_REF_EVENTS / n as f64).max(1.0);
         let (vl, vr) = (var(bl.n), var(br.n));
-        Some((
-            [cl[0], 0.5 * (cl[1] + cr[1]), d],
-            [vl, 0.5 * (vl + vr), vl + vr],
-            [bl.rect, br.rect],
-        ))
+        Some(OutlineMeasurement {
+            z: [cl[0], 0.5 * (cl[1] + cr[1]), d],
+            var: [vl, 0.5 * (vl + vr), vl + vr],
+            boxes: [bl.rect, br.rect],
+        })
     }
 
     /// The 2D centre ([`Centre2d`]) of the member points, each read by `at(feature, previous position)`.
