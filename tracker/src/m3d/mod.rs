@@ -10,8 +10,10 @@
 //!
 //! Frames and units: pixels of the rectified left (or right) image, (0, 0) at the centre of the
 //! top-left pixel; the centre is in the left camera frame (x right, y down, z forward), metres.
-//! Everything is allocated in [`M3d::new`]; a step allocates nothing and its work is bounded by the
-//! configuration (features, levels, iterations, window, events per window).
+//! On event windows the centre itself comes from the object's event outline in both eyes
+//! ([`outline`]), filtered over windows; the features give the outline's first region and the
+//! cluster. Everything is allocated in [`M3d::new`]; a step allocates nothing and its work is
+//! bounded by the configuration (features, levels, iterations, window, events per window).
 
 pub mod cluster;
 pub mod event_frame;
@@ -321,8 +323,10 @@ pub enum Side {
 pub struct M3dOutput {
     /// Sensor time of the input, µs (end of the event window, or the left frame's mid-exposure).
     pub t_us: u64,
-    /// The object's 3D centre in the left camera frame, m; `None` without a dominant cluster, enough
-    /// stereo matches, a positive disparity or a depth in the configured range.
+    /// The object's 3D centre in the left camera frame at `t_us`, m; `None` without a dominant
+    /// cluster, enough stereo matches, a positive disparity or a depth in the configured range. On
+    /// event windows with [`M3dConfig::centre_from_events`], once an outline was measured: the outline
+    /// filter's centre predicted to the window's end (see `Engine::silhouette_centre`).
     pub centre_cam_m: Option<Vector3<f64>>,
     /// Centroid of the dominant cluster in the left image, px.
     pub centroid_left_px: Option<[f64; 2]>,
