@@ -85,6 +85,10 @@ const FB_LEVELS: usize = 1;
 /// scene a: about 3 px per 2 ms in all), well inside the ±2 · window / 2 px that two levels
 /// capture; the RGB track keeps the configured pyramid for its larger inter-frame motion.
 const EVENT_LK_LEVELS: usize = 2;
+/// Largest LK window on event frames, px. The event image is a blurred edge map (edges a few px
+/// wide): a 15 px window holds enough of an edge crossing to fix both coordinates, and costs about
+/// half of a 21 px one (16 lanes × 15 rows against 24 × 21); the RGB track keeps `lk_window_px`.
+const EVENT_LK_WINDOW_PX: usize = 15;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
 /// Half side of the search patches at the top pyramid level, px.
@@ -114,7 +118,7 @@ pub struct M3dConfig {
     pub feature_min_distance_px: f32,
     /// LK pyramid levels, 1 = none (1..=6).
     pub pyramid_levels: usize,
-    /// LK window side, px, odd (5..=41).
+    /// LK window side, px, odd (5..=41); event frames use at most [`EVENT_LK_WINDOW_PX`].
     pub lk_window_px: usize,
     /// LK iterations per level (1..=100).
     pub lk_iterations: u32,
@@ -388,6 +392,8 @@ struct Track {
     min_support: u8,
     /// Pyramid levels of the forward track (event windows: at most [`EVENT_LK_LEVELS`]).
     fwd_levels: usize,
+    /// The event track (LK with the event window, see [`EVENT_LK_WINDOW_PX`]).
+    events: bool,
 }
 
 impl Track {
@@ -415,6 +421,7 @@ impl Track {
             lag_steps,
             min_support,
             fwd_levels: usize::MAX,
+            events: false,
         }
     }
 }
@@ -450,6 +457,8 @@ struct Engine {
     cfg: M3dConfig,
     calib: StereoCalib,
     lk: Lk,
+    /// LK of the event track: window at most [`EVENT_LK_WINDOW_PX`].
+    lk_events: Lk,
     clusterer: Clusterer,
     detector: Detector,
     search_cost: Vec<u32>,
@@ -508,11 +517,16 @@ impl M3d {
             epsilon_px: config.lk_epsilon_px,
             min_eig: config.lk_min_eig,
         });
+        let lk_events = Lk::new(LkParams {
+            window_px: config.lk_window_px.min(EVENT_LK_WINDOW_PX),
+            ..*lk.params()
+        });
         Ok(Self {
             engine: Engine {
                 cfg: config,
                 calib,
                 lk,
+                lk_events,
                 clusterer: Clusterer::new(config.max_features),
                 detector: Detector::new(w, h, config.feature_min_distance_px, config.max_features),
                 search_cost: vec![0; 2 * ((d_max_px as usize) / top + 2)],
@@ -526,6 +540,7 @@ impl M3d {
             ev_right: EventFrame::new(w, h, config.event_window_max_events),
             events: Track {
                 fwd_levels: EVENT_LK_LEVELS,
+                events: true,
                 ..Track::new(
                     w,
                     h,
@@ -541,7 +556,15 @@ impl M3d {
 
     /// LK work counters since the last call (points, templates, iterations), reset to zero.
     pub fn take_lk_stats(&mut self) -> lk::LkStats {
-        self.engine.lk.take_stats()
+        let (a, b) = (
+            self.engine.lk.take_stats(),
+            self.engine.lk_events.take_stats(),
+        );
+        lk::LkStats {
+            points: a.points + b.points,
+            templates: a.templates + b.templates,
+            iterations: a.iterations + b.iterations,
+        }
     }
 
     /// The configuration in use.
@@ -650,7 +673,12 @@ impl Engine {
             t.prev_pts[i] = f.pos;
             t.next_pts[i] = [f.pos[0] + f.vel[0], f.pos[1] + f.vel[1]];
         }
-        self.lk.track_levels(
+        let lk = if t.events {
+            &mut self.lk_events
+        } else {
+            &mut self.lk
+        };
+        lk.track_levels(
             &t.left[prev],
             &t.left[cur],
             &t.prev_pts[..n],
@@ -664,7 +692,7 @@ impl Engine {
         for (i, f) in t.feats.iter().enumerate() {
             t.back_pts[i] = [t.next_pts[i][0] - f.vel[0], t.next_pts[i][1] - f.vel[1]];
         }
-        self.lk.track_levels(
+        lk.track_levels(
             &t.left[cur],
             &t.left[prev],
             &t.next_pts[..n],
@@ -816,9 +844,12 @@ impl Engine {
                 continue;
             };
             let guess = [f.pos[0] - guess_d, f.pos[1]];
-            let m = self
-                .lk
-                .track_point_levels(&t.left[cur], &t.right[cur], f.pos, guess, levels);
+            let lk = if t.events {
+                &mut self.lk_events
+            } else {
+                &mut self.lk
+            };
+            let m = lk.track_point_levels(&t.left[cur], &t.right[cur], f.pos, guess, levels);
             let d = match m {
                 Ok(q) if libm::fabsf(q[1] - f.pos[1]) <= EPIPOLAR_TOL_PX => f.pos[0] - q[0],
                 _ => f32::NAN,
