@@ -142,8 +142,9 @@ fn seconds(default: f64) -> f64 {
 }
 
 /// The target in every bin of scene a. 1.6 s reach the Extreme bin (the spin ramps up to
-/// 110 rad/s at 1.5 s). Measured (seed 1, median / p95): 1.6 s — printed by the test; 6 s
-/// (`M3D_SIM_SECONDS=6 cargo test --release --test m3d_sim -- --nocapture`): Regular 6.8 / 22.9 mm
+/// 110 rad/s at 1.5 s). Measured (seed 1, median / p95): 1.6 s: Regular 7.8 / 13.6 mm, Medium
+/// 6.0 / 17.1, Faster 4.9 / 12.3, Extreme 3.5 / 8.3; 6 s (`M3D_SIM_SECONDS=6`, or
+/// `M3D_SIM_SECONDS=6 cargo test --release --test m3d_diag -- --ignored`): Regular 6.8 / 22.9 mm
 /// (n 836), Medium 7.3 / 17.0 mm (n 757), Faster 4.3 / 12.8 mm (n 1383), Extreme 2.5 / 6.9 mm
 /// (n 470), no window without a centre.
 #[test]
@@ -157,7 +158,8 @@ fn scene_a_centre_error_every_speed_bin() {
 /// 0.3 s: those windows hold no events at all, nothing to measure, and they are the Regular bin's
 /// windows in a short run (counted as missing); later Regular windows (slow turning points) are
 /// rare, so Regular is checked where it has centres and required only in a long run. Measured
-/// (seed 1, 6 s): Regular 6.1 / 10.2 mm (n 11; 125 windows before the release), Medium 3.9 /
+/// (seed 1), 1.2 s: Medium 9.7 / 9.7 mm (n 2, the first windows after the release, near the
+/// limit), Faster 3.8 / 10.7, Extreme 3.4 / 6.5; 6 s: Regular 6.1 / 10.2 mm (n 11; 125 windows before the release), Medium 3.9 /
 /// 12.2 mm (n 224), Faster 4.2 / 10.7 mm (n 2614), Extreme 3.5 / 7.3 mm (n 396).
 #[test]
 fn scene_b_centre_error_every_speed_bin() {
