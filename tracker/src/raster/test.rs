@@ -13,8 +13,11 @@ const CAM: Camera = Camera {
     cy: 129.5,
 };
 
+const CAM_W: u32 = 346;
+const CAM_H: u32 = 260;
+
 fn full_target() -> RenderTarget {
-    RenderTarget::new(346, 260)
+    RenderTarget::new(CAM_W, CAM_H)
 }
 
 fn pose(axis: [f64; 3], angle_deg: f64, t: [f64; 3]) -> Isometry3<f64> {
@@ -247,16 +250,28 @@ proptest! {
         let p = pose([ax, ay, 0.3], angle, [tx, ty, tz]);
         let mut r = Rasterizer::new(&fine, 64);
         let mut t = full_target();
-        let sf = r.render(&fine, &p, &CAM, &mut t, Passes::ALL);
-        let covered_fine = t.covered_count();
-        prop_assert_eq!(sf.fragments as usize, covered_fine, "double writes");
         let sc = r.render(&coarse, &p, &CAM, &mut t, Passes::ALL);
-        let covered_coarse = t.covered_count();
-        prop_assert_eq!(sc.fragments as usize, covered_coarse);
-        // Intermediate boundary vertices snap by up to 1/512 px off the outer edge line, which may
-        // move a pixel centre lying within that distance; allow a handful of such pixels.
-        let diff = (covered_fine as i64 - covered_coarse as i64).abs();
-        prop_assert!(diff <= 4, "fine {} vs coarse {}", covered_fine, covered_coarse);
+        prop_assert_eq!(sc.fragments as usize, t.covered_count());
+        let (w, h) = (CAM_W as i32, CAM_H as i32);
+        let coarse_map: Vec<bool> = (0..h).flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| t.covered(x, y)).collect();
+        let sf = r.render(&fine, &p, &CAM, &mut t, Passes::ALL);
+        prop_assert_eq!(sf.fragments as usize, t.covered_count(), "double writes");
+        // Intermediate outline vertices snap by up to 1/512 px off the outer edge line, which may
+        // move pixel centres lying within that distance of it (many, along an edge nearly parallel
+        // to a pixel row): a pixel may differ only where the coarse render's outline runs, never
+        // inside (a gap) or away from it.
+        let at = |x: i32, y: i32| x >= 0 && y >= 0 && x < w && y < h && coarse_map[(y * w + x) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                if t.covered(x, y) != at(x, y) {
+                    let on_outline = [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                        .iter()
+                        .any(|&(dx, dy)| at(x + dx, y + dy) != at(x, y));
+                    prop_assert!(on_outline, "pixel ({}, {}) differs away from the outline", x, y);
+                }
+            }
+        }
     }
 }
 
