@@ -167,7 +167,7 @@ impl StereoDepth {
             }
             sum / self.points.len() as f32
         };
-        let steps = (c.range_m / c.coarse_step_m).floor() as i32;
+        let steps = libm::floor(c.range_m / c.coarse_step_m) as i32;
         let mut best = (0.0f64, cost_at(0.0));
         let cost_before = best.1;
         let mut best_k = 0;
@@ -187,7 +187,7 @@ impl StereoDepth {
             return None;
         }
         let centre = best.0;
-        let fine = (c.coarse_step_m / c.fine_step_m).floor() as i32;
+        let fine = libm::floor(c.coarse_step_m / c.fine_step_m) as i32;
         for k in -fine..=fine {
             let s = centre + f64::from(k) * c.fine_step_m;
             let cost = cost_at(s);
