@@ -35,6 +35,10 @@ pub struct StereoDepthConfig {
     /// The shift is taken only when the right view's mean distance at the best depth is below this,
     /// pixels (the right eye must see the object).
     pub max_cost_px: f32,
+    /// The shift is taken only when the right view singles out its depth by at least this much
+    /// ([`DepthFix::contrast_px`]): below 0.4 px a cluttered right view (dense events around the
+    /// object) made the depth worse about as often as better, measured on scenes a and b.
+    pub min_contrast_px: f32,
     /// Fewest model edge samples visible in the right view for a search.
     pub min_samples: usize,
     /// Side of the right-view render region, pixels.
@@ -51,6 +55,7 @@ impl Default for StereoDepthConfig {
             fine_step_m: 0.00025,
             truncation_px: 8.0,
             max_cost_px: 2.5,
+            min_contrast_px: 0.4,
             min_samples: 24,
             roi_px: 160,
             max_samples: 256,
@@ -69,6 +74,9 @@ pub struct DepthFix {
     pub cost_px: f32,
     /// The same at the pose given, pixels.
     pub cost_before_px: f32,
+    /// Mean cost over the coarse search minus the best: how sharply the right view singles out
+    /// one depth (a cluttered view is flat everywhere), pixels.
+    pub contrast_px: f32,
 }
 
 /// The right-eye depth search with its buffers, sized for one mesh and calibration.
@@ -105,7 +113,8 @@ impl StereoDepth {
 
     /// Moves `pose` (object → left camera) along the left ray to where its edges best match `right`
     /// (the right camera's observation); `None` when the right view cannot decide (too few visible
-    /// edges, the object off the right image, the best match poor or at the end of the range).
+    /// edges, the object off the right image, the best match poor, not distinct or at the end of
+    /// the range).
     pub fn search(
         &mut self,
         mesh: &Mesh,
@@ -171,12 +180,14 @@ impl StereoDepth {
         let mut best = (0.0f64, cost_at(0.0));
         let cost_before = best.1;
         let mut best_k = 0;
+        let mut sum = best.1;
         for k in -steps..=steps {
             if k == 0 {
                 continue;
             }
             let s = f64::from(k) * c.coarse_step_m;
             let cost = cost_at(s);
+            sum += cost;
             if cost < best.1 {
                 best = (s, cost);
                 best_k = k;
@@ -186,6 +197,7 @@ impl StereoDepth {
         if best_k.abs() == steps {
             return None;
         }
+        let contrast = sum / (2 * steps + 1) as f32 - best.1;
         let centre = best.0;
         let fine = libm::floor(c.coarse_step_m / c.fine_step_m) as i32;
         for k in -fine..=fine {
@@ -195,7 +207,7 @@ impl StereoDepth {
                 best = (s, cost);
             }
         }
-        if best.1 > c.max_cost_px {
+        if best.1 > c.max_cost_px || contrast < c.min_contrast_px {
             return None;
         }
         Some(DepthFix {
@@ -203,6 +215,7 @@ impl StereoDepth {
             shift_m: best.0,
             cost_px: best.1,
             cost_before_px: cost_before,
+            contrast_px: contrast,
         })
     }
 }
