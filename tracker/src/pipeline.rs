@@ -47,7 +47,7 @@ use crate::model::Mesh;
 use crate::raster::Roi;
 use crate::rpf::observation::REGION_MARGIN_PX;
 use crate::rpf::{
-    LookBack, Observation, Rpf, RpfConfig, RpfResult, StereoDepth, StereoDepthConfig,
+    EdgeExtent, LookBack, Observation, Rpf, RpfConfig, RpfResult, StereoDepth, StereoDepthConfig,
 };
 
 /// Which modules run (the cumulative ablation of the paper's Table IV).
@@ -429,7 +429,14 @@ impl Tracker {
         if modules.events && !use_frame {
             have_obs = self
                 .obs
-                .set_from_time_surface(view.last_t_us, w, h, input.t_us, look_back_us)
+                .set_from_time_surface(
+                    view.last_t_us,
+                    w,
+                    h,
+                    input.t_us,
+                    look_back_us,
+                    EdgeExtent::Image,
+                )
                 .is_ok();
             if modules.stereo_depth {
                 // The same look-back in both eyes: a moving object's edges then lag equally and
@@ -438,7 +445,15 @@ impl Tracker {
                 let view = self.m3d.event_frame(Side::Right);
                 have_right = self
                     .obs_right
-                    .set_from_time_surface(view.last_t_us, w, h, input.t_us, look_back_us)
+                    .set_from_time_surface(
+                        view.last_t_us,
+                        w,
+                        h,
+                        input.t_us,
+                        look_back_us,
+                        // Only the depth search reads it, through the region's distance transform.
+                        EdgeExtent::Region,
+                    )
                     .is_ok();
             }
         }

@@ -92,6 +92,25 @@ pub struct LookBack {
     pub max_doublings: u32,
 }
 
+/// Where [`Observation::set_from_time_surface`] sets edges.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EdgeExtent {
+    /// Every pixel ([`Observation::edge_count`] counts the whole image).
+    Image,
+    /// The region only (none elsewhere; the edge count is the region's).
+    Region,
+}
+
+/// Age of a pixel's latest event at `t_us`, µs; `u64::MAX` when it never fired (0) or fired later.
+#[inline(always)]
+fn pixel_age_us(last_t_us: u64, t_us: u64) -> u64 {
+    if last_t_us == 0 || last_t_us > t_us {
+        u64::MAX
+    } else {
+        t_us - last_t_us
+    }
+}
+
 /// Why an observation could not be set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ObservationError {
@@ -379,21 +398,20 @@ impl Observation {
         let levels = (look.max_doublings as usize).min(MAX_LOOKBACK_DOUBLINGS);
         let window = look.window_us.max(1);
         let n = (self.width as usize * self.height as usize).min(last_t_us.len());
-        // Pixels per look-back bucket k: age in [w·2^(k−1), w·2^k) (bucket 0: age < w).
-        let mut per_bucket = [0usize; MAX_LOOKBACK_DOUBLINGS + 1];
+        // Pixels per look-back bucket k: age in [w·2^(k−1), w·2^k) (bucket 0: age < w; bucket
+        // levels + 1: older, never fired or newer than `t_us`). Branch-free compares, no division.
+        let mut cutoffs = [u64::MAX; MAX_LOOKBACK_DOUBLINGS + 1];
+        for (k, c) in cutoffs.iter_mut().enumerate().take(levels + 1) {
+            *c = window.checked_shl(k as u32).unwrap_or(u64::MAX);
+        }
+        let mut per_bucket = [0usize; MAX_LOOKBACK_DOUBLINGS + 2];
         for &t in &last_t_us[..n] {
-            if t == 0 || t > t_us {
-                continue;
-            }
-            let age = (t_us - t) / window;
-            let k = if age == 0 {
-                0
-            } else {
-                (u64::BITS - age.leading_zeros()) as usize
-            };
-            if k <= levels {
-                per_bucket[k] += 1;
-            }
+            let age = pixel_age_us(t, t_us);
+            let k: usize = cutoffs[..=levels]
+                .iter()
+                .map(|&c| usize::from(age >= c))
+                .sum();
+            per_bucket[k] += 1;
         }
         let mut lit = 0;
         for (k, &c) in per_bucket.iter().enumerate().take(levels + 1) {
@@ -406,8 +424,10 @@ impl Observation {
     }
 
     /// Edges from a time surface (each pixel's latest event time, µs, 0 = never; row-major
-    /// `width × height`): the pixels that fired in `[t_us − look_back_us, t_us]`
-    /// (see [`Observation::time_surface_look_back`]).
+    /// `width × height`): the pixels that fired in the last `look_back_us` up to `t_us`
+    /// (see [`Observation::time_surface_look_back`]), over the whole image or, with
+    /// [`EdgeExtent::Region`], only inside the region (for a consumer that reads nothing but the
+    /// distance transform, which only the region's edges shape anyway).
     pub fn set_from_time_surface(
         &mut self,
         last_t_us: &[u64],
@@ -415,16 +435,28 @@ impl Observation {
         height: u32,
         t_us: u64,
         look_back_us: u64,
+        extent: EdgeExtent,
     ) -> Result<(), ObservationError> {
         self.check(last_t_us.len(), width, height)?;
+        let rect = match extent {
+            EdgeExtent::Image => self.full_rect(),
+            EdgeExtent::Region => {
+                self.edges.fill(0);
+                self.region
+            }
+        };
+        let w = width as usize;
         let mut count = 0usize;
-        for (e, &t) in self.edges.iter_mut().zip(last_t_us) {
-            let edge = u8::from(t != 0 && t <= t_us && t_us - t < look_back_us);
-            *e = edge;
-            count += usize::from(edge);
+        for y in rect.y0..rect.y1 {
+            let span = y * w + rect.x0..y * w + rect.x1;
+            for (e, &t) in self.edges[span.clone()].iter_mut().zip(&last_t_us[span]) {
+                let edge = u8::from(pixel_age_us(t, t_us) < look_back_us);
+                *e = edge;
+                count += usize::from(edge);
+            }
         }
         self.edge_count = count;
-        self.edges_rect = self.full_rect();
+        self.edges_rect = rect;
         self.centred_edges = true;
         self.update_distance();
         Ok(())
@@ -817,7 +849,8 @@ mod test {
                 max_doublings,
             };
             let (back, lit) = o.time_surface_look_back(&ts, t_us, look);
-            o.set_from_time_surface(&ts, w, h, t_us, back).unwrap();
+            o.set_from_time_surface(&ts, w, h, t_us, back, EdgeExtent::Image)
+                .unwrap();
             assert_eq!(lit, o.edge_count());
             (back, lit, o.is_edge(5, 1), o.is_edge(6, 1))
         };
