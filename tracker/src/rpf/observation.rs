@@ -398,29 +398,28 @@ impl Observation {
         let levels = (look.max_doublings as usize).min(MAX_LOOKBACK_DOUBLINGS);
         let window = look.window_us.max(1);
         let n = (self.width as usize * self.height as usize).min(last_t_us.len());
-        // Pixels per look-back bucket k: age in [w·2^(k−1), w·2^k) (bucket 0: age < w; bucket
-        // levels + 1: older, never fired or newer than `t_us`). Branch-free compares, no division.
-        let mut cutoffs = [u64::MAX; MAX_LOOKBACK_DOUBLINGS + 1];
-        for (k, c) in cutoffs.iter_mut().enumerate().take(levels + 1) {
-            *c = window.checked_shl(k as u32).unwrap_or(u64::MAX);
-        }
-        let mut per_bucket = [0usize; MAX_LOOKBACK_DOUBLINGS + 2];
-        for &t in &last_t_us[..n] {
-            let age = pixel_age_us(t, t_us);
-            let k: usize = cutoffs[..=levels]
-                .iter()
-                .map(|&c| usize::from(age >= c))
-                .sum();
-            per_bucket[k] += 1;
-        }
+        let pixels = &last_t_us[..n];
+        // One counting pass per candidate, shortest first, stopping at the first that lights
+        // enough (fast motion: one pass). Narrow per-chunk counters let each pass vectorise.
+        let mut look_back = window;
         let mut lit = 0;
-        for (k, &c) in per_bucket.iter().enumerate().take(levels + 1) {
-            lit += c;
-            if lit >= look.min_pixels || k == levels {
-                return (window << k, lit);
+        for k in 0..=levels {
+            look_back = window.saturating_mul(1 << k);
+            lit = pixels
+                .chunks(256)
+                .map(|chunk| {
+                    let c: u16 = chunk
+                        .iter()
+                        .map(|&t| u16::from(pixel_age_us(t, t_us) < look_back))
+                        .sum();
+                    usize::from(c)
+                })
+                .sum();
+            if lit >= look.min_pixels {
+                break;
             }
         }
-        (window << levels, lit)
+        (look_back, lit)
     }
 
     /// Edges from a time surface (each pixel's latest event time, µs, 0 = never; row-major
