@@ -5,26 +5,16 @@
 //! `M3D_DIAG_SCENE` (a or b), `M3D_SIM_SECONDS` (default 3).
 #![allow(clippy::unwrap_used)]
 
-use posestreamer_hal::event::{Event, EventSource, Polarity};
-use posestreamer_sim::{SceneKind, SimConfig, SimEvents, SimRig};
+use posestreamer_hal::event::{Event, Polarity};
+use posestreamer_sim::{SceneKind, SimConfig, SimRig};
 use posestreamer_tracker::m3d::{M3d, M3dConfig};
 use std::io::{Read, Write};
 
-const WINDOW_US: u64 = 2000;
+#[path = "support/event_window.rs"]
+mod event_window;
+use event_window::read_window;
 
-fn read_window(src: &mut SimEvents, until_us: u64, buf: &mut Vec<Event>) -> usize {
-    let mut n = 0;
-    loop {
-        if n == buf.len() {
-            buf.resize(buf.len() * 2, Event::default());
-        }
-        let k = src.read(&mut buf[n..], until_us).unwrap();
-        n += k;
-        if n < buf.len() {
-            return n;
-        }
-    }
-}
+const WINDOW_US: u64 = 2000;
 
 type Windows = Vec<(Vec<Event>, Vec<Event>)>;
 

@@ -5,28 +5,17 @@
 //! `M3D_SIM_VERBOSE` prints every window.
 #![allow(clippy::unwrap_used)]
 
-use posestreamer_hal::event::{Event, EventSource};
-use posestreamer_sim::{GroundTruth, SceneKind, SimConfig, SimEvents, SimRig};
+use posestreamer_hal::event::Event;
+use posestreamer_sim::{GroundTruth, SceneKind, SimConfig, SimRig};
 use posestreamer_tracker::m3d::{M3d, M3dConfig};
+
+#[path = "support/event_window.rs"]
+mod event_window;
+use event_window::read_window;
 
 const WINDOW_US: u64 = 2000;
 /// Cube side of the simulator's Rubik's cube, m.
 const CUBE_SIDE_M: f64 = 0.057;
-
-/// Reads every event before `until_us` into `buf` (grown as needed) and returns how many.
-fn read_window(src: &mut SimEvents, until_us: u64, buf: &mut Vec<Event>) -> usize {
-    let mut n = 0;
-    loop {
-        if n == buf.len() {
-            buf.resize(buf.len() * 2, Event::default());
-        }
-        let k = src.read(&mut buf[n..], until_us).unwrap();
-        n += k;
-        if n < buf.len() {
-            return n;
-        }
-    }
-}
 
 #[derive(Default)]
 struct Bins {
