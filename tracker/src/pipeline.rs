@@ -19,7 +19,10 @@
 //!    bit on the simulated scenes, `TrackerConfig::observation_region = false` is the reference),
 //!    at a fraction of the cost;
 //! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction;
-//! 4. **rpf**: depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
+//! 4. **rpf**: refinement from the predicted pose, and when that leaves the observation
+//!    unexplained, depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
+//!    then (ours, [`Modules::stereo_depth`]) the refined pose's depth along the ray is taken from
+//!    the right eye's observation ([`crate::rpf::stereo_depth`]) when that view singles one out;
 //! 5. the refined rotation goes into the AMQ.
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global

@@ -88,7 +88,7 @@ const EVENT_LK_LEVELS: usize = 2;
 /// Largest LK window on event frames, px. The event image is a blurred edge map (edges a few px
 /// wide): a 15 px window holds enough of an edge crossing to fix both coordinates, and costs about
 /// half of a 21 px one (16 lanes × 15 rows against 24 × 21); the RGB track keeps `lk_window_px`.
-const EVENT_LK_WINDOW_PX: usize = 15;
+pub const EVENT_LK_WINDOW_PX: usize = 15;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
 /// Half side of the search patches at the top pyramid level, px.
