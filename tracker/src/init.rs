@@ -12,10 +12,10 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use posestreamer_hal::StereoCalib;
 
 use crate::model::Mesh;
-use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
+use crate::raster::{Camera, Rasterizer, RenderTarget, Roi};
 use crate::rpf::refine::{refine, RefineParams};
 use crate::rpf::score::{
-    ChamferScorer, RenderView, Scorer, DEFAULT_CREASE_SPREAD_PX, DEFAULT_TRUNCATION_PX,
+    render_and_score, ChamferScorer, Scorer, DEFAULT_CREASE_SPREAD_PX, DEFAULT_TRUNCATION_PX,
 };
 use crate::rpf::Observation;
 use crate::symmetry::SymmetryGroup;
@@ -156,19 +156,15 @@ impl<S: Scorer> Initialiser<S> {
     }
 
     fn score_pose(&mut self, obs: &Observation, pose: &Isometry3<f64>) -> f32 {
-        let stats = self.raster.render(
-            &self.mesh,
-            pose,
-            &self.camera,
+        render_and_score(
+            &mut self.raster,
             &mut self.target,
-            Passes::SCORE,
-        );
-        let view = RenderView {
-            target: &self.target,
-            samples: self.raster.samples(),
-            stats,
-        };
-        self.scorer.score(&view, obs)
+            &self.mesh,
+            &self.camera,
+            &mut self.scorer,
+            obs,
+            pose,
+        )
     }
 
     /// Searches the rotation at centre `centre_cam_m` (left camera frame, metres) that best explains `obs`.

@@ -14,7 +14,7 @@ use std::io::{Read, Write};
 
 use posestreamer_hal::{ErrorType, Event, EventSource, Polarity};
 
-use super::raw_header::{read_header, RawFormat, RawHeader};
+use super::raw_header::{decodable_as, read_header, RawFormat, RawHeader};
 use super::{Chunks, DecodeStats, Error, Location};
 
 /// Bits of the time carried by one CD word.
@@ -72,17 +72,7 @@ impl<R: Read> Evt2Reader<R> {
         header: RawHeader,
         fallback: Option<(u16, u16)>,
     ) -> Result<Self, Error> {
-        let at = Location::Byte(0);
-        match header.format {
-            Some(RawFormat::Evt2) | None => {}
-            Some(f) => {
-                return Err(Error::Unsupported {
-                    at,
-                    message: format!("the header says {f:?}, not EVT 2.0"),
-                })
-            }
-        }
-        let resolution = resolve(&header, fallback)?;
+        let resolution = decodable_as(&header, RawFormat::Evt2, fallback)?;
         Ok(Self {
             chunks,
             high_base: header.t0_us,
@@ -197,22 +187,6 @@ impl<R: Read> Evt2Reader<R> {
         self.stats.events += n as u64;
         (n, stop)
     }
-}
-
-/// The resolution from the header, else the fallback, else an error.
-pub(crate) fn resolve(
-    header: &RawHeader,
-    fallback: Option<(u16, u16)>,
-) -> Result<(u16, u16), Error> {
-    header
-        .resolution
-        .or(fallback)
-        .ok_or_else(|| Error::Unsupported {
-            at: Location::Byte(0),
-            message:
-                "the header gives no sensor size (geometry); pass one (e.g. --resolution 640x480)"
-                    .into(),
-        })
 }
 
 /// The error for an event that is outside the sensor or goes back in time.

@@ -20,10 +20,8 @@ use std::io::{Read, Write};
 
 use posestreamer_hal::{ErrorType, Event, EventSource, Polarity};
 
-use super::evt2::{
-    bad_event, check_event, check_resolution, resolve, write_error, write_raw_header,
-};
-use super::raw_header::{read_header, RawFormat, RawHeader};
+use super::evt2::{bad_event, check_event, check_resolution, write_error, write_raw_header};
+use super::raw_header::{decodable_as, read_header, RawFormat, RawHeader};
 use super::{Chunks, DecodeStats, Error, Location};
 
 /// Bits of `TIME_LOW` (and of `TIME_HIGH`).
@@ -91,16 +89,7 @@ impl<R: Read> Evt3Reader<R> {
         header: RawHeader,
         fallback: Option<(u16, u16)>,
     ) -> Result<Self, Error> {
-        match header.format {
-            Some(RawFormat::Evt3) | None => {}
-            Some(f) => {
-                return Err(Error::Unsupported {
-                    at: Location::Byte(0),
-                    message: format!("the header says {f:?}, not EVT 3.0"),
-                })
-            }
-        }
-        let resolution = resolve(&header, fallback)?;
+        let resolution = decodable_as(&header, RawFormat::Evt3, fallback)?;
         let s = State {
             high_base: header.t0_us,
             t: header.t0_us,

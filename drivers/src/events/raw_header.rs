@@ -221,6 +221,42 @@ pub(crate) fn read_header<R: Read>(chunks: &mut Chunks<R>) -> Result<RawHeader, 
     Ok(header)
 }
 
+impl RawFormat {
+    /// The format's name as Prophesee writes it (`EVT 2.0`).
+    const fn name(self) -> &'static str {
+        match self {
+            Self::Evt2 => "EVT 2.0",
+            Self::Evt21 => "EVT 2.1",
+            Self::Evt3 => "EVT 3.0",
+        }
+    }
+}
+
+/// Checks that `header` may be decoded as `want` (a header naming no format may) and returns the
+/// sensor size: the header's, else `fallback`, else an error.
+pub(crate) fn decodable_as(
+    header: &RawHeader,
+    want: RawFormat,
+    fallback: Option<(u16, u16)>,
+) -> Result<(u16, u16), Error> {
+    let at = Location::Byte(0);
+    if let Some(f) = header.format.filter(|&f| f != want) {
+        return Err(Error::Unsupported {
+            at,
+            message: format!("the header says {f:?}, not {}", want.name()),
+        });
+    }
+    header
+        .resolution
+        .or(fallback)
+        .ok_or_else(|| Error::Unsupported {
+            at,
+            message:
+                "the header gives no sensor size (geometry); pass one (e.g. --resolution 640x480)"
+                    .into(),
+        })
+}
+
 #[cfg(test)]
 mod test {
     use super::*;

@@ -301,19 +301,15 @@ impl<S: Scorer> Rpf<S> {
 
     /// Renders `pose` into the region and scores it.
     fn score_pose(&mut self, obs: &Observation, pose: &Isometry3<f64>) -> f32 {
-        let stats = self.raster.render(
-            &self.mesh,
-            pose,
-            &self.camera,
+        score::render_and_score(
+            &mut self.raster,
             &mut self.target,
-            Passes::SCORE,
-        );
-        let view = RenderView {
-            target: &self.target,
-            samples: self.raster.samples(),
-            stats,
-        };
-        self.scorer.score(&view, obs)
+            &self.mesh,
+            &self.camera,
+            &mut self.scorer,
+            obs,
+            pose,
+        )
     }
 
     /// At most `iterations` refinement steps from `start` (`probe`: distance transform only).

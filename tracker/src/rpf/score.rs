@@ -3,9 +3,13 @@
 
 use alloc::vec::Vec;
 
+use nalgebra::Isometry3;
+
 use super::observation::Observation;
-use crate::model::NO_FACE;
-use crate::raster::{round_px, EdgeSample, RenderStats, RenderTarget, Roi};
+use crate::model::{Mesh, NO_FACE};
+use crate::raster::{
+    round_px, Camera, EdgeSample, Passes, Rasterizer, RenderStats, RenderTarget, Roi,
+};
 
 /// What a scorer sees of one rendered hypothesis.
 #[derive(Clone, Copy, Debug)]
@@ -36,6 +40,26 @@ impl<T: Scorer + ?Sized> Scorer for &mut T {
     fn score(&mut self, render: &RenderView<'_>, obs: &Observation) -> f32 {
         T::score(self, render, obs)
     }
+}
+
+/// Renders `mesh` at `pose` (object → camera) into `target`'s region and scores it with `scorer`
+/// against `obs`: one hypothesis of the ray search or of the initial rotation search.
+pub(crate) fn render_and_score<S: Scorer>(
+    raster: &mut Rasterizer,
+    target: &mut RenderTarget,
+    mesh: &Mesh,
+    camera: &Camera,
+    scorer: &mut S,
+    obs: &Observation,
+    pose: &Isometry3<f64>,
+) -> f32 {
+    let stats = raster.render(mesh, pose, camera, target, Passes::SCORE);
+    let view = RenderView {
+        target,
+        samples: raster.samples(),
+        stats,
+    };
+    scorer.score(&view, obs)
 }
 
 /// Default truncation of chamfer distances, pixels.

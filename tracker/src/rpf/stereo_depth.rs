@@ -83,7 +83,8 @@ pub struct DepthFix {
 #[derive(Clone, Debug)]
 pub struct StereoDepth {
     config: StereoDepthConfig,
-    calib: StereoCalib,
+    /// The right camera's centre in the left camera frame, metres.
+    right_centre: Vector3<f64>,
     camera: Camera,
     raster: Rasterizer,
     target: RenderTarget,
@@ -98,17 +99,12 @@ impl StereoDepth {
         let roi = config.roi_px.max(8);
         Self {
             config,
-            calib,
+            right_centre: Vector3::new(calib.baseline_m, 0.0, 0.0),
             camera: Camera::from_calib(&calib),
             raster: Rasterizer::new(mesh, max_samples),
             target: RenderTarget::new(roi, roi),
             points: Vec::with_capacity(max_samples),
         }
-    }
-
-    /// The parameters.
-    pub const fn config(&self) -> &StereoDepthConfig {
-        &self.config
     }
 
     /// Moves `pose` (object → left camera) along the left ray to where its edges best match `right`
@@ -127,7 +123,7 @@ impl StereoDepth {
         if !(dist.is_finite() && t.z > 0.0 && c.coarse_step_m > 0.0 && c.fine_step_m > 0.0) {
             return None;
         }
-        let to_right = Vector3::new(self.calib.baseline_m, 0.0, 0.0);
+        let to_right = self.right_centre;
         let in_right = Isometry3::from_parts(Translation3::from(t - to_right), pose.rotation);
         let tr = in_right.translation.vector;
         let u = f64::from(self.camera.fx) * tr.x / tr.z + f64::from(self.camera.cx);
