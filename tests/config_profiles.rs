@@ -143,3 +143,23 @@ fn inconsistent_values_are_rejected() {
         "{msg}"
     );
 }
+
+/// The profile restates the tracker crate's defaults (its f64 keys would print f32 noise if
+/// derived): a change on one side alone fails here.
+#[test]
+fn built_in_profile_maps_to_the_tracker_defaults() {
+    let from_profile = posestreamer::setup::tracker_config(&Profile::default());
+    let defaults = posestreamer_tracker::pipeline::TrackerConfig::default();
+    assert_eq!(from_profile.m3d, defaults.m3d);
+    assert_eq!(from_profile.rpf, defaults.rpf);
+    assert_eq!(from_profile.init, defaults.init);
+    assert_eq!(
+        (
+            from_profile.amq_len,
+            from_profile.amq_alpha,
+            from_profile.rpf_every_k
+        ),
+        (defaults.amq_len, defaults.amq_alpha, defaults.rpf_every_k)
+    );
+    assert_eq!(from_profile.event_window_us, defaults.event_window_us);
+}
