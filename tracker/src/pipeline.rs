@@ -391,6 +391,9 @@ impl Tracker {
         sc.begin();
         let (w, h) = (self.calib.width, self.calib.height);
         let view = self.m3d.event_frame(Side::Left);
+        // The left eye's event edges first (their pixel count chooses between events and frame,
+        // and so the region); the distance transform follows once the region is known.
+        let mut have_event_edges = false;
         let (look_back_us, event_pixels) = if modules.events {
             let look = LookBack {
                 window_us: self.config.event_window_us,
@@ -398,7 +401,9 @@ impl Tracker {
                 max_doublings: EVENT_LOOKBACK_DOUBLINGS,
             };
             self.obs
-                .time_surface_look_back(view.last_t_us, input.t_us, look)
+                .set_edges_from_time_surface(view.last_t_us, w, h, input.t_us, look)
+                .inspect(|_| have_event_edges = true)
+                .unwrap_or((0, 0))
         } else {
             (0, 0)
         };
@@ -417,8 +422,7 @@ impl Tracker {
                 square(self.config.rpf.roi_px),
             )])
         };
-        self.obs
-            .set_region(self.config.observation_region.then_some(region));
+        let region = self.config.observation_region.then_some(region);
         // The right eye's observation, for the depth search: around the same centre seen from the
         // right camera, over the search's depth range.
         let right_region = self.config.observation_region.then(|| {
@@ -430,17 +434,8 @@ impl Tracker {
             self.observation_region(&[self.stereo_region_source(c)])
         });
         if modules.events && !use_frame {
-            have_obs = self
-                .obs
-                .set_from_time_surface(
-                    view.last_t_us,
-                    w,
-                    h,
-                    input.t_us,
-                    look_back_us,
-                    EdgeExtent::Image,
-                )
-                .is_ok();
+            have_obs = have_event_edges;
+            self.obs.compute_distance(region);
             if modules.stereo_depth {
                 // The same look-back in both eyes: a moving object's edges then lag equally and
                 // the disparity stays that of one instant.
@@ -462,6 +457,7 @@ impl Tracker {
         }
         if let Some((left, right)) = &input.frames {
             if use_frame || !have_obs {
+                self.obs.set_region(region);
                 have_obs = self.obs.set_from_frame(left).is_ok();
                 obs_from_frame = have_obs;
                 if modules.stereo_depth {

@@ -101,13 +101,30 @@ pub enum EdgeExtent {
     Region,
 }
 
-/// Age of a pixel's latest event at `t_us`, µs; `u64::MAX` when it never fired (0) or fired later.
-#[inline(always)]
-fn pixel_age_us(last_t_us: u64, t_us: u64) -> u64 {
-    if last_t_us == 0 || last_t_us > t_us {
-        u64::MAX
-    } else {
-        t_us - last_t_us
+/// The pixels a look-back lights on a time surface: those whose latest event time `last` (µs, 0 =
+/// never) satisfies `t_us − look_back < last ≤ t_us`.
+#[derive(Clone, Copy)]
+struct Lit {
+    /// `t_us − look_back`, saturated at 0 (which also leaves out "never").
+    after: u64,
+    /// `t_us − after`.
+    span: u64,
+}
+
+impl Lit {
+    fn new(t_us: u64, look_back_us: u64) -> Self {
+        let after = t_us.saturating_sub(look_back_us);
+        Self {
+            after,
+            span: t_us - after,
+        }
+    }
+
+    /// One wrapping subtraction and compare (`after < last ≤ t_us`): the passes over the whole
+    /// surface stay cheap.
+    #[inline(always)]
+    fn test(self, last_t_us: u64) -> bool {
+        last_t_us.wrapping_sub(self.after.wrapping_add(1)) < self.span
     }
 }
 
@@ -384,48 +401,99 @@ impl Observation {
         Ok(())
     }
 
-    /// How far back to look on a time surface (each pixel's latest event time, µs, 0 = never;
-    /// row-major) for an edge map ending at `t_us`: `window_us · 2^k` for the smallest k allowed by
-    /// `look` that lights at least `look.min_pixels`. A slow object fires few events per window;
-    /// looking further back gives it a full outline instead of a fragment (it moved little
-    /// meanwhile). Returns the look-back, µs, and the pixels it lights; sets nothing.
-    pub fn time_surface_look_back(
-        &self,
+    /// Edges over the whole image from a time surface (each pixel's latest event time, µs, 0 =
+    /// never; row-major `width × height`), looking back `window_us · 2^k` up to `t_us` for the
+    /// smallest k allowed by `look` that lights at least `look.min_pixels` (a slow object fires few
+    /// events per window; looking further back gives it a full outline instead of a fragment, it
+    /// moved little meanwhile). Returns the look-back, µs, and the pixels it lights
+    /// (= [`Observation::edge_count`]).
+    ///
+    /// Only the edges are set: the region is emptied (every distance far) until
+    /// [`Observation::compute_distance`] computes the distance transform, because a caller may need
+    /// the pixel count to choose the region.
+    pub fn set_edges_from_time_surface(
+        &mut self,
         last_t_us: &[u64],
+        width: u32,
+        height: u32,
         t_us: u64,
         look: LookBack,
-    ) -> (u64, usize) {
+    ) -> Result<(u64, usize), ObservationError> {
+        self.check(last_t_us.len(), width, height)?;
         let levels = (look.max_doublings as usize).min(MAX_LOOKBACK_DOUBLINGS);
         let window = look.window_us.max(1);
-        let n = (self.width as usize * self.height as usize).min(last_t_us.len());
-        let pixels = &last_t_us[..n];
-        // One counting pass per candidate, shortest first, stopping at the first that lights
-        // enough (fast motion: one pass). Narrow per-chunk counters let each pass vectorise.
-        let mut look_back = window;
-        let mut lit = 0;
-        for k in 0..=levels {
-            look_back = window.saturating_mul(1 << k);
-            lit = pixels
-                .chunks(256)
-                .map(|chunk| {
-                    let c: u16 = chunk
-                        .iter()
-                        .map(|&t| u16::from(pixel_age_us(t, t_us) < look_back))
-                        .sum();
+        let look_back = |k: usize| window.saturating_mul(1 << k);
+        let n = width as usize * height as usize;
+        let (edges, surface) = (&mut self.edges[..n], &last_t_us[..n]);
+        // Narrow per-chunk counters let the passes vectorise.
+        let write = |edges: &mut [u8], lit: Lit| -> usize {
+            edges
+                .chunks_mut(256)
+                .zip(surface.chunks(256))
+                .map(|(ec, tc)| {
+                    let mut c = 0u16;
+                    for (e, &t) in ec.iter_mut().zip(tc) {
+                        let edge = u8::from(lit.test(t));
+                        *e = edge;
+                        c += u16::from(edge);
+                    }
                     usize::from(c)
                 })
-                .sum();
-            if lit >= look.min_pixels {
-                break;
+                .sum()
+        };
+        let count = |lit: Lit| -> usize {
+            surface
+                .chunks(256)
+                .map(|tc| {
+                    let c: u16 = tc.iter().map(|&t| u16::from(lit.test(t))).sum();
+                    usize::from(c)
+                })
+                .sum()
+        };
+        // The first window's edges are written while counting (fast motion: the only pass); a
+        // sparse one counts the longer look-backs, shortest first, and rewrites the edges.
+        let mut k = 0;
+        let lit_by = |k: usize| Lit::new(t_us, look_back(k));
+        let mut lit = write(edges, lit_by(0));
+        while lit < look.min_pixels && k < levels {
+            k += 1;
+            lit = count(lit_by(k));
+        }
+        if k > 0 {
+            write(edges, lit_by(k));
+        }
+        self.edge_count = lit;
+        self.edges_rect = self.full_rect();
+        self.centred_edges = true;
+        self.region = Rect::EMPTY;
+        self.update_distance();
+        Ok((look_back(k), lit))
+    }
+
+    /// Sets the region (as [`Observation::set_region`]) and computes the distance transform there
+    /// from the current edges (after [`Observation::set_edges_from_time_surface`]).
+    pub fn compute_distance(&mut self, roi: Option<Roi>) {
+        self.set_region(roi);
+        self.update_distance();
+    }
+
+    /// Zeroes the edge map where it may hold edges (everything outside `edges_rect` is zero).
+    fn clear_edges(&mut self) {
+        let r = self.edges_rect;
+        if r == self.full_rect() {
+            self.edges.fill(0);
+        } else if !r.is_empty() {
+            let w = self.width as usize;
+            for y in r.y0..r.y1 {
+                self.edges[y * w + r.x0..y * w + r.x1].fill(0);
             }
         }
-        (look_back, lit)
     }
 
     /// Edges from a time surface (each pixel's latest event time, µs, 0 = never; row-major
     /// `width × height`): the pixels that fired in the last `look_back_us` up to `t_us`
-    /// (see [`Observation::time_surface_look_back`]), over the whole image or, with
-    /// [`EdgeExtent::Region`], only inside the region (for a consumer that reads nothing but the
+    /// (the look-back of [`Observation::set_edges_from_time_surface`], say), over the whole image
+    /// or, with [`EdgeExtent::Region`], only inside the region (for a consumer that reads nothing but the
     /// distance transform, which only the region's edges shape anyway).
     pub fn set_from_time_surface(
         &mut self,
@@ -440,16 +508,17 @@ impl Observation {
         let rect = match extent {
             EdgeExtent::Image => self.full_rect(),
             EdgeExtent::Region => {
-                self.edges.fill(0);
+                self.clear_edges();
                 self.region
             }
         };
         let w = width as usize;
+        let lit = Lit::new(t_us, look_back_us);
         let mut count = 0usize;
         for y in rect.y0..rect.y1 {
             let span = y * w + rect.x0..y * w + rect.x1;
             for (e, &t) in self.edges[span.clone()].iter_mut().zip(&last_t_us[span]) {
-                let edge = u8::from(pixel_age_us(t, t_us) < look_back_us);
+                let edge = u8::from(lit.test(t));
                 *e = edge;
                 count += usize::from(edge);
             }
@@ -488,7 +557,7 @@ impl Observation {
         let (w, h) = (frame.width(), frame.height());
         self.check(w as usize * h as usize, w, h)?;
         let (wu, hu) = (w as usize, h as usize);
-        self.edges.fill(0);
+        self.clear_edges();
         let edge_rect = self.region.grown(1, wu, hu);
         self.edges_rect = edge_rect;
         self.centred_edges = false;
@@ -847,10 +916,20 @@ mod test {
                 min_pixels,
                 max_doublings,
             };
-            let (back, lit) = o.time_surface_look_back(&ts, t_us, look);
-            o.set_from_time_surface(&ts, w, h, t_us, back, EdgeExtent::Image)
+            let (back, lit) = o
+                .set_edges_from_time_surface(&ts, w, h, t_us, look)
                 .unwrap();
             assert_eq!(lit, o.edge_count());
+            let edges = o.edges().to_vec();
+            // The same edges as the fixed look-back's, and the same distances once computed.
+            let mut fixed = Observation::new(w, h);
+            fixed
+                .set_from_time_surface(&ts, w, h, t_us, back, EdgeExtent::Image)
+                .unwrap();
+            assert_eq!((edges.as_slice(), lit), (fixed.edges(), fixed.edge_count()));
+            assert!(o.distance().iter().all(|&d| d == DT_NO_EDGE_PX));
+            o.compute_distance(None);
+            assert_eq!(o.distance(), fixed.distance());
             (back, lit, o.is_edge(5, 1), o.is_edge(6, 1))
         };
         // 1 ms windows ending at 10 ms: the first window holds pixels 0..=1 (ages 0 and 500 µs).
