@@ -26,7 +26,8 @@
 //! 5. the refined rotation goes into the AMQ.
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
-//! initialisation (flag `REINITIALISED`). A track whose refined pose stays unexplained by the
+//! initialisation (flag `REINITIALISED`; one whose pose the observation does not explain is
+//! rejected and retried [`INIT_RETRY_STEPS`] later). A track whose refined pose stays unexplained by the
 //! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
 //! centre.
 //!
@@ -213,6 +214,11 @@ pub const MIN_EVENT_PIXELS: usize = 300;
 pub const EVENT_LOOKBACK_DOUBLINGS: u32 = 3;
 /// Fewest observed edge pixels for the global initialisation to run.
 pub const MIN_INIT_EDGES: usize = 200;
+/// After a rejected initialisation, the next attempt comes this many steps later. A global search
+/// costs about ten event windows of time (cube: 19 ms), and the next window's centre is rarely a
+/// better one: scene c's occluders held M3D's centre for up to 0.5 s, and retrying every step made
+/// those searches most of the sequence's run time.
+pub const INIT_RETRY_STEPS: u32 = 4;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum TrackState {
@@ -255,6 +261,8 @@ pub struct Tracker {
     ray_beta_m: f64,
     /// Nearest depth of an RPF hypothesis's centre, metres (observation region).
     ray_near_m: f64,
+    /// Steps to wait before the next initialisation attempt ([`INIT_RETRY_STEPS`]).
+    init_wait: u32,
 }
 
 impl Tracker {
@@ -314,6 +322,7 @@ impl Tracker {
             model_radius_m: mesh.radius_m(),
             ray_beta_m: config.rpf.beta_scale * mesh.diameter_m(),
             ray_near_m: f64::from(crate::raster::DEFAULT_NEAR_M) + mesh.radius_m(),
+            init_wait: 0,
         })
     }
 
@@ -470,7 +479,11 @@ impl Tracker {
 
         let result = if searching {
             match centre {
-                Some(c) if have_obs && self.obs.edge_count() >= MIN_INIT_EDGES => {
+                Some(c)
+                    if have_obs
+                        && self.obs.edge_count() >= MIN_INIT_EDGES
+                        && self.init_wait == 0 =>
+                {
                     sc.begin();
                     let r = self.init.initialise(&self.obs, c);
                     sc.end(Stage::Rpf);
@@ -498,10 +511,15 @@ impl Tracker {
                         self.reinit_count += 1;
                         initialised = true;
                         flags.insert(PoseFlags::REINITIALISED);
+                    } else {
+                        self.init_wait = INIT_RETRY_STEPS.saturating_sub(1);
                     }
                     None
                 }
-                _ => None,
+                _ => {
+                    self.init_wait = self.init_wait.saturating_sub(1);
+                    None
+                }
             }
         } else {
             // AMQ: pivot from the history, seeded with a constant-rate prediction.
@@ -781,6 +799,7 @@ impl Tracker {
 
     fn lose(&mut self) {
         self.state = TrackState::Searching;
+        self.init_wait = 0;
         self.unexplained = 0;
         self.confidence = 0.0;
         self.amq.clear();

@@ -123,12 +123,11 @@ pub struct RpfConfig {
     /// Weight of the refinement's observation → model term.
     pub obs_weight: f32,
     /// Rotation offset of the extra refinement starts, degrees (0 disables the multi-start): after
-    /// the first refinement, starts rotated by ± this about the two camera-frame axes
-    /// perpendicular to the viewing ray (and, with 8 starts, the diagonals between them) are each
-    /// refined `multistart_iterations` and the best score wins. Out-of-plane rotation errors are
+    /// the first refinement, starts rotated by this about axes perpendicular to the viewing ray,
+    /// evenly spaced around it, are each refined `multistart_iterations` and the best score wins. Out-of-plane rotation errors are
     /// what the edge fit cannot see well: a crease can settle on a parallel texture line.
     pub multistart_deg: f64,
-    /// Extra starts: 0, 4 (± the two perpendicular axes) or 8 (also the four diagonals).
+    /// Extra starts (at most 8), about axes evenly spaced around the ray.
     pub multistart_starts: u32,
     /// Refinement iterations of each extra start (the winner then gets `refine_iterations` more).
     pub multistart_iterations: u32,
