@@ -3,8 +3,8 @@
 //! A uniform grid of rotations over SO(3) (super-Fibonacci spirals, Alexa 2022) is reduced to one
 //! representative per symmetry class (the grid points nearest the identity among their equivalents:
 //! about `rotation_samples / |G|` remain). Each is rendered at the given centre and scored; the best
-//! `refine_top_k` are refined (rotation and centre) by Levenberg–Marquardt and the best refined pose
-//! wins. [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
+//! `refine_top_k` are refined (rotation and centre) by Levenberg–Marquardt, with a caller's prior
+//! rotation (the last tracked one after a loss) as one more start, and the best refined pose wins. [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
 
 use alloc::vec::Vec;
 
@@ -169,6 +169,20 @@ impl<S: Scorer> Initialiser<S> {
 
     /// Searches the rotation at centre `centre_cam_m` (left camera frame, metres) that best explains `obs`.
     pub fn initialise(&mut self, obs: &Observation, centre_cam_m: Vector3<f64>) -> InitResult {
+        self.initialise_with_prior(obs, centre_cam_m, None)
+    }
+
+    /// As [`Initialiser::initialise`], with `prior` (a rotation believed likely, such as the last
+    /// tracked one after a loss) refined as one more start beside the grid's best: a
+    /// re-initialisation then keeps the track's own rotation when the observation explains it at
+    /// least as well as the grid's, instead of a near-symmetric look-alike the grid happened to
+    /// reach first.
+    pub fn initialise_with_prior(
+        &mut self,
+        obs: &Observation,
+        centre_cam_m: Vector3<f64>,
+        prior: Option<UnitQuaternion<f64>>,
+    ) -> InitResult {
         let mut result = InitResult {
             pose: Isometry3::from_parts(
                 Translation3::from(centre_cam_m),
@@ -213,8 +227,13 @@ impl<S: Scorer> Initialiser<S> {
         result.candidates = self.rotations.len();
         let mut best: Option<(f32, Isometry3<f64>)> = None;
         let mut runner: f32 = f32::NEG_INFINITY;
-        for n in 0..self.top.len() {
-            let start = Isometry3::from_parts(translation, self.rotations[self.top[n].1]);
+        for n in 0..self.top.len() + usize::from(prior.is_some()) {
+            let rotation = match (self.top.get(n), prior) {
+                (Some(&(_, i)), _) => self.rotations[i],
+                (None, Some(q)) => q,
+                (None, None) => break,
+            };
+            let start = Isometry3::from_parts(translation, rotation);
             let refined = refine(
                 &mut self.raster,
                 &mut self.target,
@@ -303,6 +322,37 @@ mod test {
             worst.to_degrees() < 15.0,
             "covering radius {}°",
             worst.to_degrees()
+        );
+    }
+
+    #[test]
+    fn a_prior_rotation_is_kept_when_the_grid_misses() {
+        let mesh = Mesh::cube(0.057);
+        let g = SymmetryGroup::new(Symmetry::Cube);
+        let mut truth = true_pose();
+        truth.rotation = UnitQuaternion::from_euler_angles(0.45, -0.35, 0.3);
+        let obs = synthetic_observation(&mesh, &truth);
+        // A grid too coarse to reach the truth: the search alone ends elsewhere.
+        let config = InitConfig {
+            rotation_samples: 24,
+            refine_top_k: 1,
+            ..InitConfig::default()
+        };
+        let mut init = Initialiser::new(config, CALIB, &mesh);
+        let c = truth.translation.vector;
+        let alone = init.initialise(&obs, c);
+        let e_alone = g.angle(&alone.pose.rotation, &truth.rotation).to_degrees();
+        assert!(e_alone > 10.0, "the grid alone found it ({e_alone}°)");
+        // The last tracked rotation, 6° off, wins and converges.
+        let prior =
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.06, -0.06, 0.05)) * truth.rotation;
+        let r = init.initialise_with_prior(&obs, c, Some(prior));
+        let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+        assert!(
+            r.valid && e < 2.0 && r.score > alone.score,
+            "{e}°, {} vs {}",
+            r.score,
+            alone.score
         );
     }
 

@@ -26,10 +26,10 @@
 //! 5. the refined rotation goes into the AMQ.
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
-//! initialisation (flag `REINITIALISED`; one whose pose the observation does not explain is
-//! rejected and retried [`INIT_RETRY_STEPS`] later). A track whose refined pose stays unexplained by the
+//! initialisation (flag `REINITIALISED`; one whose pose the observation does not explain is rejected
+//! and retried [`INIT_RETRY_STEPS`] later). A track whose refined pose stays unexplained by the
 //! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
-//! centre.
+//! centre, the last tracked rotation competing with the global search's candidates.
 //!
 //! The paper's Baseline is a configuration ([`Modules::BASELINE`]): RGB frames only, no events, no M3D,
 //! no AMQ, no ray hypotheses — frame-to-frame refinement from the last pose (it is still initialised
@@ -485,7 +485,9 @@ impl Tracker {
                         && self.init_wait == 0 =>
                 {
                     sc.begin();
-                    let r = self.init.initialise(&self.obs, c);
+                    // After a loss, the last tracked rotation is one more candidate.
+                    let prior = (self.reinit_count > 0).then_some(self.pose.rotation);
+                    let r = self.init.initialise_with_prior(&self.obs, c, prior);
                     sc.end(Stage::Rpf);
                     // An initial pose that leaves the observation unexplained (a centre on the
                     // background, say) is no pose: keep searching.
