@@ -14,6 +14,7 @@
 //! vectorised); the rest is proportional to the events. The time surface (last event time per pixel)
 //! and the signed counts of the window are kept for the Ray Pose Filter.
 
+use super::image::{nonzero_span, Span};
 use alloc::vec;
 use alloc::vec::Vec;
 use posestreamer_hal::event::Event;
@@ -39,7 +40,14 @@ pub struct EventFrame {
     last_t_us: Vec<u64>,
     trace: Vec<u16>,
     image: Vec<u8>,
+    /// Per row, the columns outside of which `trace` and `image` are 0.
+    spans: Vec<Span>,
     sites: Vec<u32>,
+    /// Pixels whose count this window changed (the only non-zero ones), to clear the next window.
+    touched: Vec<u32>,
+    /// Some changed pixel did not fit in `touched` (only when [`EventFrame::accumulate`] is given a
+    /// larger cap than [`EventFrame::new`]): clear every count.
+    touched_all: bool,
     t_us: u64,
     used: usize,
     dropped: usize,
@@ -81,7 +89,10 @@ impl EventFrame {
             last_t_us: vec![0; n],
             trace: vec![0; n],
             image: vec![0; n],
+            spans: vec![[0, 0]; height],
             sites: Vec::with_capacity(max_events),
+            touched: Vec::with_capacity(max_events.max(1)),
+            touched_all: false,
             t_us: 0,
             used: 0,
             dropped: 0,
@@ -93,9 +104,22 @@ impl EventFrame {
     /// deterministically and evenly spread over the window (event `⌊k·n/max⌋` for k = 0..max). Events
     /// outside the sensor are skipped. The time surface keeps earlier windows' times.
     pub fn accumulate(&mut self, events: &[Event], max_events: usize, t_us: u64) {
-        self.counts.fill(0);
-        for v in &mut self.trace {
-            *v >>= TRACE_DECAY_SHIFT;
+        // Only the last window's pixels have non-zero counts, and the trace and image are 0 outside
+        // the row spans: the per-pixel work is done there only.
+        if self.touched_all {
+            self.counts.fill(0);
+        } else {
+            for &i in &self.touched {
+                self.counts[i as usize] = 0;
+            }
+        }
+        self.touched.clear();
+        self.touched_all = false;
+        let w = self.width;
+        for (y, s) in self.spans.iter().enumerate() {
+            for v in &mut self.trace[y * w + s[0]..y * w + s[1]] {
+                *v >>= TRACE_DECAY_SHIFT;
+            }
         }
         self.t_us = t_us;
         let n = events.len();
@@ -119,6 +143,11 @@ impl EventFrame {
             self.used += 1;
             let i = y * self.width + x;
             self.counts[i] = self.counts[i].saturating_add(i16::from(e.polarity.sign()));
+            if self.touched.len() < self.touched.capacity() {
+                self.touched.push(i as u32);
+            } else {
+                self.touched_all = true;
+            }
             let supported = self.has_recent_neighbour(x, y, e.t_us);
             self.last_t_us[i] = e.t_us;
             if !supported {
@@ -130,8 +159,19 @@ impl EventFrame {
             }
             self.splat(x, y);
         }
-        for (o, &v) in self.image.iter_mut().zip(&self.trace) {
-            *o = v.min(255) as u8;
+        for (y, s) in self.spans.iter_mut().enumerate() {
+            let (a, b) = (y * w + s[0], y * w + s[1]);
+            let img = &mut self.image[a..b];
+            for (o, &v) in img.iter_mut().zip(&self.trace[a..b]) {
+                *o = v.min(255) as u8;
+            }
+            // The trace is 0 exactly where the image is: shrink the span to it.
+            let t = nonzero_span(img);
+            *s = if t[0] < t[1] {
+                [s[0] + t[0], s[0] + t[1]]
+            } else {
+                [0, 0]
+            };
         }
     }
 
@@ -155,11 +195,18 @@ impl EventFrame {
 
     fn splat(&mut self, x: usize, y: usize) {
         const K: [[u16; 3]; 3] = [[1, 2, 1], [2, 4, 2], [1, 2, 1]];
+        let (x0, x1) = (x.saturating_sub(1), (x + 2).min(self.width));
         for (dy, krow) in K.iter().enumerate() {
             let yy = y + dy;
             if yy == 0 || yy > self.height {
                 continue;
             }
+            let s = &mut self.spans[yy - 1];
+            *s = if s[0] < s[1] {
+                [s[0].min(x0), s[1].max(x1)]
+            } else {
+                [x0, x1]
+            };
             let row = (yy - 1) * self.width;
             let trace = &mut self.trace[row..row + self.width];
             for (dx, k) in krow.iter().enumerate() {
@@ -196,6 +243,11 @@ impl EventFrame {
     /// The 8-bit tracking image, row-major.
     pub fn image(&self) -> &[u8] {
         &self.image
+    }
+
+    /// Per row of the tracking image, the columns outside of which it is 0 (see [`Span`]).
+    pub fn image_spans(&self) -> &[Span] {
+        &self.spans
     }
 }
 
@@ -245,6 +297,83 @@ mod test {
         assert_eq!(f.view().counts[3 * 8 + 3], 0);
         assert_eq!(f.view().image[3 * 8 + 2], (3 * SPLAT_GAIN) as u8);
         assert_eq!(f.view().last_t_us[3 * 8 + 2], 7);
+    }
+
+    #[test]
+    fn sparse_bookkeeping_matches_the_dense_definition() {
+        // Clusters of events that move, pause and vanish over many windows, on a frame whose cap is
+        // sometimes exceeded by the caller's: counts and image equal a whole-image recomputation,
+        // and the image is 0 outside its spans.
+        let (w, h) = (41usize, 23usize);
+        let mut f = EventFrame::new(w, h, 60);
+        let mut trace = vec![0u16; w * h];
+        let mut last = vec![0u64; w * h];
+        let mut s = 5u32;
+        let mut rnd = |n: u32| {
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            (s >> 8) % n
+        };
+        for k in 0..40u64 {
+            let t_end = 2000 * (k + 1);
+            let n = if k % 7 == 6 { 0 } else { rnd(90) };
+            let (cx, cy) = (rnd(w as u32), rnd(h as u32));
+            let events: Vec<Event> = (0..n)
+                .map(|i| {
+                    let x = (cx + rnd(7)).saturating_sub(3) as u16;
+                    let y = (cy + rnd(5)).saturating_sub(2) as u16;
+                    ev(t_end - 2000 + u64::from(i) * 20, x, y, rnd(2) == 0)
+                })
+                .collect();
+            let cap = if k % 5 == 4 { 80 } else { 60 };
+            f.accumulate(&events, cap, t_end);
+            // The definition, over the whole image.
+            let mut counts = vec![0i16; w * h];
+            for v in &mut trace {
+                *v >>= TRACE_DECAY_SHIFT;
+            }
+            let take = events.len().min(cap);
+            for j in 0..take {
+                let e = events[(j * events.len()) / take];
+                let (x, y) = (usize::from(e.x), usize::from(e.y));
+                if x >= w || y >= h {
+                    continue;
+                }
+                counts[y * w + x] = counts[y * w + x].saturating_add(i16::from(e.polarity.sign()));
+                let mut support = false;
+                for yy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
+                    for xx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
+                        let t = last[yy * w + xx];
+                        support |= (xx, yy) != (x, y)
+                            && t != 0
+                            && t <= e.t_us
+                            && e.t_us - t <= SUPPORT_WINDOW_US;
+                    }
+                }
+                last[y * w + x] = e.t_us;
+                if support {
+                    for yy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
+                        for xx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
+                            let k = (2 - yy.abs_diff(y)) * (2 - xx.abs_diff(x));
+                            let p = &mut trace[yy * w + xx];
+                            *p = p.saturating_add(k as u16 * SPLAT_GAIN);
+                        }
+                    }
+                }
+            }
+            let image: Vec<u8> = trace.iter().map(|&v| v.min(255) as u8).collect();
+            let v = f.view();
+            assert_eq!(v.counts, &counts[..], "window {k}");
+            assert_eq!(v.image, &image[..], "window {k}");
+            assert_eq!(v.last_t_us, &last[..], "window {k}");
+            for (y, sp) in f.image_spans().iter().enumerate() {
+                let row = &image[y * w..(y + 1) * w];
+                assert!(row
+                    .iter()
+                    .enumerate()
+                    .all(|(x, &p)| p == 0 || (sp[0] <= x && x < sp[1])));
+            }
+        }
+        assert!(trace.iter().any(|&v| v > 0));
     }
 
     #[test]

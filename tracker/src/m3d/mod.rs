@@ -580,8 +580,8 @@ impl M3d {
         self.ev_right.accumulate(right, cap, t_us);
         let t = &mut self.events;
         let nxt = t.cur ^ 1;
-        let ok =
-            t.left[nxt].build(self.ev_left.image()) && t.right[nxt].build(self.ev_right.image());
+        let ok = t.left[nxt].build_sparse(self.ev_left.image(), self.ev_left.image_spans())
+            && t.right[nxt].build_sparse(self.ev_right.image(), self.ev_right.image_spans());
         if !ok {
             return M3dOutput {
                 t_us,
