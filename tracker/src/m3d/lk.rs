@@ -56,12 +56,29 @@ pub enum LkFailure {
     Flat,
 }
 
+/// Where the finest level's template of a tracked point comes from ([`Lk::track_levels_with`]).
+///
+/// A point tracked backward from its new position `q` into the new image samples there exactly the
+/// template its forward track from `q` will sample at the next step (same image, point, window and
+/// level): keeping it in a slot spares that resampling. Slots are numbered `0..slots` (see
+/// [`Lk::with_template_slots`]); any other number means [`TemplateSlot::Sample`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TemplateSlot {
+    /// Sample the template (nothing kept).
+    Sample,
+    /// Sample the template and keep it in this slot.
+    Save(usize),
+    /// Use the template kept in this slot, which must have been saved from the same level-0 image
+    /// at the same point (bit for bit) with a `Some` tensor.
+    Load(usize),
+}
+
 /// Work counters of an [`Lk`] (since construction or the last [`Lk::take_stats`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct LkStats {
     /// Points tracked.
     pub points: u64,
-    /// Templates sampled (one per point and level reached).
+    /// Templates used (one per point and level reached, sampled or loaded from a slot).
     pub templates: u64,
     /// Gauss–Newton iterations run.
     pub iterations: u64,
@@ -73,9 +90,14 @@ pub struct Lk {
     params: LkParams,
     stats: LkStats,
     lanes: usize,
+    /// Templates: slot `k` is rows `k·window .. (k+1)·window` (`lanes` wide); the last is scratch.
     t_i: Vec<f32>,
     t_gx: Vec<f32>,
     t_gy: Vec<f32>,
+    /// Structure tensors of the kept templates, one per slot.
+    tensors: Vec<Tensor>,
+    /// Slot of the template the iterations read.
+    active: usize,
     rows: Vec<u8>,
 }
 
@@ -97,6 +119,12 @@ fn row_span<'a>(img: &GrayView<'a>, x0: isize, y: isize, n: usize, buf: &'a mut 
 impl Lk {
     /// A tracker for `params` (window clamped to an odd 3..=63); allocates its scratch once.
     pub fn new(params: LkParams) -> Self {
+        Self::with_template_slots(params, 0)
+    }
+
+    /// [`Lk::new`] keeping up to `slots` templates between calls (see [`TemplateSlot`]): `slots`
+    /// × 3 × window × window-rounded-up-to-8 `f32` more.
+    pub fn with_template_slots(params: LkParams, slots: usize) -> Self {
         let win = (params.window_px.clamp(3, 63)) | 1;
         let lanes = win.div_ceil(LANE_PAD) * LANE_PAD;
         let params = LkParams {
@@ -108,9 +136,19 @@ impl Lk {
             params,
             stats: LkStats::default(),
             lanes,
-            t_i: vec![0.0; win * lanes],
-            t_gx: vec![0.0; win * lanes],
-            t_gy: vec![0.0; win * lanes],
+            t_i: vec![0.0; (slots + 1) * win * lanes],
+            t_gx: vec![0.0; (slots + 1) * win * lanes],
+            t_gy: vec![0.0; (slots + 1) * win * lanes],
+            tensors: vec![
+                Tensor {
+                    a11: 0.0,
+                    a12: 0.0,
+                    a22: 0.0,
+                    inv_det: 0.0,
+                };
+                slots
+            ],
+            active: slots,
             rows: vec![0; lanes + 9],
         }
     }
@@ -155,13 +193,34 @@ impl Lk {
         status: &mut [bool],
         max_levels: usize,
     ) {
+        self.track_levels_with(prev, next, prev_pts, next_pts, status, max_levels, |_| {
+            TemplateSlot::Sample
+        });
+    }
+
+    /// [`Lk::track_levels`] with point `i`'s finest template from or to `slot(i)`.
+    ///
+    /// # Panics
+    /// If the three slices differ in length (a caller bug).
+    #[allow(clippy::too_many_arguments)]
+    pub fn track_levels_with(
+        &mut self,
+        prev: &Pyramid,
+        next: &Pyramid,
+        prev_pts: &[[f32; 2]],
+        next_pts: &mut [[f32; 2]],
+        status: &mut [bool],
+        max_levels: usize,
+        slot: impl Fn(usize) -> TemplateSlot,
+    ) {
         assert!(prev_pts.len() == next_pts.len() && prev_pts.len() == status.len());
-        for ((p, q), s) in prev_pts
+        for (i, ((p, q), s)) in prev_pts
             .iter()
             .zip(next_pts.iter_mut())
             .zip(status.iter_mut())
+            .enumerate()
         {
-            match self.track_point_levels(prev, next, *p, *q, max_levels) {
+            match self.track_point_slot(prev, next, *p, *q, max_levels, slot(i)) {
                 Ok(r) => {
                     *q = r;
                     *s = true;
@@ -192,6 +251,19 @@ impl Lk {
         guess: [f32; 2],
         max_levels: usize,
     ) -> Result<[f32; 2], LkFailure> {
+        self.track_point_slot(prev, next, p, guess, max_levels, TemplateSlot::Sample)
+    }
+
+    /// [`Lk::track_point_levels`] with the finest template from or to `slot`.
+    pub fn track_point_slot(
+        &mut self,
+        prev: &Pyramid,
+        next: &Pyramid,
+        p: [f32; 2],
+        guess: [f32; 2],
+        max_levels: usize,
+        slot: TemplateSlot,
+    ) -> Result<[f32; 2], LkFailure> {
         let levels = prev.len().min(next.len()).min(max_levels.max(1));
         let top = levels - 1;
         self.stats.points += 1;
@@ -214,7 +286,26 @@ impl Lk {
             if !inside(pl, &img_i) {
                 return Err(LkFailure::OutOfImage);
             }
-            let Some(g) = self.sample_template(&img_i, pl) else {
+            let slots = self.tensors.len();
+            let kept = match slot {
+                TemplateSlot::Load(k) if level == 0 && k < slots => {
+                    self.active = k;
+                    Some(self.tensors[k])
+                }
+                TemplateSlot::Save(k) if level == 0 && k < slots => {
+                    self.active = k;
+                    let g = self.sample_template(&img_i, pl);
+                    if let Some(g) = g {
+                        self.tensors[k] = g;
+                    }
+                    g
+                }
+                _ => {
+                    self.active = slots;
+                    self.sample_template(&img_i, pl)
+                }
+            };
+            let Some(g) = kept else {
                 if level == 0 {
                     return Err(LkFailure::Flat);
                 }
@@ -314,6 +405,7 @@ impl Lk {
             h[0] = h[1];
         }
         let (mut s11, mut s12, mut s22) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
+        let base = self.active * win;
         for r in 0..win {
             lerp_row(img, ix, iy + r as isize + 3, ax, buf, &mut h[1]);
             let next = (r + 2) % 3;
@@ -322,9 +414,10 @@ impl Lk {
             }
             h[0] = h[1];
             let (p0, p1, p2) = (&rows3[r % 3], &rows3[(r + 1) % 3], &rows3[next]);
-            let ti: &mut [f32; L] = (&mut self.t_i[r * L..(r + 1) * L]).try_into().ok()?;
-            let gx: &mut [f32; L] = (&mut self.t_gx[r * L..(r + 1) * L]).try_into().ok()?;
-            let gy: &mut [f32; L] = (&mut self.t_gy[r * L..(r + 1) * L]).try_into().ok()?;
+            let o = (base + r) * L;
+            let ti: &mut [f32; L] = (&mut self.t_i[o..o + L]).try_into().ok()?;
+            let gx: &mut [f32; L] = (&mut self.t_gx[o..o + L]).try_into().ok()?;
+            let gy: &mut [f32; L] = (&mut self.t_gy[o..o + L]).try_into().ok()?;
             for c in 0..L {
                 let dx = 3.0 * (p0[c + 2] - p0[c])
                     + 10.0 * (p1[c + 2] - p1[c])
@@ -396,16 +489,14 @@ impl Lk {
         let mut top = [0.0f32; L];
         let mut bot = [0.0f32; L];
         let buf = &mut self.rows[..L + 3];
+        let base = self.active * win;
         lerp_row(img, jx, jy, ax, buf, &mut top);
         for r in 0..win {
             lerp_row(img, jx, jy + r as isize + 1, ax, buf, &mut bot);
-            let ti: &[f32; L] = self.t_i[r * L..(r + 1) * L].try_into().unwrap_or(&[0.0; L]);
-            let gx: &[f32; L] = self.t_gx[r * L..(r + 1) * L]
-                .try_into()
-                .unwrap_or(&[0.0; L]);
-            let gy: &[f32; L] = self.t_gy[r * L..(r + 1) * L]
-                .try_into()
-                .unwrap_or(&[0.0; L]);
+            let o = (base + r) * L;
+            let ti: &[f32; L] = self.t_i[o..o + L].try_into().unwrap_or(&[0.0; L]);
+            let gx: &[f32; L] = self.t_gx[o..o + L].try_into().unwrap_or(&[0.0; L]);
+            let gy: &[f32; L] = self.t_gy[o..o + L].try_into().unwrap_or(&[0.0; L]);
             for c in 0..L {
                 let j = top[c] + ay * (bot[c] - top[c]);
                 let d = j - ti[c];
@@ -522,6 +613,71 @@ mod test {
         }
         let epe = sum / f64::from(n);
         assert!(epe < 0.05, "mean endpoint error {epe} px");
+    }
+
+    #[test]
+    fn kept_templates_give_the_same_tracks_bit_for_bit() {
+        // Forward a → b, backward b → a saving each point's finest template, then b → c from the
+        // forward results: loading the kept templates changes nothing but the work.
+        let (w, h) = (160usize, 120usize);
+        let imgs: Vec<Vec<u8>> = [0.0, 1.3, 2.9]
+            .iter()
+            .map(|&d| render(w, h, move |x, y| (x - d, y - 0.4 * d)))
+            .collect();
+        let pyr = |img: &[u8]| {
+            let mut p = Pyramid::new(w, h, 3);
+            assert!(p.build(img));
+            p
+        };
+        let (pa, pb, pc) = (pyr(&imgs[0]), pyr(&imgs[1]), pyr(&imgs[2]));
+        let pts: Vec<[f32; 2]> = (0..24)
+            .map(|i| [20.0 + (i % 6) as f32 * 23.1, 18.0 + (i / 6) as f32 * 24.7])
+            .collect();
+        let params = LkParams {
+            window_px: 15,
+            ..LkParams::default()
+        };
+        let mut kept = Lk::with_template_slots(params, pts.len());
+        let mut plain = Lk::new(params);
+        let n = pts.len();
+        let (mut fwd, mut ok) = (pts.clone(), vec![false; n]);
+        kept.track_levels(&pa, &pb, &pts, &mut fwd, &mut ok, 2);
+        let (mut back, mut ok_b) = (pts.clone(), vec![false; n]);
+        kept.track_levels_with(&pb, &pa, &fwd, &mut back, &mut ok_b, 1, TemplateSlot::Save);
+        assert!(ok.iter().zip(&ok_b).all(|(a, b)| *a && *b));
+        let mut runs = Vec::new();
+        for (lk, load) in [(&mut kept, true), (&mut plain, false)] {
+            lk.take_stats();
+            let (mut next, mut st) = (fwd.clone(), vec![false; n]);
+            lk.track_levels_with(&pb, &pc, &fwd, &mut next, &mut st, 2, |i| {
+                if load {
+                    TemplateSlot::Load(i)
+                } else {
+                    TemplateSlot::Sample
+                }
+            });
+            let bits: Vec<[u32; 2]> = next
+                .iter()
+                .map(|q| [q[0].to_bits(), q[1].to_bits()])
+                .collect();
+            runs.push((bits, st, lk.take_stats()));
+        }
+        assert_eq!(runs[0], runs[1]);
+        assert!(runs[0].1.iter().all(|&s| s));
+        // The slots are read: another point's template tracks elsewhere.
+        let (mut next, mut st) = (fwd.clone(), vec![false; n]);
+        kept.track_levels_with(&pb, &pc, &fwd, &mut next, &mut st, 2, |i| {
+            TemplateSlot::Load((i + 1) % n)
+        });
+        let moved = next
+            .iter()
+            .zip(&fwd)
+            .filter(|(q, p)| (q[0] - p[0]).abs() > 3.0)
+            .count();
+        assert!(moved > n / 2, "{moved}");
+        // A slot outside the kept ones samples.
+        let q = kept.track_point_slot(&pb, &pc, fwd[0], fwd[0], 2, TemplateSlot::Load(n));
+        assert_eq!(q, plain.track_point_levels(&pb, &pc, fwd[0], fwd[0], 2));
     }
 
     #[test]

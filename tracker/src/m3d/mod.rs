@@ -29,7 +29,7 @@ use core::fmt;
 use event_frame::{EventFrame, EventFrameView};
 use features::Detector;
 use image::{GrayView, Pyramid};
-use lk::{Lk, LkParams};
+use lk::{Lk, LkParams, TemplateSlot};
 use nalgebra::Vector3;
 use posestreamer_hal::calib::{CalibError, StereoCalib};
 use posestreamer_hal::camera::ImageFrame;
@@ -361,6 +361,9 @@ struct Feature {
     disp: f32,
     /// Member of the target cluster at the last step that had one.
     object: bool,
+    /// LK template slot holding this point's finest template in the newest left image (kept by
+    /// the backward track of the last step, see [`TemplateSlot`]); `None` for a new point.
+    template: Option<u16>,
 }
 
 /// Per-modality state: pyramids of the previous and current image of each eye, and the tracks.
@@ -517,10 +520,13 @@ impl M3d {
             epsilon_px: config.lk_epsilon_px,
             min_eig: config.lk_min_eig,
         });
-        let lk_events = Lk::new(LkParams {
-            window_px: config.lk_window_px.min(EVENT_LK_WINDOW_PX),
-            ..*lk.params()
-        });
+        let lk_events = Lk::with_template_slots(
+            LkParams {
+                window_px: config.lk_window_px.min(EVENT_LK_WINDOW_PX),
+                ..*lk.params()
+            },
+            config.max_features,
+        );
         Ok(Self {
             engine: Engine {
                 cfg: config,
@@ -678,13 +684,21 @@ impl Engine {
         } else {
             &mut self.lk
         };
-        lk.track_levels(
+        // The finest template of a point at p is the one its backward track sampled at the last
+        // step (same image and point; on event windows, whose LK keeps slots).
+        let feats = &t.feats;
+        lk.track_levels_with(
             &t.left[prev],
             &t.left[cur],
             &t.prev_pts[..n],
             &mut t.next_pts[..n],
             &mut t.ok_fwd[..n],
             t.fwd_levels,
+            |i| {
+                feats[i]
+                    .template
+                    .map_or(TemplateSlot::Sample, |k| TemplateSlot::Load(usize::from(k)))
+            },
         );
         // The backward track starts from the same constant-velocity prediction, reversed, never from
         // the known answer p (which would pull a wrong forward match back and pass the check); it
@@ -692,13 +706,14 @@ impl Engine {
         for (i, f) in t.feats.iter().enumerate() {
             t.back_pts[i] = [t.next_pts[i][0] - f.vel[0], t.next_pts[i][1] - f.vel[1]];
         }
-        lk.track_levels(
+        lk.track_levels_with(
             &t.left[cur],
             &t.left[prev],
             &t.next_pts[..n],
             &mut t.back_pts[..n],
             &mut t.ok_back[..n],
             FB_LEVELS,
+            TemplateSlot::Save,
         );
         let fb2 = self.cfg.lk_fb_threshold_px * self.cfg.lk_fb_threshold_px;
         let img = t.left[cur].level(0);
@@ -715,6 +730,8 @@ impl Engine {
             let mut f = t.feats[i];
             f.vel = [q[0] - p[0], q[1] - p[1]];
             f.pos = q;
+            // The backward track sampled q's finest template of the new image into slot i.
+            f.template = Some(i as u16);
             t.feats[k] = f;
             t.prev_pts[k] = p;
             t.motion[k] = f.vel;
@@ -1150,6 +1167,7 @@ impl Engine {
                 vel: [0.0; 2],
                 disp: f32::NAN,
                 object: false,
+                template: None,
             });
             added += 1;
         }
