@@ -195,6 +195,26 @@ impl EventFrame {
 
     fn splat(&mut self, x: usize, y: usize) {
         const K: [[u16; 3]; 3] = [[1, 2, 1], [2, 4, 2], [1, 2, 1]];
+        let w = self.width;
+        if x >= 1 && y >= 1 && x + 1 < w && y + 1 < self.height {
+            // Interior: the whole kernel, without a bounds test per pixel.
+            for (dy, krow) in K.iter().enumerate() {
+                let yy = y + dy - 1;
+                let s = &mut self.spans[yy];
+                *s = if s[0] < s[1] {
+                    [s[0].min(x - 1), s[1].max(x + 2)]
+                } else {
+                    [x - 1, x + 2]
+                };
+                let i = yy * w + x - 1;
+                if let Some(p) = self.trace.get_mut(i..i + 3) {
+                    p[0] = p[0].saturating_add(krow[0] * SPLAT_GAIN);
+                    p[1] = p[1].saturating_add(krow[1] * SPLAT_GAIN);
+                    p[2] = p[2].saturating_add(krow[2] * SPLAT_GAIN);
+                }
+            }
+            return;
+        }
         let (x0, x1) = (x.saturating_sub(1), (x + 2).min(self.width));
         for (dy, krow) in K.iter().enumerate() {
             let yy = y + dy;
