@@ -489,14 +489,16 @@ impl Lk {
         let mut top = [0.0f32; L];
         let mut bot = [0.0f32; L];
         let buf = &mut self.rows[..L + 3];
-        let base = self.active * win;
+        let n = win * L;
+        let o = self.active * n;
+        let (t_i, t_gx, t_gy) = (
+            slot_rows::<L>(&self.t_i, o, n),
+            slot_rows::<L>(&self.t_gx, o, n),
+            slot_rows::<L>(&self.t_gy, o, n),
+        );
         lerp_row(img, jx, jy, ax, buf, &mut top);
-        for r in 0..win {
+        for (r, ((ti, gx), gy)) in t_i.zip(t_gx).zip(t_gy).enumerate() {
             lerp_row(img, jx, jy + r as isize + 1, ax, buf, &mut bot);
-            let o = (base + r) * L;
-            let ti: &[f32; L] = self.t_i[o..o + L].try_into().unwrap_or(&[0.0; L]);
-            let gx: &[f32; L] = self.t_gx[o..o + L].try_into().unwrap_or(&[0.0; L]);
-            let gy: &[f32; L] = self.t_gy[o..o + L].try_into().unwrap_or(&[0.0; L]);
             for c in 0..L {
                 let j = top[c] + ay * (bot[c] - top[c]);
                 let d = j - ti[c];
@@ -507,6 +509,15 @@ impl Lk {
         }
         [acc_x.iter().sum(), acc_y.iter().sum()]
     }
+}
+
+/// The `n` floats of `v` from `o` as rows of `L` (none when out of range, a caller bug).
+#[inline(always)]
+fn slot_rows<const L: usize>(v: &[f32], o: usize, n: usize) -> impl Iterator<Item = &[f32; L]> {
+    v.get(o..o + n)
+        .unwrap_or(&[])
+        .chunks_exact(L)
+        .map(|r| r.try_into().unwrap_or(&[0.0; L]))
 }
 
 /// `floor` for the coordinate range of images (|x| < 2³¹), inlined (libm's is a call).
