@@ -4,7 +4,8 @@
 //! representative per symmetry class (the grid points nearest the identity among their equivalents:
 //! about `rotation_samples / |G|` remain). Each is rendered at the given centre and scored; the best
 //! `refine_top_k` are refined (rotation and centre) by Levenberg–Marquardt, with a caller's prior
-//! rotation (the last tracked one after a loss) as one more start, and the best refined pose wins. [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
+//! rotation (the last tracked one after a loss) as one more start, and the best refined pose wins.
+//! [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
 
 use alloc::vec::Vec;
 
