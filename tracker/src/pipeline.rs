@@ -215,9 +215,9 @@ pub const EVENT_LOOKBACK_DOUBLINGS: u32 = 3;
 /// Fewest observed edge pixels for the global initialisation to run.
 pub const MIN_INIT_EDGES: usize = 200;
 /// After a rejected initialisation, the next attempt comes this many steps later. A global search
-/// costs about ten event windows of time (cube: 19 ms), and the next window's centre is rarely a
-/// better one: scene c's occluders held M3D's centre for up to 0.5 s, and retrying every step made
-/// those searches most of the sequence's run time.
+/// costs several event windows of time (the benchmark's initialisations take 19–33 ms), and the
+/// next window's centre is rarely a better one: scene c's occluders held M3D's centre for up to
+/// 0.5 s, and retrying on every step searched 486 times in 4 s.
 pub const INIT_RETRY_STEPS: u32 = 4;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
