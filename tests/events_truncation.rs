@@ -6,10 +6,11 @@
 
 mod events_common;
 
-use events_common::{drain, gen3_path, known_events, Rng};
+use events_common::{gen3_path, known_events, Rng};
 use posestreamer_drivers::events::aedat4::{Aedat4Reader, Aedat4Writer, Compression};
 use posestreamer_drivers::events::evt2::Evt2Reader;
 use posestreamer_drivers::events::evt3::{Evt3Reader, Evt3Writer};
+use posestreamer_drivers::events::read_to_end;
 use posestreamer_drivers::events::{Error, Location};
 use posestreamer_hal::Event;
 
@@ -17,21 +18,21 @@ type Decode = fn(&[u8]) -> (Vec<Event>, Option<Error>);
 
 fn evt2(b: &[u8]) -> (Vec<Event>, Option<Error>) {
     match Evt2Reader::new(b, Some((640, 480))) {
-        Ok(mut r) => drain(&mut r, 1000),
+        Ok(mut r) => read_to_end(&mut r, 1000),
         Err(e) => (Vec::new(), Some(e)),
     }
 }
 
 fn evt3(b: &[u8]) -> (Vec<Event>, Option<Error>) {
     match Evt3Reader::new(b, None) {
-        Ok(mut r) => drain(&mut r, 1000),
+        Ok(mut r) => read_to_end(&mut r, 1000),
         Err(e) => (Vec::new(), Some(e)),
     }
 }
 
 fn aedat4(b: &[u8]) -> (Vec<Event>, Option<Error>) {
     match Aedat4Reader::new(b, None) {
-        Ok(mut r) => drain(&mut r, 1000),
+        Ok(mut r) => read_to_end(&mut r, 1000),
         Err(e) => (Vec::new(), Some(e)),
     }
 }

@@ -6,7 +6,8 @@
 #![allow(clippy::unwrap_used)]
 
 use posestreamer_hal::event::Event;
-use posestreamer_sim::{GroundTruth, SceneKind, SimConfig, SimRig};
+use posestreamer_sim::speed::EXTREME_MIN_PX_S;
+use posestreamer_sim::{GroundTruth, SceneKind, SimConfig, SimRig, SpeedBin};
 use posestreamer_tracker::m3d::{M3d, M3dConfig};
 
 #[path = "support/event_window.rs"]
@@ -58,13 +59,8 @@ fn run(scene: SceneKind, seed: u64, seconds: f64) -> Bins {
             continue;
         }
         let v = truth.speed_px_s(t);
-        let bin = if v < 45.0 {
-            0
-        } else if v < 180.0 {
-            1
-        } else {
-            2
-        };
+        // The benchmark's bins (Extreme, index 3, also counts as Faster).
+        let bin = SpeedBin::of(v) as usize;
         let g = truth.pose_at(t).1;
         let e = out.centre_cam_m.map(|p| (p - g).norm());
         if verbose {
@@ -75,7 +71,11 @@ fn run(scene: SceneKind, seed: u64, seconds: f64) -> Bins {
                 gp[0], gp[1], out.disparity_px.map(|d| (d * 100.0).round() / 100.0), calib.disparity_from_depth(g.z), e.map(|e| (e * 1e4).round() / 10.0)
             );
         }
-        let targets: &[usize] = if v >= 1000.0 { &[bin, 3] } else { &[bin] };
+        let targets: &[usize] = if v >= EXTREME_MIN_PX_S {
+            &[bin, 3]
+        } else {
+            &[bin]
+        };
         for &b in targets {
             match e {
                 Some(e) => bins.err[b].push(e),
@@ -133,7 +133,7 @@ fn seconds(default: f64) -> f64 {
 /// The target in every bin of scene a. 1.6 s reach the Extreme bin (the spin ramps up to
 /// 110 rad/s at 1.5 s). Measured (seed 1, median / p95): 1.6 s: Regular 7.8 / 13.6 mm, Medium
 /// 6.0 / 17.1, Faster 4.9 / 12.3, Extreme 3.5 / 8.3; 6 s (`M3D_SIM_SECONDS=6`, or
-/// `M3D_SIM_SECONDS=6 cargo test --release --test m3d_diag -- --ignored`): Regular 6.8 / 22.9 mm
+/// `M3D_SIM_SECONDS=6 cargo run --release --example m3d_diag`): Regular 6.8 / 22.9 mm
 /// (n 836), Medium 7.3 / 17.0 mm (n 757), Faster 4.3 / 12.8 mm (n 1383), Extreme 2.5 / 6.9 mm
 /// (n 470), no window without a centre.
 #[test]

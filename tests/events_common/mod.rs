@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use posestreamer_drivers::events::{AnyEventReader, Error, OpenOptions};
-use posestreamer_hal::{Event, EventSource, Polarity};
+use posestreamer_drivers::events::{read_to_end, AnyEventReader, Error, OpenOptions};
+use posestreamer_hal::{Event, Polarity};
 
 /// Sub-folder of the cargo test temp dir for these tests.
 pub const TMP: &str = "events";
@@ -103,23 +103,10 @@ pub fn read_records(path: &Path) -> Vec<Event> {
         .collect()
 }
 
-/// Every event of a source, and the error that ended it early, if any.
-pub fn drain<S: EventSource>(r: &mut S, chunk: usize) -> (Vec<Event>, Option<S::Error>) {
-    let mut all = Vec::new();
-    let mut buf = vec![Event::default(); chunk];
-    loop {
-        match r.read(&mut buf, u64::MAX) {
-            Ok(0) if r.is_finished() => return (all, None),
-            Ok(n) => all.extend_from_slice(&buf[..n]),
-            Err(e) => return (all, Some(e)),
-        }
-    }
-}
-
 /// Every event of a file (format detected), or the first error.
 pub fn read_all_file(path: &Path, chunk: usize) -> Result<Vec<Event>, Error> {
     let mut r = AnyEventReader::open(path, &OpenOptions::default())?;
-    match drain(&mut r, chunk) {
+    match read_to_end(&mut r, chunk) {
         (all, None) => Ok(all),
         (_, Some(e)) => Err(e),
     }

@@ -494,15 +494,11 @@ impl Tracker {
                     let max_cost =
                         INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
                     if r.valid && r.score > -max_cost {
-                        self.pose = r.pose;
-                        if have_right {
-                            if let Some(fix) =
-                                self.stereo
-                                    .search(self.rpf.mesh(), &r.pose, &self.obs_right)
-                            {
-                                self.pose = fix.pose;
-                            }
-                        }
+                        self.pose = if have_right {
+                            self.right_eye_depth(r.pose)
+                        } else {
+                            r.pose
+                        };
                         self.rate = UnitQuaternion::identity();
                         self.velocity = Vector3::zeros();
                         self.amq.clear();
@@ -578,15 +574,8 @@ impl Tracker {
                     track
                 });
                 // Depth along the ray from the right eye (the left eye's is biased by inner edges).
-                if let (Some(r), true) = (rpf_out.as_mut(), have_right) {
-                    if r.valid {
-                        if let Some(fix) =
-                            self.stereo
-                                .search(self.rpf.mesh(), &r.pose, &self.obs_right)
-                        {
-                            r.pose = fix.pose;
-                        }
-                    }
+                if let Some(r) = rpf_out.as_mut().filter(|r| have_right && r.valid) {
+                    r.pose = self.right_eye_depth(r.pose);
                 }
             }
             sc.end(Stage::Rpf);
@@ -797,6 +786,13 @@ impl Tracker {
             self.amq.push(r.pose.rotation);
         }
         self.pose = r.pose;
+    }
+
+    /// `pose` moved along its ray to the depth the right eye's observation singles out, if any.
+    fn right_eye_depth(&mut self, pose: Isometry3<f64>) -> Isometry3<f64> {
+        self.stereo
+            .search(self.rpf.mesh(), &pose, &self.obs_right)
+            .map_or(pose, |fix| fix.pose)
     }
 
     fn lose(&mut self) {

@@ -797,7 +797,8 @@ impl<W: Write> Aedat4Writer<W> {
 #[cfg(test)]
 mod test {
     use super::*;
-    use crate::events::test_support::{ev, read_all};
+    use crate::events::read_to_end;
+    use crate::events::test_support::ev;
 
     fn sample() -> Vec<Event> {
         (0..20_000u64)
@@ -823,7 +824,7 @@ mod test {
             let mut r = Aedat4Reader::new(bytes.as_slice(), None).unwrap();
             assert_eq!(r.header().compression, c);
             assert_eq!(r.resolution(), (346, 260));
-            let (back, err) = read_all(&mut r, 1000);
+            let (back, err) = read_to_end(&mut r, 1000);
             assert!(err.is_none(), "{c:?}: {err:?}");
             assert_eq!(back, evs, "{c:?}");
         }
@@ -835,7 +836,7 @@ mod test {
         let mut w = Aedat4Writer::new(Vec::new(), (346, 260), Compression::Lz4).unwrap();
         w.write(&evs).unwrap();
         let bytes = w.finish().unwrap();
-        let (back, err) = read_all(
+        let (back, err) = read_to_end(
             &mut Aedat4Reader::new(&bytes[..bytes.len() - 10], None).unwrap(),
             999,
         );
@@ -855,7 +856,7 @@ mod test {
         w.last_t = 0;
         w.write(&[ev(50, 1, 1, true)]).unwrap();
         let bytes = w.finish().unwrap();
-        let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 8);
+        let (back, err) = read_to_end(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 8);
         assert_eq!(back.len(), 1);
         assert!(matches!(
             err,
@@ -878,18 +879,18 @@ mod test {
         let set = |b: &mut Vec<u8>, p: u64| b[50..58].copy_from_slice(&p.to_le_bytes());
         let end = bytes.len() as u64;
         set(&mut bytes, end);
-        let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
+        let (back, err) = read_to_end(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
         assert!(err.is_none());
         assert_eq!(back, evs[..10]);
         set(&mut bytes, first_packet + 20);
-        let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
+        let (back, err) = read_to_end(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
         assert!(back.is_empty());
         assert!(err
             .unwrap()
             .to_string()
             .contains("runs into the data table"));
         set(&mut bytes, end + 100);
-        let (back, err) = read_all(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
+        let (back, err) = read_to_end(&mut Aedat4Reader::new(bytes.as_slice(), None).unwrap(), 4);
         assert_eq!(back.len(), 10);
         assert!(err.unwrap().to_string().contains("before its data table"));
     }

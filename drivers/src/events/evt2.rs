@@ -418,7 +418,8 @@ pub(crate) fn write_raw_header<W: Write>(
 #[cfg(test)]
 mod test {
     use super::*;
-    use crate::events::test_support::{ev, read_all};
+    use crate::events::read_to_end;
+    use crate::events::test_support::ev;
 
     fn file(words: &[u32]) -> Vec<u8> {
         let mut v = b"% evt 2.0\n% geometry 640x480\n".to_vec();
@@ -438,7 +439,7 @@ mod test {
             (63 << 22) | (639 << 11) | 479, // CD_OFF
         ]);
         let mut r = Evt2Reader::new(bytes.as_slice(), None).unwrap();
-        let (evs, err) = read_all(&mut r, 1);
+        let (evs, err) = read_to_end(&mut r, 1);
         assert!(err.is_none());
         assert_eq!(evs, vec![ev(133, 3, 4, true), ev(191, 639, 479, false)]);
         assert_eq!(r.stats().before_time_base, 1);
@@ -449,13 +450,13 @@ mod test {
     fn wraps_and_backwards_time() {
         let top = (1 << 28) - 1;
         let bytes = file(&[0x8000_0000 | top, 1 << 11, 0x8000_0000, 1 << 11]);
-        let (evs, err) = read_all(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 8);
+        let (evs, err) = read_to_end(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 8);
         assert!(err.is_none());
         assert_eq!(evs[0].t_us, u64::from(top) << 6);
         assert_eq!(evs[1].t_us, 1 << 34);
 
         let bytes = file(&[0x8000_0010, 1 << 11, 0x8000_000f, 1 << 11]);
-        let (evs, err) = read_all(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 8);
+        let (evs, err) = read_to_end(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 8);
         assert_eq!(evs.len(), 1);
         assert!(
             matches!(
@@ -473,11 +474,11 @@ mod test {
     fn damage_names_the_offset() {
         let mut bytes = file(&[0x8000_0001, 2 << 11]);
         bytes.extend_from_slice(&[1, 2]);
-        let (evs, err) = read_all(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 8);
+        let (evs, err) = read_to_end(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 8);
         assert_eq!(evs.len(), 1);
         assert!(err.unwrap().to_string().contains("byte offset 37"));
         let bytes = file(&[0x8000_0001, 700 << 11]);
-        let (_, err) = read_all(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 8);
+        let (_, err) = read_to_end(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 8);
         assert!(matches!(err, Some(Error::OutOfBounds { x: 700, .. })));
     }
 
@@ -508,7 +509,7 @@ mod test {
         w.write(&evs[..2]).unwrap();
         w.write(&evs[2..]).unwrap();
         let bytes = w.finish().unwrap();
-        let (back, err) = read_all(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 3);
+        let (back, err) = read_to_end(&mut Evt2Reader::new(bytes.as_slice(), None).unwrap(), 3);
         assert!(err.is_none());
         assert_eq!(back, evs);
         let mut w = Evt2Writer::new(Vec::new(), (640, 480)).unwrap();

@@ -515,7 +515,8 @@ impl<W: Write> Evt3Writer<W> {
 #[cfg(test)]
 mod test {
     use super::*;
-    use crate::events::test_support::{ev, read_all};
+    use crate::events::read_to_end;
+    use crate::events::test_support::ev;
 
     fn file(words: &[u16]) -> Vec<u8> {
         let mut v = b"% evt 3.0\n% geometry 640x480\n".to_vec();
@@ -542,7 +543,7 @@ mod test {
         ];
         for chunk in [1, 2, 3, 64] {
             let mut r = Evt3Reader::new(bytes.as_slice(), None).unwrap();
-            let (evs, err) = read_all(&mut r, chunk);
+            let (evs, err) = read_to_end(&mut r, chunk);
             assert!(err.is_none(), "{err:?}");
             assert_eq!(evs, expect, "chunk {chunk}");
             assert_eq!(r.stats().before_time_base, 1);
@@ -556,12 +557,12 @@ mod test {
         let bytes = file(&[
             0x8000, 0x6005, 0x0001, 0x2001, 0x8400, 0x8800, 0x8c00, 0x8000, 0x8312, 0x6d00, 0x2002,
         ]);
-        let (evs, err) = read_all(&mut Evt3Reader::new(bytes.as_slice(), None).unwrap(), 4);
+        let (evs, err) = read_to_end(&mut Evt3Reader::new(bytes.as_slice(), None).unwrap(), 4);
         assert!(err.is_none());
         assert_eq!(evs, vec![ev(5, 1, 1, false), ev(20_000_000, 2, 1, false)]);
         // A small drop is not a wrap: the next event goes back in time, an error at its offset.
         let bytes = file(&[0x8010, 0x2001, 0x800f, 0x2001]);
-        let (evs, err) = read_all(&mut Evt3Reader::new(bytes.as_slice(), None).unwrap(), 4);
+        let (evs, err) = read_to_end(&mut Evt3Reader::new(bytes.as_slice(), None).unwrap(), 4);
         assert_eq!(evs.len(), 1);
         assert!(
             matches!(
@@ -580,7 +581,7 @@ mod test {
         let bytes = file(&[0x8000, 0x3270, 0x4fff]); // base 624 + 11 = 635 fine, then 636..647 not
         let mut words = bytes.clone();
         words.extend_from_slice(&0x4fffu16.to_le_bytes());
-        let (evs, err) = read_all(&mut Evt3Reader::new(words.as_slice(), None).unwrap(), 64);
+        let (evs, err) = read_to_end(&mut Evt3Reader::new(words.as_slice(), None).unwrap(), 64);
         assert_eq!(evs.len(), 12);
         assert!(
             matches!(err, Some(Error::OutOfBounds { x: 647, .. })),
@@ -601,7 +602,7 @@ mod test {
         let bytes = w.finish().unwrap();
         for chunk in [1, 5, 1000] {
             let (back, err) =
-                read_all(&mut Evt3Reader::new(bytes.as_slice(), None).unwrap(), chunk);
+                read_to_end(&mut Evt3Reader::new(bytes.as_slice(), None).unwrap(), chunk);
             assert!(err.is_none());
             assert_eq!(back, evs);
         }
@@ -610,7 +611,7 @@ mod test {
         let mut w = Evt3Writer::new(Vec::new(), (640, 480)).unwrap();
         w.write(&big).unwrap();
         let bytes = w.finish().unwrap();
-        let (back, _) = read_all(&mut Evt3Reader::new(bytes.as_slice(), None).unwrap(), 2);
+        let (back, _) = read_to_end(&mut Evt3Reader::new(bytes.as_slice(), None).unwrap(), 2);
         assert_eq!(back, big);
     }
 

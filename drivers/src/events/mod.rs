@@ -19,7 +19,7 @@ pub mod text;
 /// Helpers the readers' unit tests share.
 #[cfg(test)]
 pub(crate) mod test_support {
-    use posestreamer_hal::{Event, EventSource, Polarity};
+    use posestreamer_hal::{Event, Polarity};
 
     /// An event at `t_us`, pixel (x, y), ON when `on`.
     pub(crate) fn ev(t_us: u64, x: u16, y: u16, on: bool) -> Event {
@@ -30,30 +30,30 @@ pub(crate) mod test_support {
             polarity: Polarity::from_bit(u8::from(on)),
         }
     }
-
-    /// Drains `r` in reads of `chunk` events: everything read, and the error that stopped it, if any.
-    pub(crate) fn read_all<S: EventSource>(
-        r: &mut S,
-        chunk: usize,
-    ) -> (Vec<Event>, Option<S::Error>) {
-        let mut all = Vec::new();
-        let mut buf = vec![Event::default(); chunk];
-        loop {
-            match r.read(&mut buf, u64::MAX) {
-                Ok(0) if r.is_finished() => return (all, None),
-                Ok(n) => all.extend_from_slice(&buf[..n]),
-                Err(e) => return (all, Some(e)),
-            }
-        }
-    }
 }
 
 pub use any::{
     open_event_file, AnyEventReader, AnyEventWriter, EventFormat, OpenOptions, WriteOptions,
 };
 
+use posestreamer_hal::{Event, EventSource};
 use std::fmt;
 use std::io::Read;
+
+/// Reads `source` to its end in reads of `chunk` events (at least 1): every event read, and the
+/// error that stopped it early, if any (a damaged recording still yields the events before the
+/// damage).
+pub fn read_to_end<S: EventSource>(source: &mut S, chunk: usize) -> (Vec<Event>, Option<S::Error>) {
+    let mut all = Vec::new();
+    let mut buf = vec![Event::default(); chunk.max(1)];
+    loop {
+        match source.read(&mut buf, u64::MAX) {
+            Ok(0) if source.is_finished() => return (all, None),
+            Ok(n) => all.extend_from_slice(&buf[..n]),
+            Err(e) => return (all, Some(e)),
+        }
+    }
+}
 
 /// Where in a file a problem was found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

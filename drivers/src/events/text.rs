@@ -189,19 +189,11 @@ impl<W: Write> TextEventWriter<W> {
 #[cfg(test)]
 mod test {
     use super::*;
+    use crate::events::read_to_end;
     use crate::events::test_support::ev;
 
     fn read_all(text: &str) -> (Vec<Event>, Option<Error>) {
-        let mut r = TextEventReader::new(text.as_bytes(), (346, 260));
-        let mut all = Vec::new();
-        let mut buf = [Event::default(); 3];
-        loop {
-            match r.read(&mut buf, u64::MAX) {
-                Ok(0) if r.is_finished() => return (all, None),
-                Ok(n) => all.extend_from_slice(&buf[..n]),
-                Err(e) => return (all, Some(e)),
-            }
-        }
+        read_to_end(&mut TextEventReader::new(text.as_bytes(), (346, 260)), 3)
     }
 
     #[test]

@@ -1,16 +1,19 @@
-//! Diagnosis of M3D's centre error on the simulator (ignored; run by hand): per speed bin the error
-//! split into along-ray and lateral parts, signed means, the 2D centre and disparity errors.
-//! Event windows are cached under the temp dir so that repeated runs skip the simulator.
+//! Diagnosis of M3D's centre error on the simulator, a hand-run tool (it prints, it asserts
+//! nothing; `tests/m3d_sim.rs` holds the targets): per speed bin the error split into along-ray and
+//! lateral parts, signed means, the 2D centre and disparity errors. Event windows are cached under
+//! the temp dir so that repeated runs skip the simulator.
 //!
-//! `M3D_DIAG_SCENE` (a or b), `M3D_SIM_SECONDS` (default 3).
+//! `cargo run --release --example m3d_diag`; `M3D_DIAG_SCENE` (a or b), `M3D_SIM_SECONDS`
+//! (default 3), `M3D_DIAG_DUMP` (every window).
 #![allow(clippy::unwrap_used)]
 
 use posestreamer_hal::event::{Event, Polarity};
-use posestreamer_sim::{SceneKind, SimConfig, SimRig};
+use posestreamer_sim::speed::EXTREME_MIN_PX_S;
+use posestreamer_sim::{SceneKind, SimConfig, SimRig, SpeedBin};
 use posestreamer_tracker::m3d::{M3d, M3dConfig};
 use std::io::{Read, Write};
 
-#[path = "support/event_window.rs"]
+#[path = "../tests/support/event_window.rs"]
 mod event_window;
 use event_window::read_window;
 
@@ -100,9 +103,7 @@ fn q(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-#[test]
-#[ignore = "diagnosis, run by hand"]
-fn diagnose() {
+fn main() {
     let scene_name = std::env::var("M3D_DIAG_SCENE").unwrap_or_else(|_| "a".into());
     let scene = if scene_name == "b" {
         SceneKind::B
@@ -133,14 +134,13 @@ fn diagnose() {
             continue;
         }
         let v = truth.speed_px_s(t);
-        let bin = if v < 45.0 {
-            0
-        } else if v < 180.0 {
-            1
+        // The benchmark's bins (Extreme, index 3, also counts as Faster).
+        let bin = SpeedBin::of(v) as usize;
+        let bins: &[usize] = if v >= EXTREME_MIN_PX_S {
+            &[bin, 3]
         } else {
-            2
+            &[bin]
         };
-        let bins: &[usize] = if v >= 1000.0 { &[bin, 3] } else { &[bin] };
         let g = truth.pose_at(t).1;
         let Some(p) = out.centre_cam_m else {
             for &b in bins {
