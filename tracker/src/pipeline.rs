@@ -51,7 +51,8 @@ use crate::model::Mesh;
 use crate::raster::Roi;
 use crate::rpf::observation::REGION_MARGIN_PX;
 use crate::rpf::{
-    EdgeExtent, LookBack, Observation, Rpf, RpfConfig, RpfResult, StereoDepth, StereoDepthConfig,
+    EdgeExtent, LookBack, Observation, RecentPixels, Rpf, RpfConfig, RpfResult, StereoDepth,
+    StereoDepthConfig,
 };
 
 /// Which modules run (the cumulative ablation of the paper's Table IV).
@@ -409,8 +410,12 @@ impl Tracker {
                 min_pixels: MIN_EVENT_PIXELS,
                 max_doublings: EVENT_LOOKBACK_DOUBLINGS,
             };
+            let recent = view.recent.map(|pixels| RecentPixels {
+                pixels,
+                others_until_us: view.older_max_t_us,
+            });
             self.obs
-                .set_edges_from_time_surface(view.last_t_us, w, h, input.t_us, look)
+                .set_edges_from_time_surface(view.last_t_us, w, h, input.t_us, look, recent)
                 .inspect(|_| have_event_edges = true)
                 .unwrap_or((0, 0))
         } else {

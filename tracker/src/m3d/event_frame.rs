@@ -48,6 +48,11 @@ pub struct EventFrame {
     /// Some changed pixel did not fit in `touched` (only when [`EventFrame::accumulate`] is given a
     /// larger cap than [`EventFrame::new`]): clear every count.
     touched_all: bool,
+    /// Latest event time of the windows before this one, µs (0 = none): no pixel outside
+    /// `touched` holds a later time.
+    older_max_t_us: u64,
+    /// Latest event time of this window, µs (0 = none).
+    max_t_us: u64,
     t_us: u64,
     used: usize,
     dropped: usize,
@@ -67,6 +72,12 @@ pub struct EventFrameView<'a> {
     pub last_t_us: &'a [u64],
     /// The 8-bit tracking image (splatted unsigned count), row-major.
     pub image: &'a [u8],
+    /// This window's event pixels (row-major indices, repeats kept); `None` when some did not fit
+    /// the list.
+    pub recent: Option<&'a [u32]>,
+    /// Latest event time of the earlier windows, µs (0 = none): a pixel whose time surface is later
+    /// is one of `recent`.
+    pub older_max_t_us: u64,
     /// End time of the window, µs.
     pub t_us: u64,
     /// Events accumulated in this window (after the cap).
@@ -93,6 +104,8 @@ impl EventFrame {
             sites: Vec::with_capacity(max_events),
             touched: Vec::with_capacity(max_events.max(1)),
             touched_all: false,
+            older_max_t_us: 0,
+            max_t_us: 0,
             t_us: 0,
             used: 0,
             dropped: 0,
@@ -115,6 +128,8 @@ impl EventFrame {
         }
         self.touched.clear();
         self.touched_all = false;
+        self.older_max_t_us = self.older_max_t_us.max(self.max_t_us);
+        self.max_t_us = 0;
         let w = self.width;
         for (y, s) in self.spans.iter().enumerate() {
             for v in &mut self.trace[y * w + s[0]..y * w + s[1]] {
@@ -150,6 +165,7 @@ impl EventFrame {
             }
             let supported = self.has_recent_neighbour(x, y, e.t_us);
             self.last_t_us[i] = e.t_us;
+            self.max_t_us = self.max_t_us.max(e.t_us);
             if !supported {
                 self.isolated += 1;
                 continue;
@@ -248,6 +264,8 @@ impl EventFrame {
             counts: &self.counts,
             last_t_us: &self.last_t_us,
             image: &self.image,
+            recent: (!self.touched_all).then_some(&self.touched[..]),
+            older_max_t_us: self.older_max_t_us,
             t_us: self.t_us,
             used: self.used,
             dropped: self.dropped,
@@ -333,8 +351,11 @@ mod test {
             s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
             (s >> 8) % n
         };
+        let (mut older_max, mut window_max) = (0u64, 0u64);
         for k in 0..40u64 {
             let t_end = 2000 * (k + 1);
+            older_max = older_max.max(window_max);
+            window_max = 0;
             let n = if k % 7 == 6 { 0 } else { rnd(90) };
             let (cx, cy) = (rnd(w as u32), rnd(h as u32));
             let events: Vec<Event> = (0..n)
@@ -370,6 +391,7 @@ mod test {
                     }
                 }
                 last[y * w + x] = e.t_us;
+                window_max = window_max.max(e.t_us);
                 if support {
                     for yy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
                         for xx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
@@ -385,6 +407,14 @@ mod test {
             assert_eq!(v.counts, &counts[..], "window {k}");
             assert_eq!(v.image, &image[..], "window {k}");
             assert_eq!(v.last_t_us, &last[..], "window {k}");
+            // Every pixel later than the earlier windows is listed (while the list holds them).
+            assert_eq!(v.older_max_t_us, older_max, "window {k}");
+            assert!(take > 60 || v.recent.is_some(), "window {k}");
+            if let Some(recent) = v.recent {
+                for (i, &t) in last.iter().enumerate() {
+                    assert!(t <= older_max || recent.contains(&(i as u32)), "window {k}");
+                }
+            }
             for (y, sp) in f.image_spans().iter().enumerate() {
                 let row = &image[y * w..(y + 1) * w];
                 assert!(row

@@ -101,6 +101,17 @@ pub enum EdgeExtent {
     Region,
 }
 
+/// The pixels of a time surface's latest window, when known (an event frame's list): the first
+/// look-back of [`Observation::set_edges_from_time_surface`] then visits only them instead of the
+/// whole surface.
+#[derive(Clone, Copy, Debug)]
+pub struct RecentPixels<'a> {
+    /// Row-major pixel indices (repeats allowed).
+    pub pixels: &'a [u32],
+    /// Every pixel whose time is later than this, µs, is one of `pixels`.
+    pub others_until_us: u64,
+}
+
 /// The pixels a look-back lights on a time surface: those whose latest event time `last` (µs, 0 =
 /// never) satisfies `t_us − look_back < last ≤ t_us`.
 #[derive(Clone, Copy)]
@@ -195,6 +206,8 @@ pub struct Observation {
     /// Where the edge map is valid (whole image for events and given edges, the grown region for
     /// frames).
     edges_rect: Rect,
+    /// Where the edge map may be non-zero (everything outside is zero).
+    nonzero_rect: Rect,
     /// The edges sit on pixel centres (events, given edges): zero sub-pixel offsets.
     centred_edges: bool,
     /// A pixel with `|count| >= event_min_count` events is an edge.
@@ -233,6 +246,7 @@ impl Observation {
             },
             dt_region: Rect::EMPTY,
             edges_rect: Rect::EMPTY,
+            nonzero_rect: Rect::EMPTY,
             centred_edges: true,
             event_min_count: DEFAULT_EVENT_MIN_COUNT,
             frame_edge_threshold: DEFAULT_FRAME_EDGE_THRESHOLD,
@@ -396,6 +410,7 @@ impl Observation {
         }
         self.edge_count = count;
         self.edges_rect = self.full_rect();
+        self.nonzero_rect = self.edges_rect;
         self.centred_edges = true;
         self.update_distance();
         Ok(())
@@ -408,6 +423,10 @@ impl Observation {
     /// moved little meanwhile). Returns the look-back, µs, and the pixels it lights
     /// (= [`Observation::edge_count`]).
     ///
+    /// With `recent` (the surface's latest window, see [`RecentPixels`]) and a first look-back
+    /// that reaches no earlier window, only those pixels are visited (fast motion: the common case);
+    /// the result is the same.
+    ///
     /// Only the edges are set: the region is emptied (every distance far) until
     /// [`Observation::compute_distance`] computes the distance transform, because a caller may need
     /// the pixel count to choose the region.
@@ -418,56 +437,70 @@ impl Observation {
         height: u32,
         t_us: u64,
         look: LookBack,
+        recent: Option<RecentPixels<'_>>,
     ) -> Result<(u64, usize), ObservationError> {
         self.check(last_t_us.len(), width, height)?;
         let levels = (look.max_doublings as usize).min(MAX_LOOKBACK_DOUBLINGS);
         let window = look.window_us.max(1);
         let look_back = |k: usize| window.saturating_mul(1 << k);
-        let n = width as usize * height as usize;
-        let (edges, surface) = (&mut self.edges[..n], &last_t_us[..n]);
-        // Narrow per-chunk counters let the passes vectorise.
-        let write = |edges: &mut [u8], lit: Lit| -> usize {
-            edges
-                .chunks_mut(256)
-                .zip(surface.chunks(256))
-                .map(|(ec, tc)| {
-                    let mut c = 0u16;
-                    for (e, &t) in ec.iter_mut().zip(tc) {
-                        let edge = u8::from(lit.test(t));
-                        *e = edge;
-                        c += u16::from(edge);
-                    }
-                    usize::from(c)
-                })
-                .sum()
-        };
-        let count = |lit: Lit| -> usize {
-            surface
-                .chunks(256)
-                .map(|tc| {
-                    let c: u16 = tc.iter().map(|&t| u16::from(lit.test(t))).sum();
-                    usize::from(c)
-                })
-                .sum()
-        };
-        // The first window's edges are written while counting (fast motion: the only pass); a
-        // sparse one counts the longer look-backs, shortest first, and rewrites the edges.
-        let mut k = 0;
         let lit_by = |k: usize| Lit::new(t_us, look_back(k));
-        let mut lit = write(edges, lit_by(0));
+        let n = width as usize * height as usize;
+        let full = self.full_rect();
+        let sparse = recent.filter(|r| lit_by(0).after >= r.others_until_us);
+        let mut lit = match sparse {
+            Some(r) => self.write_recent_edges(&last_t_us[..n], r.pixels, lit_by(0)),
+            None => {
+                self.nonzero_rect = full;
+                write_lit(&mut self.edges[..n], &last_t_us[..n], lit_by(0))
+            }
+        };
+        // A sparse window counts the longer look-backs, shortest first, and rewrites the edges.
+        let mut k = 0;
         while lit < look.min_pixels && k < levels {
             k += 1;
-            lit = count(lit_by(k));
+            lit = count_lit(&last_t_us[..n], lit_by(k));
         }
         if k > 0 {
-            write(edges, lit_by(k));
+            write_lit(&mut self.edges[..n], &last_t_us[..n], lit_by(k));
+            self.nonzero_rect = full;
         }
         self.edge_count = lit;
-        self.edges_rect = self.full_rect();
+        self.edges_rect = full;
         self.centred_edges = true;
         self.region = Rect::EMPTY;
         self.update_distance();
         Ok((look_back(k), lit))
+    }
+
+    /// Sets the edges of the `pixels` lit by `lit` (every other pixel unlit: cleared) and returns
+    /// how many distinct pixels that is.
+    fn write_recent_edges(&mut self, surface: &[u64], pixels: &[u32], lit: Lit) -> usize {
+        self.clear_edges();
+        let (mut count, mut first, mut last) = (0, usize::MAX, 0);
+        for &i in pixels {
+            let i = i as usize;
+            match (self.edges.get_mut(i), surface.get(i)) {
+                (Some(e), Some(&t)) if *e == 0 && lit.test(t) => {
+                    *e = 1;
+                    count += 1;
+                    first = first.min(i);
+                    last = last.max(i);
+                }
+                _ => {}
+            }
+        }
+        let w = self.width as usize;
+        self.nonzero_rect = if count == 0 {
+            Rect::EMPTY
+        } else {
+            Rect {
+                x0: 0,
+                y0: first / w,
+                x1: w,
+                y1: last / w + 1,
+            }
+        };
+        count
     }
 
     /// Sets the region (as [`Observation::set_region`]) and computes the distance transform there
@@ -477,9 +510,9 @@ impl Observation {
         self.update_distance();
     }
 
-    /// Zeroes the edge map where it may hold edges (everything outside `edges_rect` is zero).
+    /// Zeroes the edge map where it may hold edges.
     fn clear_edges(&mut self) {
-        let r = self.edges_rect;
+        let r = self.nonzero_rect;
         if r == self.full_rect() {
             self.edges.fill(0);
         } else if !r.is_empty() {
@@ -525,6 +558,7 @@ impl Observation {
         }
         self.edge_count = count;
         self.edges_rect = rect;
+        self.nonzero_rect = self.edges_rect;
         self.centred_edges = true;
         self.update_distance();
         Ok(())
@@ -545,6 +579,7 @@ impl Observation {
         }
         self.edge_count = count;
         self.edges_rect = self.full_rect();
+        self.nonzero_rect = self.edges_rect;
         self.centred_edges = true;
         self.update_distance();
         Ok(())
@@ -560,6 +595,7 @@ impl Observation {
         self.clear_edges();
         let edge_rect = self.region.grown(1, wu, hu);
         self.edges_rect = edge_rect;
+        self.nonzero_rect = self.edges_rect;
         self.centred_edges = false;
         if edge_rect.is_empty() {
             self.edge_count = 0;
@@ -818,6 +854,35 @@ impl Observation {
     }
 }
 
+/// Sets `edges` to the pixels of `surface` that `lit` lights, returns their number. Narrow
+/// per-chunk counters let the pass vectorise.
+fn write_lit(edges: &mut [u8], surface: &[u64], lit: Lit) -> usize {
+    edges
+        .chunks_mut(256)
+        .zip(surface.chunks(256))
+        .map(|(ec, tc)| {
+            let mut c = 0u16;
+            for (e, &t) in ec.iter_mut().zip(tc) {
+                let edge = u8::from(lit.test(t));
+                *e = edge;
+                c += u16::from(edge);
+            }
+            usize::from(c)
+        })
+        .sum()
+}
+
+/// The number of pixels of `surface` that `lit` lights.
+fn count_lit(surface: &[u64], lit: Lit) -> usize {
+    surface
+        .chunks(256)
+        .map(|tc| {
+            let c: u16 = tc.iter().map(|&t| u16::from(lit.test(t))).sum();
+            usize::from(c)
+        })
+        .sum()
+}
+
 /// 1-D squared distance transform of sampled function `f` (lower envelope of the parabolas of the
 /// finite samples; all [`FAR_SQ`] gives all [`FAR_SQ`]).
 fn edt_1d(f: &[f32], d: &mut [f32], arg: &mut [i32], v: &mut [i32], z: &mut [f32]) {
@@ -910,6 +975,8 @@ mod test {
         let mut ts: alloc::vec::Vec<u64> = (0..100u64).map(|i| 10_000 - 500 * i).collect();
         ts[99] = 0;
         let mut o = Observation::new(w, h);
+        // Reused across calls: its sparse writes must clear what the previous call left.
+        let mut sparse = Observation::new(w, h);
         let mut observe = |t_us: u64, min_pixels: usize, max_doublings: u32| {
             let look = LookBack {
                 window_us: 1000,
@@ -917,10 +984,26 @@ mod test {
                 max_doublings,
             };
             let (back, lit) = o
-                .set_edges_from_time_surface(&ts, w, h, t_us, look)
+                .set_edges_from_time_surface(&ts, w, h, t_us, look, None)
                 .unwrap();
             assert_eq!(lit, o.edge_count());
             let edges = o.edges().to_vec();
+            // Given the latest window's pixels (repeated, with an older one and one off the
+            // image), the same result.
+            let others_until_us = t_us - 1000;
+            let mut recent: alloc::vec::Vec<u32> = (0..100u32)
+                .filter(|&i| ts[i as usize] > others_until_us)
+                .flat_map(|i| [i, i])
+                .collect();
+            recent.extend([40, 1000]);
+            let r = RecentPixels {
+                pixels: &recent,
+                others_until_us,
+            };
+            let got = sparse
+                .set_edges_from_time_surface(&ts, w, h, t_us, look, Some(r))
+                .unwrap();
+            assert_eq!((got, sparse.edges()), ((back, lit), edges.as_slice()));
             // The same edges as the fixed look-back's, and the same distances once computed.
             let mut fixed = Observation::new(w, h);
             fixed
