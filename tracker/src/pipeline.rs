@@ -296,7 +296,7 @@ impl Tracker {
         );
         let init = Initialiser::new(config.init, calib, mesh);
         let obs = Observation::new(calib.width, calib.height);
-        let obs_right = Observation::new(calib.width, calib.height);
+        let obs_right = Observation::distance_only(calib.width, calib.height);
         let stereo = StereoDepth::new(config.stereo_depth, calib, mesh);
         Ok(Self {
             config,

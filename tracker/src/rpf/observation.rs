@@ -197,8 +197,7 @@ pub struct Observation {
     sq: Vec<f32>,
     line_f: Vec<f32>,
     line_d: Vec<f32>,
-    hull_v: Vec<i32>,
-    hull_z: Vec<f32>,
+    hull: Hull,
     /// Where the next `set_from_*` computes the distance transform (clamped to the image).
     region: Rect,
     /// Where the last distance transform was computed (everything else holds "far").
@@ -208,6 +207,9 @@ pub struct Observation {
     edges_rect: Rect,
     /// Where the edge map may be non-zero (everything outside is zero).
     nonzero_rect: Rect,
+    /// Each pixel's nearest edge pixel is kept for [`Observation::sample`] (false: see
+    /// [`Observation::distance_only`]).
+    keep_nearest: bool,
     /// The edges sit on pixel centres (events, given edges): zero sub-pixel offsets.
     centred_edges: bool,
     /// A pixel with `|count| >= event_min_count` events is an edge.
@@ -236,8 +238,11 @@ impl Observation {
             sq: alloc::vec![0.0; n],
             line_f: alloc::vec![0.0; m],
             line_d: alloc::vec![0.0; m],
-            hull_v: alloc::vec![0; m],
-            hull_z: alloc::vec![0.0; m + 1],
+            hull: Hull {
+                v: alloc::vec![0; m],
+                h: alloc::vec![0.0; m],
+                z: alloc::vec![0.0; m + 1],
+            },
             region: Rect {
                 x0: 0,
                 y0: 0,
@@ -249,7 +254,18 @@ impl Observation {
             nonzero_rect: Rect::EMPTY,
             centred_edges: true,
             event_min_count: DEFAULT_EVENT_MIN_COUNT,
+            keep_nearest: true,
             frame_edge_threshold: DEFAULT_FRAME_EDGE_THRESHOLD,
+        }
+    }
+
+    /// As [`Observation::new`], keeping only the distance transform: [`Observation::sample`] finds
+    /// no edge, [`Observation::sample_bilinear`] and [`Observation::distance_at`] work. Cheaper, for
+    /// a consumer that reads nothing else (the right eye's depth search).
+    pub fn distance_only(width: u32, height: u32) -> Self {
+        Self {
+            keep_nearest: false,
+            ..Self::new(width, height)
         }
     }
 
@@ -695,12 +711,23 @@ impl Observation {
     /// Recomputes the distance transform of the region from the region's edges (exact Euclidean,
     /// Felzenszwalb–Huttenlocher); the previous region is reset to "far" first.
     fn update_distance(&mut self) {
+        if self.keep_nearest {
+            self.update_distance_with::<true>();
+        } else {
+            self.update_distance_with::<false>();
+        }
+    }
+
+    /// [`Observation::update_distance`], keeping each pixel's nearest edge when `NEAREST`.
+    fn update_distance_with<const NEAREST: bool>(&mut self) {
         let w = self.width as usize;
         let old = core::mem::replace(&mut self.dt_region, Rect::EMPTY);
         if !old.is_empty() {
             for y in old.y0..old.y1 {
                 self.dt[y * w + old.x0..y * w + old.x1].fill(DT_NO_EDGE_PX);
-                self.nearest[y * w + old.x0..y * w + old.x1].fill(u32::MAX);
+                if NEAREST {
+                    self.nearest[y * w + old.x0..y * w + old.x1].fill(u32::MAX);
+                }
             }
         }
         let r = self.region;
@@ -716,7 +743,7 @@ impl Observation {
         // Columns, for a binary image: distance to the nearest edge above or below, by two
         // row-major scans (cache friendly), squared into `sq` (FAR_SQ where a column has none).
         const NONE: i32 = i32::MIN / 2;
-        let last = &mut self.hull_v[..rw];
+        let last = &mut self.hull.v[..rw];
         last.fill(NONE);
         for y in r.y0..r.y1 {
             let row = y * w + r.x0;
@@ -727,7 +754,9 @@ impl Observation {
                 if e != 0 {
                     *l = y as i32;
                 }
-                *n = *l;
+                if NEAREST {
+                    *n = *l;
+                }
                 *s = if *l == NONE {
                     FAR_SQ
                 } else {
@@ -751,7 +780,9 @@ impl Observation {
                     let d2 = d * d;
                     if d2 < *s {
                         *s = d2;
-                        *n = *l;
+                        if NEAREST {
+                            *n = *l;
+                        }
                     }
                 }
             }
@@ -760,16 +791,18 @@ impl Observation {
         for y in r.y0..r.y1 {
             let row = y * w + r.x0;
             self.line_f[..rw].copy_from_slice(&self.sq[row..row + rw]);
-            edt_1d(
+            edt_1d::<NEAREST>(
                 &self.line_f[..rw],
                 &mut self.line_d[..rw],
                 &mut self.line_arg[..rw],
-                &mut self.hull_v,
-                &mut self.hull_z,
+                &mut self.hull,
             );
             for x in 0..rw {
                 let s = self.line_d[x];
                 self.dt[row + x] = libm::sqrtf(s).min(DT_NO_EDGE_PX);
+                if !NEAREST {
+                    continue;
+                }
                 let p = self.line_arg[x];
                 self.nearest[row + x] = if s >= FAR_SQ || p < 0 {
                     u32::MAX
@@ -883,34 +916,49 @@ fn count_lit(surface: &[u64], lit: Lit) -> usize {
         .sum()
 }
 
+/// Scratch of [`edt_1d`]: the lower envelope's parabolas.
+#[derive(Clone, Debug)]
+struct Hull {
+    /// Sample of each parabola.
+    v: Vec<i32>,
+    /// `f[v] + v²` of each parabola (the intersection test's constant).
+    h: Vec<f32>,
+    /// Where each parabola starts to be the lowest (one more than the parabolas).
+    z: Vec<f32>,
+}
+
 /// 1-D squared distance transform of sampled function `f` (lower envelope of the parabolas of the
-/// finite samples; all [`FAR_SQ`] gives all [`FAR_SQ`]).
-fn edt_1d(f: &[f32], d: &mut [f32], arg: &mut [i32], v: &mut [i32], z: &mut [f32]) {
+/// finite samples; all [`FAR_SQ`] gives all [`FAR_SQ`]); `arg` gets each sample's nearest finite
+/// sample when `ARG`.
+fn edt_1d<const ARG: bool>(f: &[f32], d: &mut [f32], arg: &mut [i32], hull: &mut Hull) {
+    let Hull { v, h, z } = hull;
     let n = f.len();
     let mut k: isize = -1;
     for q in 0..n {
         if f[q] >= FAR_SQ {
             continue;
         }
+        let qf = q as f32;
+        let hq = f[q] + qf * qf;
         if k < 0 {
             k = 0;
             v[0] = q as i32;
+            h[0] = hq;
             z[0] = f32::NEG_INFINITY;
             z[1] = f32::INFINITY;
             continue;
         }
-        let qf = q as f32;
         loop {
             let ku = k as usize;
-            let p = v[ku] as usize;
-            let pf = p as f32;
-            let s = ((f[q] + qf * qf) - (f[p] + pf * pf)) / (2.0 * (qf - pf));
+            let pf = v[ku] as f32;
+            let s = (hq - h[ku]) / (2.0 * (qf - pf));
             if s <= z[ku] && ku > 0 {
                 k -= 1;
                 continue;
             }
             let ku = ku + 1;
             v[ku] = q as i32;
+            h[ku] = hq;
             z[ku] = s;
             z[ku + 1] = f32::INFINITY;
             k = ku as isize;
@@ -919,7 +967,9 @@ fn edt_1d(f: &[f32], d: &mut [f32], arg: &mut [i32], v: &mut [i32], z: &mut [f32
     }
     if k < 0 {
         d.fill(FAR_SQ);
-        arg.fill(-1);
+        if ARG {
+            arg.fill(-1);
+        }
         return;
     }
     let mut k = 0usize;
@@ -931,7 +981,9 @@ fn edt_1d(f: &[f32], d: &mut [f32], arg: &mut [i32], v: &mut [i32], z: &mut [f32
         let p = v[k] as usize;
         let e = qf - p as f32;
         *dq = e * e + f[p];
-        arg[q] = p as i32;
+        if ARG {
+            arg[q] = p as i32;
+        }
     }
 }
 
@@ -966,6 +1018,26 @@ mod test {
         let (v, _) = o.sample(16.0, 11.5).unwrap();
         assert!((v - (1.0f32 + 0.25).sqrt()).abs() < 1e-5);
         assert!(o.sample(-1.0, 0.0).is_none() && o.sample(37.0, 0.0).is_none());
+    }
+
+    #[test]
+    fn distance_only_keeps_the_same_distances_and_no_nearest_edge() {
+        let (w, h) = (31u32, 19u32);
+        let edges: alloc::vec::Vec<u8> = (0..w * h).map(|i| u8::from(i % 37 == 5)).collect();
+        let mut full = Observation::new(w, h);
+        let mut lean = Observation::distance_only(w, h);
+        for roi in [None, Some(Roi::centred(12.0, 8.0, 10)), None] {
+            full.set_region(roi);
+            lean.set_region(roi);
+            full.set_from_edges(&edges, w, h).unwrap();
+            lean.set_from_edges(&edges, w, h).unwrap();
+            assert_eq!(full.distance(), lean.distance());
+            assert!(full.sample(12.0, 8.0).is_some() && lean.sample(12.0, 8.0).is_none());
+            assert_eq!(
+                full.sample_bilinear(12.3, 8.6),
+                lean.sample_bilinear(12.3, 8.6)
+            );
+        }
     }
 
     #[test]
