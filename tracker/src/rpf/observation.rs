@@ -932,14 +932,13 @@ struct Hull {
 /// sample when `ARG`.
 fn edt_1d<const ARG: bool>(f: &[f32], d: &mut [f32], arg: &mut [i32], hull: &mut Hull) {
     let Hull { v, h, z } = hull;
-    let n = f.len();
     let mut k: isize = -1;
-    for q in 0..n {
-        if f[q] >= FAR_SQ {
+    for (q, &fq) in f.iter().enumerate() {
+        if fq >= FAR_SQ {
             continue;
         }
         let qf = q as f32;
-        let hq = f[q] + qf * qf;
+        let hq = fq + qf * qf;
         if k < 0 {
             k = 0;
             v[0] = q as i32;
