@@ -848,7 +848,9 @@ impl Observation {
         if !(u >= 0.0 && v >= 0.0) {
             return None;
         }
-        let (x0, y0) = (u as usize, v as usize);
+        // Non-negative here: the signed conversion is the cheap one (saturating, like unsigned,
+        // so a huge coordinate still falls outside).
+        let (x0, y0) = (u as i32 as usize, v as i32 as usize);
         let (w, h) = (self.width as usize, self.height as usize);
         if x0 + 1 >= w || y0 + 1 >= h {
             return None;
