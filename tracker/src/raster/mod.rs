@@ -366,6 +366,7 @@ pub struct Rasterizer {
     samples: Vec<EdgeSample>,
     max_samples: usize,
     segments: Vec<SilhouetteSegment>,
+    last_stats: RenderStats,
     /// Near plane, metres (> 0).
     pub near_m: f32,
     /// Spacing of edge samples along projected edges, pixels.
@@ -381,6 +382,7 @@ impl Rasterizer {
             samples: Vec::with_capacity(max_samples),
             max_samples,
             segments: Vec::with_capacity(mesh.edges().len()),
+            last_stats: RenderStats::default(),
             near_m: DEFAULT_NEAR_M,
             sample_spacing_px: 2.0,
         }
@@ -389,6 +391,11 @@ impl Rasterizer {
     /// The edge samples of the last render.
     pub fn samples(&self) -> &[EdgeSample] {
         &self.samples
+    }
+
+    /// The counts of the last render.
+    pub const fn last_stats(&self) -> RenderStats {
+        self.last_stats
     }
 
     /// The visible silhouette segments of the last render (when samples were produced).
@@ -409,6 +416,7 @@ impl Rasterizer {
         passes: Passes,
     ) -> RenderStats {
         let mut stats = RenderStats::default();
+        self.last_stats = stats;
         self.samples.clear();
         self.segments.clear();
         if passes.fill || passes.edge_map {
@@ -507,6 +515,7 @@ impl Rasterizer {
             self.edges(mesh, camera, target, passes, &mut stats);
         }
         stats.samples = self.samples.len() as u32;
+        self.last_stats = stats;
         stats
     }
 

@@ -311,6 +311,16 @@ impl<S: Scorer> Rpf<S> {
         )
     }
 
+    /// The score of a refinement's pose, re-rendered only when the refinement's last render was
+    /// of another pose.
+    fn score_refined(&mut self, obs: &Observation, refined: &refine::Refined) -> f32 {
+        if refined.rendered {
+            score::score_rendered(&self.raster, &self.target, &mut self.scorer, obs)
+        } else {
+            self.score_pose(obs, &refined.pose)
+        }
+    }
+
     /// At most `iterations` refinement steps from `start` (`probe`: distance transform only).
     fn refine(
         &mut self,
@@ -424,7 +434,7 @@ impl<S: Scorer> Rpf<S> {
             step *= 0.5;
         }
         let mut refined = self.refine(obs, start, self.config.refine_iterations, false);
-        let mut score = self.score_pose(obs, &refined.pose);
+        let mut score = self.score_refined(obs, &refined);
         let mut iterations = refined.iterations;
         let ms = &self.config;
         if ms.multistart_deg > 0.0
@@ -451,7 +461,7 @@ impl<S: Scorer> Rpf<S> {
                 let cand =
                     self.refine(obs, Isometry3::from_parts(base.translation, rot), its, true);
                 iterations += cand.iterations;
-                let sc = self.score_pose(obs, &cand.pose);
+                let sc = self.score_refined(obs, &cand);
                 if sc > best_ms.map_or(score + ms_margin, |b| b.0) {
                     best_ms = Some((sc, cand));
                 }
@@ -459,7 +469,7 @@ impl<S: Scorer> Rpf<S> {
             if let Some((sc_cand, cand)) = best_ms {
                 let more = self.refine(obs, cand.pose, self.config.refine_iterations, false);
                 iterations += more.iterations;
-                let sc_more = self.score_pose(obs, &more.pose);
+                let sc_more = self.score_refined(obs, &more);
                 (score, refined) = if sc_more >= sc_cand {
                     (sc_more, more)
                 } else {

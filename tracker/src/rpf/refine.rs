@@ -35,6 +35,9 @@ pub struct Refined {
     pub mean_residual_px: f64,
     /// Iterations run (renders after the first).
     pub iterations: u32,
+    /// The rasterizer and target still hold the render of `pose` (the last candidate was kept),
+    /// made with the parameters' passes: a score of `pose` may skip rendering it again.
+    pub rendered: bool,
 }
 
 /// What a refinement minimises and for how long.
@@ -294,6 +297,7 @@ pub fn refine(
     );
     let mut lambda = LM_LAMBDA_INITIAL;
     let mut done = 0;
+    let mut rendered = true;
     // The first half of the iterations on the smooth, pixel-accurate distance transform (wider
     // basin); the rest on sub-pixel edge positions (accuracy). Costs are compared within a stage.
     let switch_at = if params.subpixel_stage {
@@ -306,6 +310,7 @@ pub fn refine(
             cur = linearise(
                 raster, target, mesh, camera, obs, obs_points, &pose, params, true,
             );
+            rendered = true;
             lambda = LM_LAMBDA_INITIAL;
         }
         if cur.n < 6 {
@@ -337,7 +342,8 @@ pub fn refine(
             params,
             it >= switch_at,
         );
-        if cand.cost < cur.cost {
+        rendered = cand.cost < cur.cost;
+        if rendered {
             pose = cand_pose;
             cur = cand;
             lambda = (lambda * 0.25).max(1e-7);
@@ -353,5 +359,6 @@ pub fn refine(
         cost: cur.cost,
         mean_residual_px: cur.mean_residual,
         iterations: done,
+        rendered,
     }
 }

@@ -62,6 +62,22 @@ pub(crate) fn render_and_score<S: Scorer>(
     scorer.score(&view, obs)
 }
 
+/// Scores the render `raster` and `target` hold (as [`render_and_score`] without rendering):
+/// for a pose a refinement just rendered with [`Passes::SCORE`].
+pub(crate) fn score_rendered<S: Scorer>(
+    raster: &Rasterizer,
+    target: &RenderTarget,
+    scorer: &mut S,
+    obs: &Observation,
+) -> f32 {
+    let view = RenderView {
+        target,
+        samples: raster.samples(),
+        stats: raster.last_stats(),
+    };
+    scorer.score(&view, obs)
+}
+
 /// Default truncation of chamfer distances, pixels.
 pub const DEFAULT_TRUNCATION_PX: f32 = 8.0;
 /// Default weight of the region term, in units of the truncation distance.

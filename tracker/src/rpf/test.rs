@@ -107,3 +107,40 @@ fn same_seed_same_result() {
     let b = Rpf::new(RpfConfig::default(), CALIB, &mesh).step(&obs, c, truth.rotation);
     assert_eq!(a, b);
 }
+
+#[test]
+fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
+    // From a few perturbed starts and iteration caps, both outcomes (last candidate kept or
+    // rejected) occur; whenever `rendered` is claimed, scoring the held render equals rendering the
+    // refined pose again.
+    let mesh = Mesh::cube(0.057);
+    let truth = true_pose();
+    let obs = synthetic_observation(&mesh, &truth);
+    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
+    let c = truth.translation.vector;
+    let u = f64::from(CALIB.fx) * c.x / c.z + f64::from(CALIB.cx);
+    let v = f64::from(CALIB.fy) * c.y / c.z + f64::from(CALIB.cy);
+    rpf.target
+        .set_roi(Roi::centred(u, v, rpf.config.roi_px))
+        .unwrap();
+    rpf.scorer.prepare(&obs, rpf.target.roi());
+    score::collect_edge_points(&obs, rpf.target.roi(), &mut rpf.obs_points);
+    let (mut held, mut not_held) = (0, 0);
+    for k in 0..8u32 {
+        let d = 0.02 * f64::from(k);
+        let start = Isometry3::from_parts(
+            Translation3::from(c + Vector3::new(0.002, -0.001, 0.004) * f64::from(k % 3)),
+            UnitQuaternion::from_euler_angles(d, -d, 0.5 * d) * truth.rotation,
+        );
+        let refined = rpf.refine(&obs, start, 1 + k % 4, k % 2 == 0);
+        let reused = rpf.score_refined(&obs, &refined);
+        let fresh = rpf.score_pose(&obs, &refined.pose);
+        if refined.rendered {
+            held += 1;
+            assert_eq!(reused.to_bits(), fresh.to_bits(), "start {k}");
+        } else {
+            not_held += 1;
+        }
+    }
+    assert!(held > 0 && not_held > 0, "held {held}, not held {not_held}");
+}
