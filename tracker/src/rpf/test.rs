@@ -118,8 +118,8 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
     let obs = synthetic_observation(&mesh, &truth);
     let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
     let c = truth.translation.vector;
-    let u = f64::from(CALIB.fx) * c.x / c.z + f64::from(CALIB.cx);
-    let v = f64::from(CALIB.fy) * c.y / c.z + f64::from(CALIB.cy);
+    let u = CALIB.fx * c.x / c.z + CALIB.cx;
+    let v = CALIB.fy * c.y / c.z + CALIB.cy;
     rpf.target
         .set_roi(Roi::centred(u, v, rpf.config.roi_px))
         .unwrap();
