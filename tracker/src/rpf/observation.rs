@@ -195,7 +195,6 @@ pub struct Observation {
     mag: Vec<f32>,
     dir: Vec<u8>,
     sq: Vec<f32>,
-    line_f: Vec<f32>,
     line_d: Vec<f32>,
     hull: Hull,
     /// Where the next `set_from_*` computes the distance transform (clamped to the image).
@@ -236,7 +235,6 @@ impl Observation {
             mag: alloc::vec![0.0; n],
             dir: alloc::vec![0; n],
             sq: alloc::vec![0.0; n],
-            line_f: alloc::vec![0.0; m],
             line_d: alloc::vec![0.0; m],
             hull: Hull {
                 v: alloc::vec![0; m],
@@ -789,27 +787,27 @@ impl Observation {
         }
         // Rows.
         for y in r.y0..r.y1 {
-            let row = y * w + r.x0;
-            self.line_f[..rw].copy_from_slice(&self.sq[row..row + rw]);
-            edt_1d::<NEAREST>(
-                &self.line_f[..rw],
-                &mut self.line_d[..rw],
-                &mut self.line_arg[..rw],
-                &mut self.hull,
-            );
-            for x in 0..rw {
-                let s = self.line_d[x];
-                self.dt[row + x] = libm::sqrtf(s).min(DT_NO_EDGE_PX);
-                if !NEAREST {
-                    continue;
+            let row = y * w + r.x0..y * w + r.x0 + rw;
+            let line_d = &mut self.line_d[..rw];
+            let line_arg = &mut self.line_arg[..rw];
+            edt_1d::<NEAREST>(&self.sq[row.clone()], line_d, line_arg, &mut self.hull);
+            for (d, &s) in self.dt[row.clone()].iter_mut().zip(line_d.iter()) {
+                *d = libm::sqrtf(s).min(DT_NO_EDGE_PX);
+            }
+            if NEAREST {
+                let near_row = &self.near_row[row.clone()];
+                let nearest = self.nearest[row]
+                    .iter_mut()
+                    .zip(line_d.iter())
+                    .zip(line_arg.iter());
+                for ((n, &s), &p) in nearest {
+                    *n = match near_row.get(p as usize) {
+                        Some(&nr) if s < FAR_SQ && p >= 0 => {
+                            (nr as usize * w + r.x0 + p as usize) as u32
+                        }
+                        _ => u32::MAX,
+                    };
                 }
-                let p = self.line_arg[x];
-                self.nearest[row + x] = if s >= FAR_SQ || p < 0 {
-                    u32::MAX
-                } else {
-                    let nr = self.near_row[row + p as usize];
-                    (nr as usize * w + r.x0 + p as usize) as u32
-                };
             }
         }
     }
