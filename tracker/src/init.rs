@@ -5,7 +5,16 @@
 //! about `rotation_samples / |G|` remain). Each is rendered at the given centre and scored; the best
 //! `refine_top_k` are refined (rotation and centre) by Levenberg–Marquardt, with a caller's prior
 //! rotation (the last tracked one after a loss) as one more start, and the best refined pose wins.
+//!
+//! With `template_points > 0` (the default) the grid is not rendered at initialisation: each grid
+//! rotation's edge template, rendered once at construction ([`templates`]), is scored against the
+//! observation's distance transform (truncated chamfer, no rendering), the best
+//! `template_rescore` are rendered and scored exactly, and the best `refine_top_k` of those are
+//! refined as above. The score returned is always the exact scorer's. `template_points: 0` renders
+//! and scores every grid rotation instead (the exhaustive reference).
 //! [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
+
+pub mod templates;
 
 use alloc::vec::Vec;
 
@@ -20,11 +29,18 @@ use crate::rpf::score::{
 };
 use crate::rpf::Observation;
 use crate::symmetry::SymmetryGroup;
+use templates::EdgeTemplates;
 
 /// The constant ψ of super-Fibonacci spirals: the real root of ψ⁴ = ψ + 4.
 const SUPER_FIBONACCI_PSI: f64 = 1.533_751_168_755_204_3;
 /// Most refined candidates.
 pub const MAX_TOP_K: usize = 32;
+/// Most template candidates re-scored exactly.
+pub const MAX_RESCORE: usize = 128;
+/// Default edge samples kept per template (see [`InitConfig::template_points`]).
+pub const DEFAULT_TEMPLATE_POINTS: usize = 64;
+/// Default template candidates re-scored exactly (see [`InitConfig::template_rescore`]).
+pub const DEFAULT_TEMPLATE_RESCORE: usize = 32;
 
 /// Configuration of the initial search.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -45,6 +61,11 @@ pub struct InitConfig {
     pub mask_scale: u32,
     /// Crease spread of the score and the refinement, pixels (see `RpfConfig::crease_spread_px`).
     pub crease_spread_px: f32,
+    /// Edge samples kept per precomputed grid template (0 = no templates: render and score every
+    /// grid rotation at initialisation).
+    pub template_points: usize,
+    /// Best template candidates rendered and scored exactly (`refine_top_k..=`[`MAX_RESCORE`]).
+    pub template_rescore: usize,
 }
 
 impl Default for InitConfig {
@@ -58,6 +79,8 @@ impl Default for InitConfig {
             max_edge_samples: 256,
             mask_scale: 2,
             crease_spread_px: DEFAULT_CREASE_SPREAD_PX,
+            template_points: DEFAULT_TEMPLATE_POINTS,
+            template_rescore: DEFAULT_TEMPLATE_RESCORE,
         }
     }
 }
@@ -108,6 +131,24 @@ pub struct Initialiser<S: Scorer = ChamferScorer> {
     scorer: S,
     top: Vec<(f32, usize)>,
     obs_points: Vec<[i32; 2]>,
+    /// Grid edge templates (`None` when `template_points` is 0).
+    templates: Option<EdgeTemplates>,
+    /// Template candidates of the last initialisation: (template cost, grid index), best first.
+    rescore: Vec<(f32, usize)>,
+    /// Rotation of the template frame into the camera frame at the last initialisation.
+    view: UnitQuaternion<f64>,
+}
+
+/// Inserts `(s, i)` into `top` (sorted by descending `s`) when it is among the best `k`; never
+/// grows `top` beyond `k`.
+fn keep_best(top: &mut Vec<(f32, usize)>, k: usize, s: f32, i: usize) {
+    if top.len() < k || s > top[top.len() - 1].0 {
+        if top.len() == k {
+            top.pop();
+        }
+        let at = top.iter().position(|&(t, _)| s > t).unwrap_or(top.len());
+        top.insert(at, (s, i));
+    }
 }
 
 impl Initialiser<ChamferScorer> {
@@ -126,6 +167,9 @@ impl<S: Scorer> Initialiser<S> {
         let mut config = config;
         config.refine_top_k = config.refine_top_k.clamp(1, MAX_TOP_K);
         config.roi_px = config.roi_px.max(1);
+        config.template_rescore = config
+            .template_rescore
+            .clamp(config.refine_top_k, MAX_RESCORE);
         let group = SymmetryGroup::new(mesh.symmetry());
         let rotations: Vec<UnitQuaternion<f64>> = rotation_grid(config.rotation_samples.max(1))
             .filter(|q| {
@@ -137,18 +181,48 @@ impl<S: Scorer> Initialiser<S> {
                     .all(|s| (q * s).w.abs() <= w + 1e-12)
             })
             .collect();
+        let camera = Camera::from_calib(&calib);
+        let mut raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
+        let mut target = RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale);
+        let templates = (config.template_points > 0).then(|| {
+            EdgeTemplates::new(
+                &rotations,
+                mesh,
+                &camera,
+                &mut raster,
+                &mut target,
+                config.roi_px,
+                config.template_points,
+            )
+        });
         Self {
             config,
-            camera: Camera::from_calib(&calib),
+            camera,
             mesh: mesh.clone(),
             group,
             rotations,
-            raster: Rasterizer::new(mesh, config.max_edge_samples.max(1)),
-            target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
+            raster,
+            target,
             scorer,
             top: Vec::with_capacity(MAX_TOP_K),
             obs_points: Vec::with_capacity(crate::rpf::score::MAX_REGION_POINTS),
+            templates,
+            rescore: Vec::with_capacity(MAX_RESCORE),
+            view: UnitQuaternion::identity(),
         }
+    }
+
+    /// The grid edge templates (`None` when `template_points` is 0).
+    pub fn templates(&self) -> Option<&EdgeTemplates> {
+        self.templates.as_ref()
+    }
+
+    /// The template candidates of the last initialisation, best first: (template chamfer cost,
+    /// pixels; rotation object → camera). Empty for the exhaustive search.
+    pub fn template_candidates(&self) -> impl Iterator<Item = (f32, UnitQuaternion<f64>)> + '_ {
+        self.rescore
+            .iter()
+            .map(|&(s, i)| (-s, self.view * self.rotations[i]))
     }
 
     /// The grid rotations searched (one per symmetry class).
@@ -207,22 +281,36 @@ impl<S: Scorer> Initialiser<S> {
         self.scorer.prepare(obs, roi);
         crate::rpf::score::collect_edge_points(obs, roi, &mut self.obs_points);
         self.top.clear();
+        self.rescore.clear();
+        self.view = UnitQuaternion::identity();
         let k = self.config.refine_top_k;
         let translation = Translation3::from(centre_cam_m);
-        for i in 0..self.rotations.len() {
-            let pose = Isometry3::from_parts(translation, self.rotations[i]);
-            let s = self.score_pose(obs, &pose);
-            // Keep the k best, sorted descending, in fixed capacity.
-            if self.top.len() < k || s > self.top[self.top.len() - 1].0 {
-                if self.top.len() == k {
-                    self.top.pop();
-                }
-                let at = self
-                    .top
-                    .iter()
-                    .position(|&(t, _)| s > t)
-                    .unwrap_or(self.top.len());
-                self.top.insert(at, (s, i));
+        if let Some(templates) = &self.templates {
+            // Render-free pass over the grid, then the best few exactly.
+            let at = templates.placement(&self.camera, &centre_cam_m);
+            self.view = at.view;
+            let m = self.config.template_rescore;
+            for i in 0..self.rotations.len() {
+                let cost = templates.chamfer(
+                    i,
+                    &at,
+                    obs,
+                    self.config.truncation_px,
+                    crate::rpf::score::DEFAULT_CREASE_WEIGHT,
+                );
+                keep_best(&mut self.rescore, m, -cost, i);
+            }
+            for n in 0..self.rescore.len() {
+                let i = self.rescore[n].1;
+                let pose = Isometry3::from_parts(translation, self.view * self.rotations[i]);
+                let s = self.score_pose(obs, &pose);
+                keep_best(&mut self.top, k, s, i);
+            }
+        } else {
+            for i in 0..self.rotations.len() {
+                let pose = Isometry3::from_parts(translation, self.rotations[i]);
+                let s = self.score_pose(obs, &pose);
+                keep_best(&mut self.top, k, s, i);
             }
         }
         result.candidates = self.rotations.len();
@@ -230,7 +318,7 @@ impl<S: Scorer> Initialiser<S> {
         let mut runner: f32 = f32::NEG_INFINITY;
         for n in 0..self.top.len() + usize::from(prior.is_some()) {
             let rotation = match (self.top.get(n), prior) {
-                (Some(&(_, i)), _) => self.rotations[i],
+                (Some(&(_, i)), _) => self.view * self.rotations[i],
                 (None, Some(q)) => q,
                 (None, None) => break,
             };

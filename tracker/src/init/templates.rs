@@ -1,0 +1,215 @@
+//! Precomputed edge templates of the grid rotations, for a render-free first pass of the search.
+//!
+//! At construction every grid rotation `Q` is rendered once at a canonical pose (object centre on
+//! the optical axis at a reference distance) and its edge samples are kept as offsets from the
+//! projected centre (fixed point, at most `max_points` per template, silhouette samples first).
+//! At initialisation a template stands for the rotation `R_c · Q` at the measured centre `c`, where
+//! `R_c` turns the optical axis onto the ray through `c`: the object is then seen along the same
+//! line of sight as in the template, so its projection is the template's seen through a rotated
+//! camera (a homography) and scaled by the ratio of distances. Only the scale is approximate (the
+//! object's depth extent is not rescaled), which the exact re-score of the best few absorbs.
+
+use alloc::vec::Vec;
+
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+
+use crate::model::Mesh;
+use crate::raster::{round_px, Camera, Passes, Rasterizer, RenderTarget, Roi};
+use crate::rpf::Observation;
+
+/// Template offsets are stored in units of 1 / `SUBPIXEL` pixel.
+const SUBPIXEL: f32 = 16.0;
+/// Share of the render region the object's diameter spans at the reference distance.
+const REFERENCE_FILL: f64 = 0.5;
+
+/// Edge templates of a rotation grid: `rotations × max_points` offsets, sized at construction.
+#[derive(Clone, Debug)]
+pub struct EdgeTemplates {
+    /// Offsets from the projected centre at the reference distance, 1/`SUBPIXEL` pixels;
+    /// template `j` owns `points[j * max_points..]`, silhouette samples first.
+    points: Vec<[i16; 2]>,
+    /// Per template: samples kept, and how many of them (the first) are on the silhouette.
+    counts: Vec<(u16, u16)>,
+    max_points: usize,
+    /// Distance of the object centre from the camera in the templates, metres.
+    reference_m: f64,
+}
+
+/// How the templates land in the image for one centre: the homography from template offsets
+/// (pixels) to image pixels, and the rotation that turns the optical axis onto the centre's ray.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Placement {
+    h: [[f32; 3]; 3],
+    /// Rotation of the template frame into the camera frame (`R_c`).
+    pub view: UnitQuaternion<f64>,
+}
+
+impl EdgeTemplates {
+    /// Renders one template per rotation of `rotations` (allocates `rotations × max_points` offsets).
+    ///
+    /// `raster` and `target` are scratch (the target's region is moved); `roi_px` is the side of
+    /// the render region in use, which sets the reference distance (the object's diameter spans
+    /// half of it).
+    pub fn new(
+        rotations: &[UnitQuaternion<f64>],
+        mesh: &Mesh,
+        camera: &Camera,
+        raster: &mut Rasterizer,
+        target: &mut RenderTarget,
+        roi_px: u32,
+        max_points: usize,
+    ) -> Self {
+        let max_points = max_points.clamp(1, usize::from(u16::MAX));
+        let focal = f64::from(camera.fx.max(camera.fy));
+        let reference_m = (focal * mesh.diameter_m() / (REFERENCE_FILL * f64::from(roi_px)))
+            .max(4.0 * mesh.radius_m())
+            .max(1.0e-3);
+        let mut points = alloc::vec![[0i16; 2]; rotations.len() * max_points];
+        let mut counts = alloc::vec![(0u16, 0u16); rotations.len()];
+        let (cx, cy) = (camera.cx, camera.cy);
+        let roi = Roi::centred(f64::from(cx), f64::from(cy), roi_px);
+        let placed = target.set_roi(roi).is_ok();
+        let translation = Translation3::new(0.0, 0.0, reference_m);
+        let fixed = |x: f32| {
+            let v = libm::roundf(x * SUBPIXEL);
+            v.clamp(f32::from(i16::MIN), f32::from(i16::MAX)) as i16
+        };
+        for (j, q) in rotations.iter().enumerate() {
+            if !placed {
+                break;
+            }
+            raster.render(
+                mesh,
+                &Isometry3::from_parts(translation, *q),
+                camera,
+                target,
+                Passes::SCORE,
+            );
+            let samples = raster.samples();
+            let n = samples.len();
+            let keep = n.min(max_points);
+            let out = &mut points[j * max_points..(j + 1) * max_points];
+            let mut written = 0usize;
+            // Evenly spread picks, silhouette ones first, then creases.
+            for pass_silhouette in [true, false] {
+                for k in 0..keep {
+                    let s = &samples[k * n / keep];
+                    if s.silhouette == pass_silhouette {
+                        out[written] = [fixed(s.uv[0] - cx), fixed(s.uv[1] - cy)];
+                        written += 1;
+                    }
+                }
+                if pass_silhouette {
+                    counts[j].1 = written as u16;
+                }
+            }
+            counts[j].0 = written as u16;
+        }
+        Self {
+            points,
+            counts,
+            max_points,
+            reference_m,
+        }
+    }
+
+    /// Templates held (one per grid rotation).
+    pub fn len(&self) -> usize {
+        self.counts.len()
+    }
+
+    /// True when there are no templates.
+    pub fn is_empty(&self) -> bool {
+        self.counts.is_empty()
+    }
+
+    /// Distance of the object centre from the camera in the templates, metres.
+    pub fn reference_m(&self) -> f64 {
+        self.reference_m
+    }
+
+    /// Heap bytes of the stored templates.
+    pub fn bytes(&self) -> usize {
+        self.points.len() * core::mem::size_of::<[i16; 2]>()
+            + self.counts.len() * core::mem::size_of::<(u16, u16)>()
+    }
+
+    /// Where the templates land for an object centred at `centre_cam_m` (camera frame, metres, in
+    /// front of the camera).
+    pub(crate) fn placement(&self, camera: &Camera, centre_cam_m: &Vector3<f64>) -> Placement {
+        let distance = centre_cam_m.norm();
+        let view = UnitQuaternion::rotation_between(&Vector3::z(), centre_cam_m)
+            .unwrap_or_else(UnitQuaternion::identity);
+        // Template offset (ox, oy) → ray (s·ox/fx, s·oy/fy, 1) in the template frame, rotated
+        // into the camera and projected: image = K · R_c · diag(s/fx, s/fy, 1) · (ox, oy, 1).
+        let s = self.reference_m / distance;
+        let (fx, fy) = (f64::from(camera.fx), f64::from(camera.fy));
+        let k = Matrix3::new(
+            fx,
+            0.0,
+            f64::from(camera.cx),
+            0.0,
+            fy,
+            f64::from(camera.cy),
+            0.0,
+            0.0,
+            1.0,
+        );
+        let scale = Matrix3::from_diagonal(&Vector3::new(
+            s / fx / f64::from(SUBPIXEL),
+            s / fy / f64::from(SUBPIXEL),
+            1.0,
+        ));
+        let m = k * view.to_rotation_matrix().matrix() * scale;
+        let mut h = [[0.0f32; 3]; 3];
+        for (r, row) in h.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = m[(r, c)] as f32;
+            }
+        }
+        Placement { h, view }
+    }
+
+    /// Truncated chamfer cost of template `j` placed by `at`: the weighted mean of
+    /// `min(DT, truncation_px)` over its samples, pixels (creases weighted `crease_weight`;
+    /// `truncation_px` when empty), as [`crate::rpf::score::ChamferScorer::chamfer`] computes it.
+    pub(crate) fn chamfer(
+        &self,
+        j: usize,
+        at: &Placement,
+        obs: &Observation,
+        truncation_px: f32,
+        crease_weight: f32,
+    ) -> f32 {
+        let Some(&(n, n_sil)) = self.counts.get(j) else {
+            return truncation_px;
+        };
+        let (n, n_sil) = (usize::from(n), usize::from(n_sil));
+        let pts = &self.points[j * self.max_points..j * self.max_points + n];
+        let dt = obs.distance();
+        let (w, hgt) = (obs.width() as i32, obs.height() as i32);
+        let h = &at.h;
+        let read = |p: &[i16; 2]| {
+            let (ox, oy) = (f32::from(p[0]), f32::from(p[1]));
+            let z = h[2][0] * ox + h[2][1] * oy + h[2][2];
+            if z <= 0.0 {
+                return truncation_px;
+            }
+            let inv = 1.0 / z;
+            let x = round_px((h[0][0] * ox + h[0][1] * oy + h[0][2]) * inv);
+            let y = round_px((h[1][0] * ox + h[1][1] * oy + h[1][2]) * inv);
+            if x < 0 || y < 0 || x >= w || y >= hgt {
+                return truncation_px;
+            }
+            dt[y as usize * w as usize + x as usize].min(truncation_px)
+        };
+        let silhouette: f32 = pts[..n_sil].iter().map(read).sum();
+        let crease: f32 = pts[n_sil..].iter().map(read).sum();
+        let weight = n_sil as f32 + crease_weight * (n - n_sil) as f32;
+        if weight > 0.0 {
+            (silhouette + crease_weight * crease) / weight
+        } else {
+            truncation_px
+        }
+    }
+}
