@@ -380,6 +380,7 @@ pub fn initialise(
 #[cfg(test)]
 mod test {
     use super::*;
+    use crate::raster::Passes;
     use crate::rpf::test::{synthetic_observation, true_pose, CALIB};
     use crate::symmetry::Symmetry;
 
@@ -449,24 +450,146 @@ mod test {
     fn finds_the_rotation_of_a_synthetic_cube() {
         let mesh = Mesh::cube(0.057);
         let g = SymmetryGroup::new(Symmetry::Cube);
-        for k in 0..4 {
-            let mut truth = true_pose();
-            truth.rotation = UnitQuaternion::from_euler_angles(
-                0.7 * k as f64,
-                1.1 - 0.5 * k as f64,
-                0.2 + k as f64,
-            );
-            let obs = synthetic_observation(&mesh, &truth);
-            let r = initialise(
-                InitConfig::default(),
-                CALIB,
-                &mesh,
-                &obs,
-                truth.translation.vector,
-            );
-            let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
-            let et = (r.pose.translation.vector - truth.translation.vector).norm();
-            assert!(r.valid && e < 2.0 && et < 0.003, "case {k}: {e}° {et} m");
+        for template_points in [DEFAULT_TEMPLATE_POINTS, 0] {
+            let config = InitConfig {
+                template_points,
+                ..InitConfig::default()
+            };
+            for k in 0..4 {
+                let mut truth = true_pose();
+                truth.rotation = UnitQuaternion::from_euler_angles(
+                    0.7 * k as f64,
+                    1.1 - 0.5 * k as f64,
+                    0.2 + k as f64,
+                );
+                let obs = synthetic_observation(&mesh, &truth);
+                let r = initialise(config, CALIB, &mesh, &obs, truth.translation.vector);
+                let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+                let et = (r.pose.translation.vector - truth.translation.vector).norm();
+                assert!(
+                    r.valid && e < 2.0 && et < 0.003,
+                    "{template_points} template points, case {k}: {e}° {et} m"
+                );
+            }
         }
+    }
+
+    /// The L-block of `firmware-config/objects/lblock.obj` (no rotational symmetry).
+    fn lblock() -> Mesh {
+        let text = include_str!("../../firmware-config/objects/lblock.obj");
+        let mut v = Vec::new();
+        let mut f = Vec::new();
+        for line in text.lines() {
+            let mut w = line.split_whitespace();
+            match w.next() {
+                Some("v") => {
+                    let p: Vec<f32> = w.map(|x| x.parse().unwrap()).collect();
+                    v.push([p[0], p[1], p[2]]);
+                }
+                Some("f") => {
+                    let i: Vec<u32> = w.map(|x| x.parse::<u32>().unwrap() - 1).collect();
+                    f.push([i[0], i[1], i[2]]);
+                }
+                _ => {}
+            }
+        }
+        Mesh::from_triangles(&v, &f, Symmetry::None).unwrap()
+    }
+
+    fn random_rotation(rng: &mut crate::rng::Rng) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_quaternion(Quaternion::new(
+            rng.gaussian(),
+            rng.gaussian(),
+            rng.gaussian(),
+            rng.gaussian(),
+        ))
+    }
+
+    #[test]
+    fn templates_keep_the_true_rotation_of_an_asymmetric_object() {
+        let mesh = lblock();
+        let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+        assert_eq!(init.rotations().len(), 4608);
+        let mut rng = crate::rng::Rng::new(11);
+        let g = SymmetryGroup::new(Symmetry::None);
+        // On and off the optical axis (up to 20°), near and far. Measured: nearest candidate
+        // 5–11°, final 0.2–0.9° and 1.3–4.8 mm (the exhaustive search: 0.2–0.9°, 0.4–4.6 mm; the
+        // centre error grows with depth).
+        let centres = [
+            Vector3::new(0.02, -0.01, 0.45),
+            Vector3::new(0.15, 0.08, 0.45),
+            Vector3::new(-0.12, 0.07, 0.35),
+            Vector3::new(0.05, -0.1, 0.6),
+        ];
+        for (k, c) in centres.iter().cycle().take(8).enumerate() {
+            let truth = Isometry3::from_parts(Translation3::from(*c), random_rotation(&mut rng));
+            let obs = synthetic_observation(&mesh, &truth);
+            let r = init.initialise(&obs, *c);
+            let nearest = init
+                .template_candidates()
+                .map(|(_, q)| g.angle(&q, &truth.rotation).to_degrees())
+                .fold(f64::INFINITY, f64::min);
+            let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+            let et = (r.pose.translation.vector - c).norm();
+            assert!(
+                nearest < 15.0 && r.valid && e < 2.0 && et < 0.006,
+                "case {k}: nearest candidate {nearest}°, final {e}° {et} m"
+            );
+        }
+    }
+
+    /// Spearman rank correlation of two equally long lists (no tie correction).
+    fn rank_correlation(a: &[f32], b: &[f32]) -> f64 {
+        let ranks = |x: &[f32]| {
+            let mut idx: Vec<usize> = (0..x.len()).collect();
+            idx.sort_by(|&i, &j| x[i].total_cmp(&x[j]));
+            let mut r = alloc::vec![0.0f64; x.len()];
+            for (rank, &i) in idx.iter().enumerate() {
+                r[i] = rank as f64;
+            }
+            r
+        };
+        let (ra, rb) = (ranks(a), ranks(b));
+        let n = a.len() as f64;
+        let d2: f64 = ra.iter().zip(&rb).map(|(x, y)| (x - y) * (x - y)).sum();
+        1.0 - 6.0 * d2 / (n * (n * n - 1.0))
+    }
+
+    #[test]
+    fn templates_rank_the_true_neighbourhood_like_the_exact_scorer() {
+        let mesh = lblock();
+        let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+        let mut rng = crate::rng::Rng::new(5);
+        let g = SymmetryGroup::new(Symmetry::None);
+        let mut worst = f64::INFINITY;
+        for c in [Vector3::new(0.02, -0.01, 0.45), Vector3::new(0.14, 0.09, 0.4)] {
+            let truth = Isometry3::from_parts(Translation3::from(c), random_rotation(&mut rng));
+            let obs = synthetic_observation(&mesh, &truth);
+            let templates = init.templates().unwrap().clone();
+            let at = templates.placement(&init.camera, &c);
+            let u = 300.0 * c.x / c.z + 172.5;
+            let v = 300.0 * c.y / c.z + 129.5;
+            init.target
+                .set_roi(Roi::centred(u, v, init.config.roi_px))
+                .unwrap();
+            // Grid rotations (as placed at c) within 40° of the truth.
+            let (mut cost, mut exact) = (Vec::new(), Vec::new());
+            for j in 0..init.rotations().len() {
+                let q = at.view * init.rotations()[j];
+                if g.angle(&q, &truth.rotation).to_degrees() > 40.0 {
+                    continue;
+                }
+                let tau = init.config.truncation_px;
+                cost.push(templates.chamfer(j, &at, &obs, tau, 1.0));
+                let pose = Isometry3::from_parts(Translation3::from(c), q);
+                init.raster
+                    .render(&mesh, &pose, &init.camera, &mut init.target, Passes::SCORE);
+                exact.push(init.scorer.chamfer(init.raster.samples(), &obs));
+            }
+            assert!(cost.len() > 50, "{} neighbours", cost.len());
+            worst = worst.min(rank_correlation(&cost, &exact));
+        }
+        // Measured: 0.989 (the scale and perspective approximations of the templates).
+        assert!(worst > 0.95, "rank correlation {worst}");
     }
 }
