@@ -74,6 +74,14 @@ fn benches(c: &mut Criterion) {
         let group = SymmetryGroup::new(mesh.symmetry());
         for (label, config) in [
             ("templates", InitConfig::default()),
+            // What the search costs besides the refinement of the best candidates.
+            (
+                "templates, no refinement",
+                InitConfig {
+                    refine_iterations: 0,
+                    ..InitConfig::default()
+                },
+            ),
             (
                 "exhaustive",
                 InitConfig {

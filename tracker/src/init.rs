@@ -37,10 +37,15 @@ const SUPER_FIBONACCI_PSI: f64 = 1.533_751_168_755_204_3;
 pub const MAX_TOP_K: usize = 32;
 /// Most template candidates re-scored exactly.
 pub const MAX_RESCORE: usize = 128;
-/// Default edge samples kept per template (see [`InitConfig::template_points`]).
+/// Default edge samples kept per template (see [`InitConfig::template_points`]): 4608 templates
+/// take 1.2 MB. Measured over the 247 initialisations of eight simulated sequences (cube, L-block,
+/// wedge), 48, 64 and 96 points end worse than rendering every grid rotation (final exact score
+/// lower by > 0.05 px) equally often: 18 times.
 pub const DEFAULT_TEMPLATE_POINTS: usize = 64;
-/// Default template candidates re-scored exactly (see [`InitConfig::template_rescore`]).
-pub const DEFAULT_TEMPLATE_RESCORE: usize = 32;
+/// Default template candidates re-scored exactly (see [`InitConfig::template_rescore`]). Measured
+/// as above: with 32 the search ends worse than rendering every grid rotation in 38 of 255
+/// initialisations (better in 40), with 64 in 18 of 247 (better in 31); 64 renders cost ~1 ms.
+pub const DEFAULT_TEMPLATE_RESCORE: usize = 64;
 
 /// Configuration of the initial search.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -291,12 +296,19 @@ impl<S: Scorer> Initialiser<S> {
             self.view = at.view;
             let m = self.config.template_rescore;
             for i in 0..self.rotations.len() {
+                // A template can only enter the list by beating its worst member.
+                let bound = if self.rescore.len() < m {
+                    f32::INFINITY
+                } else {
+                    -self.rescore[self.rescore.len() - 1].0
+                };
                 let cost = templates.chamfer(
                     i,
                     &at,
                     obs,
                     self.config.truncation_px,
                     crate::rpf::score::DEFAULT_CREASE_WEIGHT,
+                    bound,
                 );
                 keep_best(&mut self.rescore, m, -cost, i);
             }
@@ -562,7 +574,10 @@ mod test {
         let mut rng = crate::rng::Rng::new(5);
         let g = SymmetryGroup::new(Symmetry::None);
         let mut worst = f64::INFINITY;
-        for c in [Vector3::new(0.02, -0.01, 0.45), Vector3::new(0.14, 0.09, 0.4)] {
+        for c in [
+            Vector3::new(0.02, -0.01, 0.45),
+            Vector3::new(0.14, 0.09, 0.4),
+        ] {
             let truth = Isometry3::from_parts(Translation3::from(c), random_rotation(&mut rng));
             let obs = synthetic_observation(&mesh, &truth);
             let templates = init.templates().unwrap().clone();
@@ -580,7 +595,7 @@ mod test {
                     continue;
                 }
                 let tau = init.config.truncation_px;
-                cost.push(templates.chamfer(j, &at, &obs, tau, 1.0));
+                cost.push(templates.chamfer(j, &at, &obs, tau, 1.0, f32::INFINITY));
                 let pose = Isometry3::from_parts(Translation3::from(c), q);
                 init.raster
                     .render(&mesh, &pose, &init.camera, &mut init.target, Passes::SCORE);

@@ -19,6 +19,8 @@ use crate::rpf::Observation;
 
 /// Template offsets are stored in units of 1 / `SUBPIXEL` pixel.
 const SUBPIXEL: f32 = 16.0;
+/// The running cost is compared with the caller's bound every this many samples.
+const EARLY_OUT_EVERY: usize = 8;
 /// Share of the render region the object's diameter spans at the reference distance.
 const REFERENCE_FILL: f64 = 0.5;
 
@@ -173,6 +175,8 @@ impl EdgeTemplates {
     /// Truncated chamfer cost of template `j` placed by `at`: the weighted mean of
     /// `min(DT, truncation_px)` over its samples, pixels (creases weighted `crease_weight`;
     /// `truncation_px` when empty), as [`crate::rpf::score::ChamferScorer::chamfer`] computes it.
+    /// Stops early and returns a cost above `bound` once the cost is sure to exceed it (every
+    /// term is ≥ 0); pass `f32::INFINITY` for the exact cost.
     pub(crate) fn chamfer(
         &self,
         j: usize,
@@ -180,11 +184,16 @@ impl EdgeTemplates {
         obs: &Observation,
         truncation_px: f32,
         crease_weight: f32,
+        bound: f32,
     ) -> f32 {
         let Some(&(n, n_sil)) = self.counts.get(j) else {
             return truncation_px;
         };
         let (n, n_sil) = (usize::from(n), usize::from(n_sil));
+        let weight = n_sil as f32 + crease_weight * (n - n_sil) as f32;
+        if weight <= 0.0 {
+            return truncation_px;
+        }
         let pts = &self.points[j * self.max_points..j * self.max_points + n];
         let dt = obs.distance();
         let (w, hgt) = (obs.width() as i32, obs.height() as i32);
@@ -203,13 +212,15 @@ impl EdgeTemplates {
             }
             dt[y as usize * w as usize + x as usize].min(truncation_px)
         };
-        let silhouette: f32 = pts[..n_sil].iter().map(read).sum();
-        let crease: f32 = pts[n_sil..].iter().map(read).sum();
-        let weight = n_sil as f32 + crease_weight * (n - n_sil) as f32;
-        if weight > 0.0 {
-            (silhouette + crease_weight * crease) / weight
-        } else {
-            truncation_px
+        let limit = bound * weight;
+        let mut sum = 0.0f32;
+        for (k, p) in pts.iter().enumerate() {
+            let d = read(p);
+            sum += if k < n_sil { d } else { crease_weight * d };
+            if k % EARLY_OUT_EVERY == EARLY_OUT_EVERY - 1 && sum > limit {
+                return sum / weight;
+            }
         }
+        sum / weight
     }
 }
