@@ -8,7 +8,8 @@
 //!
 //! With `template_points > 0` (the default) the grid is not rendered at initialisation: each grid
 //! rotation's edge template, rendered once at construction ([`templates`]), is scored against the
-//! observation's distance transform (truncated chamfer, no rendering), the best
+//! observation's distance transform (truncated chamfer, no rendering; the grid is turned with the
+//! line of sight to the centre, so each template is seen as it was rendered), the best
 //! `template_rescore` are rendered and scored exactly, and the best `refine_top_k` of those are
 //! refined as above. The score returned is always the exact scorer's. `template_points: 0` renders
 //! and scores every grid rotation instead (the exhaustive reference).
@@ -46,6 +47,11 @@ pub const DEFAULT_TEMPLATE_POINTS: usize = 64;
 /// as above: with 32 the search ends worse than rendering every grid rotation in 38 of 255
 /// initialisations (better in 40), with 64 in 18 of 247 (better in 31); 64 renders cost ~1 ms.
 pub const DEFAULT_TEMPLATE_RESCORE: usize = 64;
+/// Most heap bytes the grid templates may take: a larger grid keeps fewer points per template.
+pub const MAX_TEMPLATE_BYTES: usize = 2 << 20;
+/// Fewest points per template: a grid too large to keep this many within [`MAX_TEMPLATE_BYTES`]
+/// is searched exhaustively instead.
+pub const MIN_TEMPLATE_POINTS: usize = 16;
 
 /// Configuration of the initial search.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -67,7 +73,8 @@ pub struct InitConfig {
     /// Crease spread of the score and the refinement, pixels (see `RpfConfig::crease_spread_px`).
     pub crease_spread_px: f32,
     /// Edge samples kept per precomputed grid template (0 = no templates: render and score every
-    /// grid rotation at initialisation).
+    /// grid rotation at initialisation). Capped so the templates fit [`MAX_TEMPLATE_BYTES`]; below
+    /// [`MIN_TEMPLATE_POINTS`] the search is exhaustive.
     pub template_points: usize,
     /// Best template candidates rendered and scored exactly (`refine_top_k..=`[`MAX_RESCORE`]).
     pub template_rescore: usize,
@@ -189,6 +196,13 @@ impl<S: Scorer> Initialiser<S> {
         let camera = Camera::from_calib(&calib);
         let mut raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
         let mut target = RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale);
+        // Fixed memory whatever the grid size: fewer points per template, or none.
+        let per_template =
+            MAX_TEMPLATE_BYTES / (EdgeTemplates::BYTES_PER_POINT * rotations.len().max(1));
+        config.template_points = config.template_points.min(per_template);
+        if config.template_points < MIN_TEMPLATE_POINTS {
+            config.template_points = 0;
+        }
         let templates = (config.template_points > 0).then(|| {
             EdgeTemplates::new(
                 &rotations,
@@ -548,6 +562,31 @@ mod test {
                 "case {k}: nearest candidate {nearest}°, final {e}° {et} m"
             );
         }
+    }
+
+    #[test]
+    fn templates_fit_their_memory_cap() {
+        let mesh = lblock();
+        let many = InitConfig {
+            template_points: 1000,
+            ..InitConfig::default()
+        };
+        let init = Initialiser::new(many, CALIB, &mesh);
+        let t = init.templates().unwrap();
+        assert_eq!(t.len(), 4608);
+        assert!(
+            t.bytes() <= MAX_TEMPLATE_BYTES + 4 * 4608,
+            "{} bytes",
+            t.bytes()
+        );
+        assert_eq!(init.config.template_points, MAX_TEMPLATE_BYTES / (4 * 4608));
+        // A grid too large for MIN_TEMPLATE_POINTS per template is searched exhaustively.
+        let huge = InitConfig {
+            rotation_samples: 40_000,
+            ..InitConfig::default()
+        };
+        let init = Initialiser::new(huge, CALIB, &mesh);
+        assert!(init.templates().is_none() && init.config.template_points == 0);
     }
 
     /// Spearman rank correlation of two equally long lists (no tie correction).

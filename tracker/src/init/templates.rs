@@ -47,6 +47,9 @@ pub(crate) struct Placement {
 }
 
 impl EdgeTemplates {
+    /// Heap bytes per stored template point.
+    pub const BYTES_PER_POINT: usize = core::mem::size_of::<[i16; 2]>();
+
     /// Renders one template per rotation of `rotations` (allocates `rotations × max_points` offsets).
     ///
     /// `raster` and `target` are scratch (the target's region is moved); `roi_px` is the side of
