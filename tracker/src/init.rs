@@ -5,7 +5,17 @@
 //! about `rotation_samples / |G|` remain). Each is rendered at the given centre and scored; the best
 //! `refine_top_k` are refined (rotation and centre) by Levenberg–Marquardt, with a caller's prior
 //! rotation (the last tracked one after a loss) as one more start, and the best refined pose wins.
+//!
+//! With `template_points > 0` (the default) the grid is not rendered at initialisation: each grid
+//! rotation's edge template, rendered once at construction ([`templates`]), is scored against the
+//! observation's distance transform (truncated chamfer, no rendering; the grid is turned with the
+//! line of sight to the centre, so each template is seen as it was rendered), the best
+//! `template_rescore` are rendered and scored exactly, and the best `refine_top_k` of those are
+//! refined as above. The score returned is always the exact scorer's. `template_points: 0` renders
+//! and scores every grid rotation instead (the exhaustive reference).
 //! [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
+
+pub mod templates;
 
 use alloc::vec::Vec;
 
@@ -20,11 +30,28 @@ use crate::rpf::score::{
 };
 use crate::rpf::Observation;
 use crate::symmetry::SymmetryGroup;
+use templates::EdgeTemplates;
 
 /// The constant ψ of super-Fibonacci spirals: the real root of ψ⁴ = ψ + 4.
 const SUPER_FIBONACCI_PSI: f64 = 1.533_751_168_755_204_3;
 /// Most refined candidates.
 pub const MAX_TOP_K: usize = 32;
+/// Most template candidates re-scored exactly.
+pub const MAX_RESCORE: usize = 128;
+/// Default edge samples kept per template (see [`InitConfig::template_points`]): 4608 templates
+/// take 1.2 MB. Measured over the 247 initialisations of eight simulated sequences (cube, L-block,
+/// wedge), 48, 64 and 96 points end worse than rendering every grid rotation (final exact score
+/// lower by > 0.05 px) equally often: 18 times.
+pub const DEFAULT_TEMPLATE_POINTS: usize = 64;
+/// Default template candidates re-scored exactly (see [`InitConfig::template_rescore`]). Measured
+/// as above: with 32 the search ends worse than rendering every grid rotation in 38 of 255
+/// initialisations (better in 40), with 64 in 18 of 247 (better in 31); 64 renders cost ~1 ms.
+pub const DEFAULT_TEMPLATE_RESCORE: usize = 64;
+/// Most heap bytes the grid templates may take: a larger grid keeps fewer points per template.
+pub const MAX_TEMPLATE_BYTES: usize = 2 << 20;
+/// Fewest points per template: a grid too large to keep this many within [`MAX_TEMPLATE_BYTES`]
+/// is searched exhaustively instead.
+pub const MIN_TEMPLATE_POINTS: usize = 16;
 
 /// Configuration of the initial search.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -45,6 +72,12 @@ pub struct InitConfig {
     pub mask_scale: u32,
     /// Crease spread of the score and the refinement, pixels (see `RpfConfig::crease_spread_px`).
     pub crease_spread_px: f32,
+    /// Edge samples kept per precomputed grid template (0 = no templates: render and score every
+    /// grid rotation at initialisation). Capped so the templates fit [`MAX_TEMPLATE_BYTES`]; below
+    /// [`MIN_TEMPLATE_POINTS`] the search is exhaustive.
+    pub template_points: usize,
+    /// Best template candidates rendered and scored exactly (`refine_top_k..=`[`MAX_RESCORE`]).
+    pub template_rescore: usize,
 }
 
 impl Default for InitConfig {
@@ -58,6 +91,8 @@ impl Default for InitConfig {
             max_edge_samples: 256,
             mask_scale: 2,
             crease_spread_px: DEFAULT_CREASE_SPREAD_PX,
+            template_points: DEFAULT_TEMPLATE_POINTS,
+            template_rescore: DEFAULT_TEMPLATE_RESCORE,
         }
     }
 }
@@ -108,6 +143,24 @@ pub struct Initialiser<S: Scorer = ChamferScorer> {
     scorer: S,
     top: Vec<(f32, usize)>,
     obs_points: Vec<[i32; 2]>,
+    /// Grid edge templates (`None` when `template_points` is 0).
+    templates: Option<EdgeTemplates>,
+    /// Template candidates of the last initialisation: (template cost, grid index), best first.
+    rescore: Vec<(f32, usize)>,
+    /// Rotation of the template frame into the camera frame at the last initialisation.
+    view: UnitQuaternion<f64>,
+}
+
+/// Inserts `(s, i)` into `top` (sorted by descending `s`) when it is among the best `k`; never
+/// grows `top` beyond `k`.
+fn keep_best(top: &mut Vec<(f32, usize)>, k: usize, s: f32, i: usize) {
+    if top.len() < k || s > top[top.len() - 1].0 {
+        if top.len() == k {
+            top.pop();
+        }
+        let at = top.iter().position(|&(t, _)| s > t).unwrap_or(top.len());
+        top.insert(at, (s, i));
+    }
 }
 
 impl Initialiser<ChamferScorer> {
@@ -126,6 +179,9 @@ impl<S: Scorer> Initialiser<S> {
         let mut config = config;
         config.refine_top_k = config.refine_top_k.clamp(1, MAX_TOP_K);
         config.roi_px = config.roi_px.max(1);
+        config.template_rescore = config
+            .template_rescore
+            .clamp(config.refine_top_k, MAX_RESCORE);
         let group = SymmetryGroup::new(mesh.symmetry());
         let rotations: Vec<UnitQuaternion<f64>> = rotation_grid(config.rotation_samples.max(1))
             .filter(|q| {
@@ -137,18 +193,55 @@ impl<S: Scorer> Initialiser<S> {
                     .all(|s| (q * s).w.abs() <= w + 1e-12)
             })
             .collect();
+        let camera = Camera::from_calib(&calib);
+        let mut raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
+        let mut target = RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale);
+        // Fixed memory whatever the grid size: fewer points per template, or none.
+        let per_template =
+            MAX_TEMPLATE_BYTES / (EdgeTemplates::BYTES_PER_POINT * rotations.len().max(1));
+        config.template_points = config.template_points.min(per_template);
+        if config.template_points < MIN_TEMPLATE_POINTS {
+            config.template_points = 0;
+        }
+        let templates = (config.template_points > 0).then(|| {
+            EdgeTemplates::new(
+                &rotations,
+                mesh,
+                &camera,
+                &mut raster,
+                &mut target,
+                config.roi_px,
+                config.template_points,
+            )
+        });
         Self {
             config,
-            camera: Camera::from_calib(&calib),
+            camera,
             mesh: mesh.clone(),
             group,
             rotations,
-            raster: Rasterizer::new(mesh, config.max_edge_samples.max(1)),
-            target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
+            raster,
+            target,
             scorer,
             top: Vec::with_capacity(MAX_TOP_K),
             obs_points: Vec::with_capacity(crate::rpf::score::MAX_REGION_POINTS),
+            templates,
+            rescore: Vec::with_capacity(MAX_RESCORE),
+            view: UnitQuaternion::identity(),
         }
+    }
+
+    /// The grid edge templates (`None` when `template_points` is 0).
+    pub fn templates(&self) -> Option<&EdgeTemplates> {
+        self.templates.as_ref()
+    }
+
+    /// The template candidates of the last initialisation, best first: (template chamfer cost,
+    /// pixels; rotation object → camera). Empty for the exhaustive search.
+    pub fn template_candidates(&self) -> impl Iterator<Item = (f32, UnitQuaternion<f64>)> + '_ {
+        self.rescore
+            .iter()
+            .map(|&(s, i)| (-s, self.view * self.rotations[i]))
     }
 
     /// The grid rotations searched (one per symmetry class).
@@ -207,22 +300,43 @@ impl<S: Scorer> Initialiser<S> {
         self.scorer.prepare(obs, roi);
         crate::rpf::score::collect_edge_points(obs, roi, &mut self.obs_points);
         self.top.clear();
+        self.rescore.clear();
+        self.view = UnitQuaternion::identity();
         let k = self.config.refine_top_k;
         let translation = Translation3::from(centre_cam_m);
-        for i in 0..self.rotations.len() {
-            let pose = Isometry3::from_parts(translation, self.rotations[i]);
-            let s = self.score_pose(obs, &pose);
-            // Keep the k best, sorted descending, in fixed capacity.
-            if self.top.len() < k || s > self.top[self.top.len() - 1].0 {
-                if self.top.len() == k {
-                    self.top.pop();
-                }
-                let at = self
-                    .top
-                    .iter()
-                    .position(|&(t, _)| s > t)
-                    .unwrap_or(self.top.len());
-                self.top.insert(at, (s, i));
+        if let Some(templates) = &self.templates {
+            // Render-free pass over the grid, then the best few exactly.
+            let at = templates.placement(&self.camera, &centre_cam_m);
+            self.view = at.view;
+            let m = self.config.template_rescore;
+            for i in 0..self.rotations.len() {
+                // A template can only enter the list by beating its worst member.
+                let bound = if self.rescore.len() < m {
+                    f32::INFINITY
+                } else {
+                    -self.rescore[self.rescore.len() - 1].0
+                };
+                let cost = templates.chamfer(
+                    i,
+                    &at,
+                    obs,
+                    self.config.truncation_px,
+                    crate::rpf::score::DEFAULT_CREASE_WEIGHT,
+                    bound,
+                );
+                keep_best(&mut self.rescore, m, -cost, i);
+            }
+            for n in 0..self.rescore.len() {
+                let i = self.rescore[n].1;
+                let pose = Isometry3::from_parts(translation, self.view * self.rotations[i]);
+                let s = self.score_pose(obs, &pose);
+                keep_best(&mut self.top, k, s, i);
+            }
+        } else {
+            for i in 0..self.rotations.len() {
+                let pose = Isometry3::from_parts(translation, self.rotations[i]);
+                let s = self.score_pose(obs, &pose);
+                keep_best(&mut self.top, k, s, i);
             }
         }
         result.candidates = self.rotations.len();
@@ -230,7 +344,7 @@ impl<S: Scorer> Initialiser<S> {
         let mut runner: f32 = f32::NEG_INFINITY;
         for n in 0..self.top.len() + usize::from(prior.is_some()) {
             let rotation = match (self.top.get(n), prior) {
-                (Some(&(_, i)), _) => self.rotations[i],
+                (Some(&(_, i)), _) => self.view * self.rotations[i],
                 (None, Some(q)) => q,
                 (None, None) => break,
             };
@@ -292,6 +406,7 @@ pub fn initialise(
 #[cfg(test)]
 mod test {
     use super::*;
+    use crate::raster::Passes;
     use crate::rpf::test::{synthetic_observation, true_pose, CALIB};
     use crate::symmetry::Symmetry;
 
@@ -361,24 +476,174 @@ mod test {
     fn finds_the_rotation_of_a_synthetic_cube() {
         let mesh = Mesh::cube(0.057);
         let g = SymmetryGroup::new(Symmetry::Cube);
-        for k in 0..4 {
-            let mut truth = true_pose();
-            truth.rotation = UnitQuaternion::from_euler_angles(
-                0.7 * k as f64,
-                1.1 - 0.5 * k as f64,
-                0.2 + k as f64,
-            );
-            let obs = synthetic_observation(&mesh, &truth);
-            let r = initialise(
-                InitConfig::default(),
-                CALIB,
-                &mesh,
-                &obs,
-                truth.translation.vector,
-            );
-            let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
-            let et = (r.pose.translation.vector - truth.translation.vector).norm();
-            assert!(r.valid && e < 2.0 && et < 0.003, "case {k}: {e}° {et} m");
+        for template_points in [DEFAULT_TEMPLATE_POINTS, 0] {
+            let config = InitConfig {
+                template_points,
+                ..InitConfig::default()
+            };
+            for k in 0..4 {
+                let mut truth = true_pose();
+                truth.rotation = UnitQuaternion::from_euler_angles(
+                    0.7 * k as f64,
+                    1.1 - 0.5 * k as f64,
+                    0.2 + k as f64,
+                );
+                let obs = synthetic_observation(&mesh, &truth);
+                let r = initialise(config, CALIB, &mesh, &obs, truth.translation.vector);
+                let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+                let et = (r.pose.translation.vector - truth.translation.vector).norm();
+                assert!(
+                    r.valid && e < 2.0 && et < 0.003,
+                    "{template_points} template points, case {k}: {e}° {et} m"
+                );
+            }
         }
+    }
+
+    /// The L-block of `firmware-config/objects/lblock.obj` (no rotational symmetry).
+    fn lblock() -> Mesh {
+        let text = include_str!("../../firmware-config/objects/lblock.obj");
+        let mut v = Vec::new();
+        let mut f = Vec::new();
+        for line in text.lines() {
+            let mut w = line.split_whitespace();
+            match w.next() {
+                Some("v") => {
+                    let p: Vec<f32> = w.map(|x| x.parse().unwrap()).collect();
+                    v.push([p[0], p[1], p[2]]);
+                }
+                Some("f") => {
+                    let i: Vec<u32> = w.map(|x| x.parse::<u32>().unwrap() - 1).collect();
+                    f.push([i[0], i[1], i[2]]);
+                }
+                _ => {}
+            }
+        }
+        Mesh::from_triangles(&v, &f, Symmetry::None).unwrap()
+    }
+
+    fn random_rotation(rng: &mut crate::rng::Rng) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_quaternion(Quaternion::new(
+            rng.gaussian(),
+            rng.gaussian(),
+            rng.gaussian(),
+            rng.gaussian(),
+        ))
+    }
+
+    #[test]
+    fn templates_keep_the_true_rotation_of_an_asymmetric_object() {
+        let mesh = lblock();
+        let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+        assert_eq!(init.rotations().len(), 4608);
+        let mut rng = crate::rng::Rng::new(11);
+        let g = SymmetryGroup::new(Symmetry::None);
+        // On and off the optical axis (up to 20°), near and far. Measured: nearest candidate
+        // 5–11°, final 0.2–0.9° and 1.3–4.8 mm (the exhaustive search: 0.2–0.9°, 0.4–4.6 mm; the
+        // centre error grows with depth).
+        let centres = [
+            Vector3::new(0.02, -0.01, 0.45),
+            Vector3::new(0.15, 0.08, 0.45),
+            Vector3::new(-0.12, 0.07, 0.35),
+            Vector3::new(0.05, -0.1, 0.6),
+        ];
+        for (k, c) in centres.iter().cycle().take(8).enumerate() {
+            let truth = Isometry3::from_parts(Translation3::from(*c), random_rotation(&mut rng));
+            let obs = synthetic_observation(&mesh, &truth);
+            let r = init.initialise(&obs, *c);
+            let nearest = init
+                .template_candidates()
+                .map(|(_, q)| g.angle(&q, &truth.rotation).to_degrees())
+                .fold(f64::INFINITY, f64::min);
+            let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+            let et = (r.pose.translation.vector - c).norm();
+            assert!(
+                nearest < 15.0 && r.valid && e < 2.0 && et < 0.006,
+                "case {k}: nearest candidate {nearest}°, final {e}° {et} m"
+            );
+        }
+    }
+
+    #[test]
+    fn templates_fit_their_memory_cap() {
+        let mesh = lblock();
+        let many = InitConfig {
+            template_points: 1000,
+            ..InitConfig::default()
+        };
+        let init = Initialiser::new(many, CALIB, &mesh);
+        let t = init.templates().unwrap();
+        assert_eq!(t.len(), 4608);
+        assert!(
+            t.bytes() <= MAX_TEMPLATE_BYTES + 4 * 4608,
+            "{} bytes",
+            t.bytes()
+        );
+        assert_eq!(init.config.template_points, MAX_TEMPLATE_BYTES / (4 * 4608));
+        // A grid too large for MIN_TEMPLATE_POINTS per template is searched exhaustively.
+        let huge = InitConfig {
+            rotation_samples: 40_000,
+            ..InitConfig::default()
+        };
+        let init = Initialiser::new(huge, CALIB, &mesh);
+        assert!(init.templates().is_none() && init.config.template_points == 0);
+    }
+
+    /// Spearman rank correlation of two equally long lists (no tie correction).
+    fn rank_correlation(a: &[f32], b: &[f32]) -> f64 {
+        let ranks = |x: &[f32]| {
+            let mut idx: Vec<usize> = (0..x.len()).collect();
+            idx.sort_by(|&i, &j| x[i].total_cmp(&x[j]));
+            let mut r = alloc::vec![0.0f64; x.len()];
+            for (rank, &i) in idx.iter().enumerate() {
+                r[i] = rank as f64;
+            }
+            r
+        };
+        let (ra, rb) = (ranks(a), ranks(b));
+        let n = a.len() as f64;
+        let d2: f64 = ra.iter().zip(&rb).map(|(x, y)| (x - y) * (x - y)).sum();
+        1.0 - 6.0 * d2 / (n * (n * n - 1.0))
+    }
+
+    #[test]
+    fn templates_rank_the_true_neighbourhood_like_the_exact_scorer() {
+        let mesh = lblock();
+        let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+        let mut rng = crate::rng::Rng::new(5);
+        let g = SymmetryGroup::new(Symmetry::None);
+        let mut worst = f64::INFINITY;
+        for c in [
+            Vector3::new(0.02, -0.01, 0.45),
+            Vector3::new(0.14, 0.09, 0.4),
+        ] {
+            let truth = Isometry3::from_parts(Translation3::from(c), random_rotation(&mut rng));
+            let obs = synthetic_observation(&mesh, &truth);
+            let templates = init.templates().unwrap().clone();
+            let at = templates.placement(&init.camera, &c);
+            let u = 300.0 * c.x / c.z + 172.5;
+            let v = 300.0 * c.y / c.z + 129.5;
+            init.target
+                .set_roi(Roi::centred(u, v, init.config.roi_px))
+                .unwrap();
+            // Grid rotations (as placed at c) within 40° of the truth.
+            let (mut cost, mut exact) = (Vec::new(), Vec::new());
+            for j in 0..init.rotations().len() {
+                let q = at.view * init.rotations()[j];
+                if g.angle(&q, &truth.rotation).to_degrees() > 40.0 {
+                    continue;
+                }
+                let tau = init.config.truncation_px;
+                cost.push(templates.chamfer(j, &at, &obs, tau, 1.0, f32::INFINITY));
+                let pose = Isometry3::from_parts(Translation3::from(c), q);
+                init.raster
+                    .render(&mesh, &pose, &init.camera, &mut init.target, Passes::SCORE);
+                exact.push(init.scorer.chamfer(init.raster.samples(), &obs));
+            }
+            assert!(cost.len() > 50, "{} neighbours", cost.len());
+            worst = worst.min(rank_correlation(&cost, &exact));
+        }
+        // Measured: 0.989 (the scale and perspective approximations of the templates).
+        assert!(worst > 0.95, "rank correlation {worst}");
     }
 }
