@@ -761,8 +761,11 @@ impl Tracker {
     fn update_track(&mut self, r: &RpfResult, refined: bool) {
         let refined_before = core::mem::replace(&mut self.refined_last, refined);
         let jump = (r.pose.translation.vector - self.pose.translation.vector).norm();
+        // A pose whose centre is not in front of the camera by the object's radius is none: a
+        // frame-to-frame refinement can otherwise drift through the camera in small steps.
         if !r.pose.translation.vector.iter().all(|c| c.is_finite())
             || jump > self.config.lost_max_jump_m
+            || r.pose.translation.z < self.ray_near_m
         {
             self.lose();
             return;
@@ -872,5 +875,34 @@ fn hold(centre: Vector3<f64>, pivot: UnitQuaternion<f64>) -> RpfResult {
         refine_iterations: 0,
         mean_residual_px: 0.0,
         valid: true,
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::rpf::test::CALIB;
+
+    /// A tracking tracker at `pose`, fed one refined result at `next`: is it still tracking?
+    fn tracks_after(pose: Isometry3<f64>, next: Isometry3<f64>) -> bool {
+        let mesh = Mesh::cube(0.057);
+        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+        t.state = TrackState::Tracking;
+        t.pose = pose;
+        let r = RpfResult {
+            pose: next,
+            ..hold(next.translation.vector, next.rotation)
+        };
+        t.update_track(&r, true);
+        t.state == TrackState::Tracking
+    }
+
+    #[test]
+    fn a_pose_through_the_camera_loses_the_track() {
+        let at = |z: f64| Isometry3::translation(0.0, 0.0, z);
+        // Small steps, each under the jump limit: towards the camera, then through it.
+        assert!(tracks_after(at(0.30), at(0.27)));
+        assert!(!tracks_after(at(0.05), at(0.02)));
+        assert!(!tracks_after(at(0.01), at(-0.02)));
     }
 }
