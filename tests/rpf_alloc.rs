@@ -12,15 +12,7 @@ use posestreamer_tracker::rpf::{Distribution, Observation, Rpf, RpfConfig};
 mod alloc_counter;
 use alloc_counter::counting;
 
-const CALIB: StereoCalib = StereoCalib {
-    width: 346,
-    height: 260,
-    fx: 300.0,
-    fy: 300.0,
-    cx: 172.5,
-    cy: 129.5,
-    baseline_m: 0.1,
-};
+const CALIB: StereoCalib = posestreamer_sim::DEFAULT_CALIB;
 
 #[test]
 fn steps_and_initialisation_do_not_allocate() {

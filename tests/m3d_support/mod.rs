@@ -6,15 +6,7 @@
 use posestreamer_hal::calib::StereoCalib;
 use posestreamer_hal::event::{Event, Polarity};
 
-pub const CALIB: StereoCalib = StereoCalib {
-    width: 346,
-    height: 260,
-    fx: 300.0,
-    fy: 300.0,
-    cx: 172.5,
-    cy: 129.5,
-    baseline_m: 0.1,
-};
+pub const CALIB: StereoCalib = posestreamer_sim::DEFAULT_CALIB;
 
 const TEX: usize = 256;
 

@@ -3,23 +3,14 @@
 #![allow(clippy::unwrap_used, missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use posestreamer_hal::StereoCalib;
+use nalgebra::UnitQuaternion;
 use posestreamer_tracker::init::{InitConfig, Initialiser};
 use posestreamer_tracker::model::Mesh;
-use posestreamer_tracker::raster::{Camera, Passes, Rasterizer, RenderTarget};
 use posestreamer_tracker::rpf::{Observation, Rpf, RpfConfig};
 use std::hint::black_box;
 
-const CALIB: StereoCalib = StereoCalib {
-    width: 346,
-    height: 260,
-    fx: 300.0,
-    fy: 300.0,
-    cx: 172.5,
-    cy: 129.5,
-    baseline_m: 0.1,
-};
+mod support;
+use support::{edge_map, truth, CALIB};
 
 /// On-CPU time of this thread, ns (Linux `schedstat`; 0 elsewhere). The build machine is shared, so
 /// wall-clock figures include waiting for a core; this is the one-core cost.
@@ -41,19 +32,8 @@ fn cpu_us(n: u32, mut f: impl FnMut()) -> f64 {
 
 fn benches(c: &mut Criterion) {
     let mesh = Mesh::cube(0.057);
-    let truth = Isometry3::from_parts(
-        Translation3::new(0.02, -0.01, 0.45),
-        UnitQuaternion::from_euler_angles(0.4, -0.6, 0.3),
-    );
-    let mut t = RenderTarget::new(CALIB.width, CALIB.height);
-    Rasterizer::new(&mesh, 64).render(
-        &mesh,
-        &truth,
-        &Camera::from_calib(&CALIB),
-        &mut t,
-        Passes::ALL,
-    );
-    let edges = t.edges().to_vec();
+    let truth = truth();
+    let edges = edge_map(&mesh, &truth);
     let counts: Vec<i16> = edges.iter().map(|&e| i16::from(e != 0) * 3).collect();
     let mut obs = Observation::new(CALIB.width, CALIB.height);
     obs.set_from_edges(&edges, CALIB.width, CALIB.height)

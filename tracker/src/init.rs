@@ -23,7 +23,7 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use posestreamer_hal::StereoCalib;
 
 use crate::model::Mesh;
-use crate::raster::{Camera, Rasterizer, RenderTarget, Roi};
+use crate::raster::{Camera, Rasterizer, RenderTarget};
 use crate::rpf::refine::{refine, RefineParams};
 use crate::rpf::score::{
     render_and_score, ChamferScorer, Scorer, DEFAULT_CREASE_SPREAD_PX, DEFAULT_TRUNCATION_PX,
@@ -291,14 +291,16 @@ impl<S: Scorer> Initialiser<S> {
         if !centre_cam_m.iter().all(|c| c.is_finite()) || d <= f64::from(self.raster.near_m) {
             return result;
         }
-        let u = f64::from(self.camera.fx) * centre_cam_m.x / d + f64::from(self.camera.cx);
-        let v = f64::from(self.camera.fy) * centre_cam_m.y / d + f64::from(self.camera.cy);
-        let roi = Roi::centred(u, v, self.config.roi_px);
-        if self.target.set_roi(roi).is_err() {
+        let roi = self.camera.region_around(&centre_cam_m, self.config.roi_px);
+        if !crate::rpf::score::aim(
+            &mut self.target,
+            &mut self.scorer,
+            &mut self.obs_points,
+            obs,
+            roi,
+        ) {
             return result;
         }
-        self.scorer.prepare(obs, roi);
-        crate::rpf::score::collect_edge_points(obs, roi, &mut self.obs_points);
         self.top.clear();
         self.rescore.clear();
         self.view = UnitQuaternion::identity();
@@ -502,24 +504,11 @@ mod test {
 
     /// The L-block of `firmware-config/objects/lblock.obj` (no rotational symmetry).
     fn lblock() -> Mesh {
-        let text = include_str!("../../firmware-config/objects/lblock.obj");
-        let mut v = Vec::new();
-        let mut f = Vec::new();
-        for line in text.lines() {
-            let mut w = line.split_whitespace();
-            match w.next() {
-                Some("v") => {
-                    let p: Vec<f32> = w.map(|x| x.parse().unwrap()).collect();
-                    v.push([p[0], p[1], p[2]]);
-                }
-                Some("f") => {
-                    let i: Vec<u32> = w.map(|x| x.parse::<u32>().unwrap() - 1).collect();
-                    f.push([i[0], i[1], i[2]]);
-                }
-                _ => {}
-            }
-        }
-        Mesh::from_triangles(&v, &f, Symmetry::None).unwrap()
+        let m = posestreamer_drivers::mesh::parse_obj(include_bytes!(
+            "../../firmware-config/objects/lblock.obj"
+        ))
+        .unwrap();
+        Mesh::from_triangles(&m.positions, &m.triangles, Symmetry::None).unwrap()
     }
 
     fn random_rotation(rng: &mut crate::rng::Rng) -> UnitQuaternion<f64> {
@@ -621,11 +610,8 @@ mod test {
             let obs = synthetic_observation(&mesh, &truth);
             let templates = init.templates().unwrap().clone();
             let at = templates.placement(&init.camera, &c);
-            let u = 300.0 * c.x / c.z + 172.5;
-            let v = 300.0 * c.y / c.z + 129.5;
-            init.target
-                .set_roi(Roi::centred(u, v, init.config.roi_px))
-                .unwrap();
+            let roi = init.camera.region_around(&c, init.config.roi_px);
+            init.target.set_roi(roi).unwrap();
             // Grid rotations (as placed at c) within 40° of the truth.
             let (mut cost, mut exact) = (Vec::new(), Vec::new());
             for j in 0..init.rotations().len() {

@@ -403,8 +403,7 @@ impl Tracker {
         let view = self.m3d.event_frame(Side::Left);
         // The left eye's event edges first (their pixel count chooses between events and frame,
         // and so the region); the distance transform follows once the region is known.
-        let mut have_event_edges = false;
-        let (look_back_us, event_pixels) = if modules.events {
+        let event_edges = if modules.events {
             let look = LookBack {
                 window_us: self.config.event_window_us,
                 min_pixels: MIN_EVENT_PIXELS,
@@ -416,11 +415,11 @@ impl Tracker {
             });
             self.obs
                 .set_edges_from_time_surface(view.last_t_us, w, h, input.t_us, look, recent)
-                .inspect(|_| have_event_edges = true)
-                .unwrap_or((0, 0))
+                .ok()
         } else {
-            (0, 0)
+            None
         };
+        let (look_back_us, event_pixels) = event_edges.unwrap_or((0, 0));
         let use_frame = input.frames.is_some()
             && (!modules.events || event_pixels < FRAME_PREFERRED_BELOW_EVENT_PIXELS);
         // The refinement from the prediction reads around the predicted centre; the ray search
@@ -448,7 +447,7 @@ impl Tracker {
             self.observation_region(&[self.stereo_region_source(c)])
         });
         if modules.events && !use_frame {
-            have_obs = have_event_edges;
+            have_obs = event_edges.is_some();
             self.obs.compute_distance(region);
             if modules.stereo_depth {
                 // The same look-back in both eyes: a moving object's edges then lag equally and

@@ -56,7 +56,7 @@ pub enum LkFailure {
     Flat,
 }
 
-/// Where the finest level's template of a tracked point comes from ([`Lk::track_levels_with`]).
+/// Where the finest level's template of a tracked point comes from ([`Lk::track_levels`]).
 ///
 /// A point tracked backward from its new position `q` into the new image samples there exactly the
 /// template its forward track from `q` will sample at the next step (same image, point, window and
@@ -177,33 +177,18 @@ impl Lk {
         next_pts: &mut [[f32; 2]],
         status: &mut [bool],
     ) {
-        self.track_levels(prev, next, prev_pts, next_pts, status, usize::MAX);
-    }
-
-    /// [`Lk::track`] on at most the `max_levels` finest levels (see [`Lk::track_point_levels`]).
-    ///
-    /// # Panics
-    /// If the three slices differ in length (a caller bug).
-    pub fn track_levels(
-        &mut self,
-        prev: &Pyramid,
-        next: &Pyramid,
-        prev_pts: &[[f32; 2]],
-        next_pts: &mut [[f32; 2]],
-        status: &mut [bool],
-        max_levels: usize,
-    ) {
-        self.track_levels_with(prev, next, prev_pts, next_pts, status, max_levels, |_| {
+        self.track_levels(prev, next, prev_pts, next_pts, status, usize::MAX, |_| {
             TemplateSlot::Sample
         });
     }
 
-    /// [`Lk::track_levels`] with point `i`'s finest template from or to `slot(i)`.
+    /// [`Lk::track`] on at most the `max_levels` finest levels (see [`Lk::track_point_levels`]),
+    /// with point `i`'s finest template from or to `slot(i)`.
     ///
     /// # Panics
     /// If the three slices differ in length (a caller bug).
     #[allow(clippy::too_many_arguments)]
-    pub fn track_levels_with(
+    pub fn track_levels(
         &mut self,
         prev: &Pyramid,
         next: &Pyramid,
@@ -220,7 +205,7 @@ impl Lk {
             .zip(status.iter_mut())
             .enumerate()
         {
-            match self.track_point_slot(prev, next, *p, *q, max_levels, slot(i)) {
+            match self.track_point_levels(prev, next, *p, *q, max_levels, slot(i)) {
                 Ok(r) => {
                     *q = r;
                     *s = true;
@@ -238,24 +223,13 @@ impl Lk {
         p: [f32; 2],
         guess: [f32; 2],
     ) -> Result<[f32; 2], LkFailure> {
-        self.track_point_levels(prev, next, p, guess, usize::MAX)
+        self.track_point_levels(prev, next, p, guess, usize::MAX, TemplateSlot::Sample)
     }
 
-    /// [`Lk::track_point`] on at most the `max_levels` finest levels (≥ 1): for a guess known to be
-    /// within a few pixels, the coarse levels add work and nothing else.
+    /// [`Lk::track_point`] on at most the `max_levels` finest levels (≥ 1: for a guess known to be
+    /// within a few pixels, the coarse levels add work and nothing else), with the finest template
+    /// from or to `slot`.
     pub fn track_point_levels(
-        &mut self,
-        prev: &Pyramid,
-        next: &Pyramid,
-        p: [f32; 2],
-        guess: [f32; 2],
-        max_levels: usize,
-    ) -> Result<[f32; 2], LkFailure> {
-        self.track_point_slot(prev, next, p, guess, max_levels, TemplateSlot::Sample)
-    }
-
-    /// [`Lk::track_point_levels`] with the finest template from or to `slot`.
-    pub fn track_point_slot(
         &mut self,
         prev: &Pyramid,
         next: &Pyramid,
@@ -652,15 +626,17 @@ mod test {
         let mut plain = Lk::new(params);
         let n = pts.len();
         let (mut fwd, mut ok) = (pts.clone(), vec![false; n]);
-        kept.track_levels(&pa, &pb, &pts, &mut fwd, &mut ok, 2);
+        kept.track_levels(&pa, &pb, &pts, &mut fwd, &mut ok, 2, |_| {
+            TemplateSlot::Sample
+        });
         let (mut back, mut ok_b) = (pts.clone(), vec![false; n]);
-        kept.track_levels_with(&pb, &pa, &fwd, &mut back, &mut ok_b, 1, TemplateSlot::Save);
+        kept.track_levels(&pb, &pa, &fwd, &mut back, &mut ok_b, 1, TemplateSlot::Save);
         assert!(ok.iter().zip(&ok_b).all(|(a, b)| *a && *b));
         let mut runs = Vec::new();
         for (lk, load) in [(&mut kept, true), (&mut plain, false)] {
             lk.take_stats();
             let (mut next, mut st) = (fwd.clone(), vec![false; n]);
-            lk.track_levels_with(&pb, &pc, &fwd, &mut next, &mut st, 2, |i| {
+            lk.track_levels(&pb, &pc, &fwd, &mut next, &mut st, 2, |i| {
                 if load {
                     TemplateSlot::Load(i)
                 } else {
@@ -677,7 +653,7 @@ mod test {
         assert!(runs[0].1.iter().all(|&s| s));
         // The slots are read: another point's template tracks elsewhere.
         let (mut next, mut st) = (fwd.clone(), vec![false; n]);
-        kept.track_levels_with(&pb, &pc, &fwd, &mut next, &mut st, 2, |i| {
+        kept.track_levels(&pb, &pc, &fwd, &mut next, &mut st, 2, |i| {
             TemplateSlot::Load((i + 1) % n)
         });
         let moved = next
@@ -687,8 +663,11 @@ mod test {
             .count();
         assert!(moved > n / 2, "{moved}");
         // A slot outside the kept ones samples.
-        let q = kept.track_point_slot(&pb, &pc, fwd[0], fwd[0], 2, TemplateSlot::Load(n));
-        assert_eq!(q, plain.track_point_levels(&pb, &pc, fwd[0], fwd[0], 2));
+        let q = kept.track_point_levels(&pb, &pc, fwd[0], fwd[0], 2, TemplateSlot::Load(n));
+        assert_eq!(
+            q,
+            plain.track_point_levels(&pb, &pc, fwd[0], fwd[0], 2, TemplateSlot::Sample)
+        );
     }
 
     #[test]

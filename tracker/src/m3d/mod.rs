@@ -687,7 +687,7 @@ impl Engine {
         // The finest template of a point at p is the one its backward track sampled at the last
         // step (same image and point; on event windows, whose LK keeps slots).
         let feats = &t.feats;
-        lk.track_levels_with(
+        lk.track_levels(
             &t.left[prev],
             &t.left[cur],
             &t.prev_pts[..n],
@@ -706,7 +706,7 @@ impl Engine {
         for (i, f) in t.feats.iter().enumerate() {
             t.back_pts[i] = [t.next_pts[i][0] - f.vel[0], t.next_pts[i][1] - f.vel[1]];
         }
-        lk.track_levels_with(
+        lk.track_levels(
             &t.left[cur],
             &t.left[prev],
             &t.next_pts[..n],
@@ -866,7 +866,14 @@ impl Engine {
             } else {
                 &mut self.lk
             };
-            let m = lk.track_point_levels(&t.left[cur], &t.right[cur], f.pos, guess, levels);
+            let m = lk.track_point_levels(
+                &t.left[cur],
+                &t.right[cur],
+                f.pos,
+                guess,
+                levels,
+                TemplateSlot::Sample,
+            );
             let d = match m {
                 Ok(q) if libm::fabsf(q[1] - f.pos[1]) <= EPIPOLAR_TOL_PX => f.pos[0] - q[0],
                 _ => f32::NAN,

@@ -67,6 +67,14 @@ impl Camera {
             self.fy * p[1] / p[2] + self.cy,
         ]
     }
+
+    /// The `side × side` region centred on the projection of camera-frame point `p` (metres,
+    /// z > 0): where a render of an object centred at `p` lands.
+    pub fn region_around(&self, p: &Vector3<f64>, side: u32) -> Roi {
+        let u = f64::from(self.fx) * p.x / p.z + f64::from(self.cx);
+        let v = f64::from(self.fy) * p.y / p.z + f64::from(self.cy);
+        Roi::centred(u, v, side)
+    }
 }
 
 /// A rectangle of image pixels: columns `x0..x0 + width`, rows `y0..y0 + height` (may exceed the image).

@@ -38,7 +38,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use posestreamer_hal::StereoCalib;
 
 use crate::model::Mesh;
-use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
+use crate::raster::{Camera, Passes, Rasterizer, RenderTarget};
 use crate::rng::Rng;
 pub use observation::{EdgeExtent, LookBack, Observation, ObservationError, RecentPixels};
 pub use score::{ChamferScorer, RenderView, Scorer};
@@ -373,14 +373,16 @@ impl<S: Scorer> Rpf<S> {
         if !centre_cam_m.iter().all(|c| c.is_finite()) || d <= f64::from(self.raster.near_m) {
             return invalid;
         }
-        let u = f64::from(self.camera.fx) * centre_cam_m.x / d + f64::from(self.camera.cx);
-        let v = f64::from(self.camera.fy) * centre_cam_m.y / d + f64::from(self.camera.cy);
-        let roi = Roi::centred(u, v, self.config.roi_px);
-        if self.target.set_roi(roi).is_err() {
+        let roi = self.camera.region_around(&centre_cam_m, self.config.roi_px);
+        if !score::aim(
+            &mut self.target,
+            &mut self.scorer,
+            &mut self.obs_points,
+            obs,
+            roi,
+        ) {
             return invalid;
         }
-        self.scorer.prepare(obs, roi);
-        score::collect_edge_points(obs, roi, &mut self.obs_points);
         self.draw_offsets();
         let beta = self.config.beta_scale * self.mesh.diameter_m();
         let near = f64::from(self.raster.near_m) + self.mesh.radius_m();

@@ -564,11 +564,7 @@ impl Observation {
         let mut count = 0usize;
         for y in rect.y0..rect.y1 {
             let span = y * w + rect.x0..y * w + rect.x1;
-            for (e, &t) in self.edges[span.clone()].iter_mut().zip(&last_t_us[span]) {
-                let edge = u8::from(lit.test(t));
-                *e = edge;
-                count += usize::from(edge);
-            }
+            count += write_lit(&mut self.edges[span.clone()], &last_t_us[span], lit);
         }
         self.edge_count = count;
         self.edges_rect = rect;

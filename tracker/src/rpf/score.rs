@@ -62,6 +62,23 @@ pub(crate) fn render_and_score<S: Scorer>(
     scorer.score(&view, obs)
 }
 
+/// Aims `target` at `roi` and prepares `scorer` and the observed edge points `obs_points` there
+/// (what every render-and-score search does first); false when the target cannot take the region.
+pub(crate) fn aim<S: Scorer>(
+    target: &mut RenderTarget,
+    scorer: &mut S,
+    obs_points: &mut Vec<[i32; 2]>,
+    obs: &Observation,
+    roi: Roi,
+) -> bool {
+    if target.set_roi(roi).is_err() {
+        return false;
+    }
+    scorer.prepare(obs, roi);
+    collect_edge_points(obs, roi, obs_points);
+    true
+}
+
 /// Scores the render `raster` and `target` hold (as [`render_and_score`] without rendering):
 /// for a pose a refinement just rendered with [`Passes::SCORE`].
 pub(crate) fn score_rendered<S: Scorer>(

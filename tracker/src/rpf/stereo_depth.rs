@@ -19,7 +19,7 @@ use posestreamer_hal::StereoCalib;
 
 use super::observation::Observation;
 use crate::model::Mesh;
-use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
+use crate::raster::{Camera, Passes, Rasterizer, RenderTarget};
 
 /// Parameters of [`StereoDepth`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -125,11 +125,11 @@ impl StereoDepth {
         }
         let to_right = self.right_centre;
         let in_right = Isometry3::from_parts(Translation3::from(t - to_right), pose.rotation);
-        let tr = in_right.translation.vector;
-        let u = f64::from(self.camera.fx) * tr.x / tr.z + f64::from(self.camera.cx);
-        let v = f64::from(self.camera.fy) * tr.y / tr.z + f64::from(self.camera.cy);
         self.target
-            .set_roi(Roi::centred(u, v, c.roi_px.max(8)))
+            .set_roi(
+                self.camera
+                    .region_around(&in_right.translation.vector, c.roi_px.max(8)),
+            )
             .ok()?;
         self.raster.render(
             mesh,

@@ -3,15 +3,8 @@
 use super::*;
 use crate::symmetry::{Symmetry, SymmetryGroup};
 
-pub(crate) const CALIB: StereoCalib = StereoCalib {
-    width: 346,
-    height: 260,
-    fx: 300.0,
-    fy: 300.0,
-    cx: 172.5,
-    cy: 129.5,
-    baseline_m: 0.1,
-};
+/// The simulator's default camera (346×260, f = 300 px, 0.1 m baseline).
+pub(crate) const CALIB: StereoCalib = posestreamer_sim::DEFAULT_CALIB;
 
 /// The edge map of `mesh` at `pose` over the whole image.
 pub(crate) fn synthetic_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
@@ -118,13 +111,14 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
     let obs = synthetic_observation(&mesh, &truth);
     let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
     let c = truth.translation.vector;
-    let u = CALIB.fx * c.x / c.z + CALIB.cx;
-    let v = CALIB.fy * c.y / c.z + CALIB.cy;
-    rpf.target
-        .set_roi(Roi::centred(u, v, rpf.config.roi_px))
-        .unwrap();
-    rpf.scorer.prepare(&obs, rpf.target.roi());
-    score::collect_edge_points(&obs, rpf.target.roi(), &mut rpf.obs_points);
+    let roi = rpf.camera.region_around(&c, rpf.config.roi_px);
+    assert!(score::aim(
+        &mut rpf.target,
+        &mut rpf.scorer,
+        &mut rpf.obs_points,
+        &obs,
+        roi
+    ));
     let (mut held, mut not_held) = (0, 0);
     for k in 0..8u32 {
         let d = 0.02 * f64::from(k);
