@@ -305,6 +305,11 @@ pub struct Tracker {
     pub lost_min_confidence: f64,
     /// Centre jump between steps above which the track is declared lost, metres.
     pub lost_max_jump_m: f64,
+    /// Challenge the tracked pose every k-th step with the object turned about a principal axis
+    /// (0 = never; objects with a symmetry have no challengers).
+    pub challenge_every_k: u32,
+    /// How much better a challenger must score to replace the tracked pose, pixels.
+    pub challenge_margin_px: f64,
 }
 
 impl Default for Tracker {
@@ -336,6 +341,8 @@ impl Default for Tracker {
             init_rotation_samples: 4608,
             lost_min_confidence: 0.2,
             lost_max_jump_m: 0.1,
+            challenge_every_k: 1,
+            challenge_margin_px: 0.3,
         }
     }
 }
@@ -599,6 +606,12 @@ impl Profile {
             0.0..=1.0,
         )?;
         v.float("tracker.lost_max_jump_m", t.lost_max_jump_m, 1e-3..=10.0)?;
+        v.int("tracker.challenge_every_k", t.challenge_every_k, 0..=1000)?;
+        v.float(
+            "tracker.challenge_margin_px",
+            t.challenge_margin_px,
+            0.0..=8.0,
+        )?;
 
         let b = &self.budget;
         for (key, us) in [

@@ -134,6 +134,14 @@ impl Amq {
         let _ = self.queue.push_back(q);
     }
 
+    /// Every stored rotation turned by `g` in the object frame (`q · g`): the history of a track
+    /// whose estimate was replaced by the same object seen turned by `g`.
+    pub fn turn_object(&mut self, g: &UnitQuaternion<f64>) {
+        for q in self.queue.iter_mut() {
+            *q *= g;
+        }
+    }
+
     /// Forgets every stored rotation (after a re-initialisation).
     pub fn clear(&mut self) {
         self.queue.clear();
@@ -231,6 +239,40 @@ mod test {
 
     fn rz(deg: f64) -> UnitQuaternion<f64> {
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), deg.to_radians())
+    }
+
+    #[test]
+    fn a_turned_history_gives_the_turned_pivot() {
+        // The manifold mean commutes with a fixed object-frame turn (q ↦ q·g is an isometry of the
+        // quaternions), so turning the history and the estimate turns the pivot, and nothing else.
+        let mut amq = Amq::new(4, 0.5, AmqBlend::Manifold, Symmetry::None).unwrap();
+        let history = [
+            (0.1, 0.2, 0.3),
+            (0.15, 0.1, 0.35),
+            (0.2, 0.05, 0.4),
+            (0.3, 0.0, 0.45),
+        ];
+        for (r, p, y) in history {
+            amq.push(UnitQuaternion::from_euler_angles(r, p, y));
+        }
+        let estimate = UnitQuaternion::from_euler_angles(0.35, -0.02, 0.5);
+        let before = amq.pivot(Some(&estimate)).unwrap();
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), core::f64::consts::PI);
+        amq.turn_object(&turn);
+        let after = amq.pivot(Some(&(estimate * turn))).unwrap();
+        assert_eq!(amq.len(), 4);
+        assert!(
+            after.angle_to(&(before * turn)) < 1e-9,
+            "{after:?} vs {:?}",
+            before * turn
+        );
+        // Untouched, the old history would pull the turned estimate half a turn back.
+        let mut stale = Amq::new(4, 0.5, AmqBlend::Manifold, Symmetry::None).unwrap();
+        for (r, p, y) in history {
+            stale.push(UnitQuaternion::from_euler_angles(r, p, y));
+        }
+        let pulled = stale.pivot(Some(&(estimate * turn))).unwrap();
+        assert!(pulled.angle_to(&(before * turn)) > 1.0);
     }
 
     #[test]

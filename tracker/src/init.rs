@@ -502,15 +502,6 @@ mod test {
         }
     }
 
-    /// The L-block of `firmware-config/objects/lblock.obj` (no rotational symmetry).
-    fn lblock() -> Mesh {
-        let m = posestreamer_drivers::mesh::parse_obj(include_bytes!(
-            "../../firmware-config/objects/lblock.obj"
-        ))
-        .unwrap();
-        Mesh::from_triangles(&m.positions, &m.triangles, Symmetry::None).unwrap()
-    }
-
     fn random_rotation(rng: &mut crate::rng::Rng) -> UnitQuaternion<f64> {
         UnitQuaternion::from_quaternion(Quaternion::new(
             rng.gaussian(),
@@ -522,7 +513,7 @@ mod test {
 
     #[test]
     fn templates_keep_the_true_rotation_of_an_asymmetric_object() {
-        let mesh = lblock();
+        let mesh = crate::model::test_meshes::lblock();
         let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
         assert_eq!(init.rotations().len(), 4608);
         let mut rng = crate::rng::Rng::new(11);
@@ -555,7 +546,7 @@ mod test {
 
     #[test]
     fn templates_fit_their_memory_cap() {
-        let mesh = lblock();
+        let mesh = crate::model::test_meshes::lblock();
         let many = InitConfig {
             template_points: 1000,
             ..InitConfig::default()
@@ -597,7 +588,7 @@ mod test {
 
     #[test]
     fn templates_rank_the_true_neighbourhood_like_the_exact_scorer() {
-        let mesh = lblock();
+        let mesh = crate::model::test_meshes::lblock();
         let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
         let mut rng = crate::rng::Rng::new(5);
         let g = SymmetryGroup::new(Symmetry::None);

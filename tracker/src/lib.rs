@@ -19,6 +19,7 @@ extern crate alloc;
 
 pub mod amq;
 pub mod budget;
+pub mod challenge;
 pub mod init;
 pub mod m3d;
 pub mod model;

@@ -9,6 +9,7 @@
 
 use alloc::vec::Vec;
 use core::fmt;
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 use crate::symmetry::Symmetry;
 
@@ -268,6 +269,36 @@ impl Mesh {
     pub fn symmetry(&self) -> Symmetry {
         self.symmetry
     }
+
+    /// The principal axes of the surface (unit vectors in the object frame): the eigenvectors of
+    /// its area-weighted second moment `∫ p pᵀ dA` about the origin, the direction the surface spreads
+    /// least first (the inertia tensor's axes, in reverse order). An axis of rotational symmetry is
+    /// always one of them.
+    pub fn principal_axes(&self) -> [Vector3<f64>; 3] {
+        let v = |i: u32| {
+            let p = self.vertices[i as usize];
+            Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+        };
+        let mut moment = Matrix3::zeros();
+        for f in &self.faces {
+            let (a, b, c) = (v(f[0]), v(f[1]), v(f[2]));
+            let area = 0.5 * (b - a).cross(&(c - a)).norm();
+            // ∫ p pᵀ dA over a triangle = A/12 · (s sᵀ + a aᵀ + b bᵀ + c cᵀ), s = a + b + c.
+            let s = a + b + c;
+            moment +=
+                (s * s.transpose() + a * a.transpose() + b * b.transpose() + c * c.transpose())
+                    * (area / 12.0);
+        }
+        let eig = SymmetricEigen::new(moment);
+        let order = {
+            let e = eig.eigenvalues;
+            let mut o = [0usize, 1, 2];
+            o.sort_by(|&i, &j| e[i].total_cmp(&e[j]));
+            o
+        };
+        let axis = |k: usize| eig.eigenvectors.column(order[k]).normalize();
+        [axis(0), axis(1), axis(2)]
+    }
 }
 
 /// Never reached: `Mesh::cube` is valid by construction. Returns a one-triangle mesh.
@@ -452,5 +483,53 @@ mod test {
         // A single triangle: three boundary edges.
         let one = Mesh::from_triangles(&p, &[[0, 1, 2]], Symmetry::None).unwrap();
         assert_eq!(one.edges().len(), 3);
+    }
+
+    #[test]
+    fn principal_axes_of_a_box_are_its_edges_and_of_the_l_block_its_extrusion_axis() {
+        // A 10 × 40 × 20 mm box turned by a known rotation: the surface spreads least along x.
+        let turn = nalgebra::UnitQuaternion::from_euler_angles(0.3, -0.7, 1.1);
+        let cube = Mesh::cube(1.0);
+        let scale = [0.01f32, 0.04, 0.02];
+        let p: Vec<[f32; 3]> = cube
+            .vertices()
+            .iter()
+            .map(|v| {
+                let q = turn
+                    * Vector3::new(
+                        f64::from(v[0] * scale[0]),
+                        f64::from(v[1] * scale[1]),
+                        f64::from(v[2] * scale[2]),
+                    );
+                [q.x as f32, q.y as f32, q.z as f32]
+            })
+            .collect();
+        let boxed = Mesh::from_triangles(&p, cube.faces(), Symmetry::None).unwrap();
+        let axes = boxed.principal_axes();
+        for (axis, side) in axes.iter().zip([Vector3::x(), Vector3::z(), Vector3::y()]) {
+            let want = turn * side;
+            assert!(axis.dot(&want).abs() > 1.0 - 1e-5, "{axis} against {want}");
+        }
+        // The L-block is a prism: its extrusion axis is one of its principal axes.
+        let l = test_meshes::lblock().principal_axes();
+        assert!(
+            l.iter().any(|a| a.z.abs() > 1.0 - 1e-6),
+            "extrusion axis: {l:?}"
+        );
+    }
+}
+
+/// Meshes the core's tests share.
+#[cfg(test)]
+pub(crate) mod test_meshes {
+    use super::*;
+
+    /// The L-block of `firmware-config/objects/lblock.obj` (no rotational symmetry).
+    pub(crate) fn lblock() -> Mesh {
+        let m = posestreamer_drivers::mesh::parse_obj(include_bytes!(
+            "../../firmware-config/objects/lblock.obj"
+        ))
+        .unwrap();
+        Mesh::from_triangles(&m.positions, &m.triangles, Symmetry::None).unwrap()
     }
 }

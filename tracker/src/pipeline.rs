@@ -23,7 +23,11 @@
 //!    unexplained, depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
 //!    then (ours, [`Modules::stereo_depth`]) the refined pose's depth along the ray is taken from
 //!    the right eye's observation ([`crate::rpf::stereo_depth`]) when that view singles one out;
-//! 5. the refined rotation goes into the AMQ.
+//!    before that (ours, every [`TrackerConfig::challenge_every_k`]-th step) one challenger, the
+//!    refined pose of an object without symmetry turned about one of its principal axes
+//!    ([`crate::challenge`]), is refined in the same region and replaces the pose when it scores
+//!    better by [`TrackerConfig::challenge_margin_px`];
+//! 5. the refined rotation goes into the AMQ (turned first with a winning challenger's turn).
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
 //! initialisation (flag `REINITIALISED`; one whose pose the observation does not explain is rejected
@@ -37,14 +41,15 @@
 //!
 //! Time: every stage is timed with the caller's clock against the budgets ([`crate::budget`]). With
 //! [`OverrunPolicy::Report`] the poses never depend on timing; with [`OverrunPolicy::Degrade`] a step
-//! that overran makes the next step skip RPF's hypotheses (refinement from the pivot only) and, if the
-//! overrun was in RPF, RPF altogether — the output then depends on the clock.
+//! that overran makes the next step skip RPF's hypotheses (refinement from the pivot only) and its
+//! challenger and, if the overrun was in RPF, RPF altogether — the output then depends on the clock.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use posestreamer_hal::{Clock, Event, ImageFrame, PoseFlags, PoseSample, StereoCalib};
 
 use crate::amq::{Amq, AmqBlend, AmqError};
 use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, StepTiming};
+use crate::challenge::Challengers;
 use crate::init::{InitConfig, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
@@ -123,6 +128,12 @@ pub struct TrackerConfig {
     /// Compute the observation only where this step's renders can land (see the module docs); off
     /// = the whole image every step (the reference the region reproduces, bit for bit).
     pub observation_region: bool,
+    /// Challenge the tracked pose every k-th step with the object turned about a principal axis
+    /// (`crate::challenge`; 0 = never). Objects with a symmetry have no challengers.
+    pub challenge_every_k: u32,
+    /// How much better a challenger must score to replace the tracked pose, pixels (the scorer's
+    /// unit: mean truncated chamfer distance).
+    pub challenge_margin_px: f64,
 }
 
 impl Default for TrackerConfig {
@@ -142,6 +153,8 @@ impl Default for TrackerConfig {
             modules: Modules::FULL,
             event_window_us: 2000,
             observation_region: true,
+            challenge_every_k: 1,
+            challenge_margin_px: 0.3,
         }
     }
 }
@@ -264,6 +277,8 @@ pub struct Tracker {
     ray_near_m: f64,
     /// Steps to wait before the next initialisation attempt ([`INIT_RETRY_STEPS`]).
     init_wait: u32,
+    /// The turns the tracked pose is challenged with.
+    challengers: Challengers,
 }
 
 impl Tracker {
@@ -324,6 +339,7 @@ impl Tracker {
             ray_beta_m: config.rpf.beta_scale * mesh.diameter_m(),
             ray_near_m: f64::from(crate::raster::DEFAULT_NEAR_M) + mesh.radius_m(),
             init_wait: 0,
+            challengers: Challengers::new(mesh),
         })
     }
 
@@ -361,6 +377,8 @@ impl Tracker {
         let mut flags = PoseFlags::empty();
         let mut initialised = false;
         let mut rpf_out: Option<RpfResult> = None;
+        // The object-frame turn of a challenger that replaced this step's refined pose.
+        let mut turned: Option<UnitQuaternion<f64>> = None;
         let degrade = self.degrade_next.take();
 
         // Events and M3D. M3D also runs while searching, whatever the modules: it gives the centre
@@ -577,6 +595,24 @@ impl Tracker {
                 } else {
                     track
                 });
+                // One challenger per due step, in the region the refinement from the prediction
+                // aimed at (the challenger shares its centre).
+                let k = self.config.challenge_every_k;
+                if let Some(r) = rpf_out.as_mut().filter(|r| {
+                    r.valid
+                        && modules.rpf
+                        && degrade.is_none()
+                        && k > 0
+                        && self.steps % u64::from(k) == 0
+                }) {
+                    if let Some(turn) = self.challengers.next_turn() {
+                        let margin = self.config.challenge_margin_px;
+                        if let Some(c) = self.refine_only.challenge(&self.obs, r, &turn, margin) {
+                            turned = Some(r.pose.rotation.inverse() * c.pose.rotation);
+                            *r = c;
+                        }
+                    }
+                }
                 // Depth along the ray from the right eye (the left eye's is biased by inner edges).
                 if let Some(r) = rpf_out.as_mut().filter(|r| have_right && r.valid) {
                     r.pose = self.right_eye_depth(r.pose);
@@ -587,7 +623,7 @@ impl Tracker {
         };
 
         if let Some(r) = result {
-            self.update_track(&r, rpf_out.is_some());
+            self.update_track(&r, rpf_out.is_some(), turned);
         }
         if self.state == TrackState::Tracking && !initialised {
             flags.insert(PoseFlags::TRACKING);
@@ -757,8 +793,14 @@ impl Tracker {
     }
 
     /// Takes the step's refined (or held) pose, updates the motion model, the AMQ and the lost test.
-    fn update_track(&mut self, r: &RpfResult, refined: bool) {
+    /// `turned`: the object-frame turn by which a challenger replaced the refined pose; the last
+    /// pose and the history turn with it, so that the rate and the pivot stay those of one object.
+    fn update_track(&mut self, r: &RpfResult, refined: bool, turned: Option<UnitQuaternion<f64>>) {
         let refined_before = core::mem::replace(&mut self.refined_last, refined);
+        if let Some(turn) = turned {
+            self.pose.rotation *= turn;
+            self.amq.turn_object(&turn);
+        }
         let jump = (r.pose.translation.vector - self.pose.translation.vector).norm();
         // A pose whose centre is not in front of the camera by the object's radius is none: a
         // frame-to-frame refinement can otherwise drift through the camera in small steps.
@@ -892,7 +934,7 @@ mod test {
             pose: next,
             ..hold(next.translation.vector, next.rotation)
         };
-        t.update_track(&r, true);
+        t.update_track(&r, true, None);
         t.state == TrackState::Tracking
     }
 

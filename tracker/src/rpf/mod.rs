@@ -321,6 +321,28 @@ impl<S: Scorer> Rpf<S> {
         }
     }
 
+    /// `result` challenged by the object turned by `turn` (object frame): the turned pose refined
+    /// in the region of the last [`Rpf::step`], which must have been on `obs`. The challenger's
+    /// result when it scores better than `result` by more than `margin_px`, else `None`.
+    pub fn challenge(
+        &mut self,
+        obs: &Observation,
+        result: &RpfResult,
+        turn: &UnitQuaternion<f64>,
+        margin_px: f64,
+    ) -> Option<RpfResult> {
+        let start = Isometry3::from_parts(result.pose.translation, result.pose.rotation * turn);
+        let refined = self.refine(obs, start, self.config.refine_iterations, false);
+        let score = f64::from(self.score_refined(obs, &refined));
+        (score > result.score + margin_px).then_some(RpfResult {
+            pose: refined.pose,
+            score,
+            refine_iterations: result.refine_iterations + refined.iterations,
+            mean_residual_px: refined.mean_residual_px,
+            ..*result
+        })
+    }
+
     /// At most `iterations` refinement steps from `start` (`probe`: distance transform only).
     fn refine(
         &mut self,

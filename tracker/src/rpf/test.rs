@@ -138,3 +138,45 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
     }
     assert!(held > 0 && not_held > 0, "held {held}, not held {not_held}");
 }
+
+#[test]
+fn a_challenger_turned_back_recovers_a_flipped_l_block() {
+    let mesh = crate::model::test_meshes::lblock();
+    let truth = true_pose();
+    let obs = synthetic_observation(&mesh, &truth);
+    let challengers = crate::challenge::Challengers::new(&mesh);
+    let mut recovered = 0;
+    for (k, turn) in challengers.turns().iter().enumerate() {
+        // The track sits on the object turned by the inverse: refinement alone keeps it there.
+        let flipped = truth.rotation * turn.inverse();
+        let config = RpfConfig {
+            hypotheses: 1,
+            include_prior: true,
+            ..RpfConfig::default()
+        };
+        let mut rpf = Rpf::new(config, CALIB, &mesh);
+        let r = rpf.step(&obs, truth.translation.vector, flipped);
+        assert!(r.valid);
+        let stuck = r.pose.rotation.angle_to(&truth.rotation).to_degrees();
+        // The turn back wins by more than the margin and lands on the truth.
+        let margin = 0.3;
+        let Some(c) = rpf.challenge(&obs, &r, turn, margin) else {
+            assert!(stuck > 60.0, "turn {k}: refinement alone reached {stuck}°");
+            continue;
+        };
+        assert!(c.score > r.score + margin);
+        let e = c.pose.rotation.angle_to(&truth.rotation).to_degrees();
+        let et = (c.pose.translation.vector - truth.translation.vector).norm();
+        // A winner is nearer the truth; most land on it (the depth from one eye within 1 cm).
+        assert!(e < stuck, "turn {k}: {e}° from {stuck}°");
+        if stuck > 60.0 && e < 2.0 && et < 0.01 {
+            recovered += 1;
+        }
+        // The truth itself is not beaten by its own turn.
+        let t = rpf.step(&obs, truth.translation.vector, truth.rotation);
+        assert_eq!(rpf.challenge(&obs, &t, turn, margin), None, "turn {k}");
+    }
+    // Measured: 4 of 9 (three of them half turns); a third of a turn may leave the refinement
+    // short of the truth, or not look different enough to win by the margin.
+    assert!(recovered >= 4, "{recovered} of 9 flipped starts recovered");
+}
