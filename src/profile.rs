@@ -305,8 +305,8 @@ pub struct Tracker {
     pub lost_min_confidence: f64,
     /// Centre jump between steps above which the track is declared lost, metres.
     pub lost_max_jump_m: f64,
-    /// Challenge the tracked pose every k-th step with the object turned about a principal axis
-    /// (0 = never; objects with a symmetry have no challengers).
+    /// Challenge the tracked pose every k-th step with the object turned (by a grid scan's best
+    /// turn or about a principal axis; 0 = never).
     pub challenge_every_k: u32,
     /// How much better a challenger must score to replace the tracked pose, pixels.
     pub challenge_margin_px: f64,

@@ -5,9 +5,10 @@
 //! whose ends are nearly alike) or a third of one (a prism whose cross-section is nearly regular).
 //! A local refinement never crosses from one such basin to the other, so a track that started in
 //! the wrong one (a close call at initialisation, or a fast spin) stays there with a residual that
-//! looks fine. So every `challenge_every_k`-th tracking step the tracker refines one challenger, its
-//! refined pose turned by the next of these rotations, and a challenger that scores better by a
-//! margin replaces the tracked pose (and turns the pose history with it, see
+//! looks fine. So the tracker refines one challenger per step, its refined pose turned by the next
+//! of these rotations (or, when a pass of the grid scan ends, by the scan's best turn, see
+//! [`crate::init::Initialiser::scan_turn`]), and a challenger that scores better by a margin
+//! replaces the tracked pose (and turns the pose history with it, see
 //! [`crate::amq::Amq::turn_object`]).
 //!
 //! A symmetric object (the cube) has none: its turns are its symmetries, poses the metric treats as

@@ -30,7 +30,7 @@ use crate::rpf::score::{
 };
 use crate::rpf::Observation;
 use crate::symmetry::SymmetryGroup;
-use templates::EdgeTemplates;
+use templates::{EdgeTemplates, TemplateCost};
 
 /// The constant ψ of super-Fibonacci spirals: the real root of ψ⁴ = ψ + 4.
 const SUPER_FIBONACCI_PSI: f64 = 1.533_751_168_755_204_3;
@@ -149,6 +149,10 @@ pub struct Initialiser<S: Scorer = ChamferScorer> {
     rescore: Vec<(f32, usize)>,
     /// Rotation of the template frame into the camera frame at the last initialisation.
     view: UnitQuaternion<f64>,
+    /// The grid index the next [`Initialiser::scan_turn`] slice starts at.
+    scan_next: usize,
+    /// The best template of the current scan pass: (cost, object-frame turn from the track).
+    scan_best: Option<(f32, UnitQuaternion<f64>)>,
 }
 
 /// Inserts `(s, i)` into `top` (sorted by descending `s`) when it is among the best `k`; never
@@ -162,6 +166,9 @@ fn keep_best(top: &mut Vec<(f32, usize)>, k: usize, s: f32, i: usize) {
         top.insert(at, (s, i));
     }
 }
+
+/// Every how many template samples a tracking scan reads ([`Initialiser::scan_turn`]).
+pub const SCAN_STRIDE: usize = 2;
 
 impl Initialiser<ChamferScorer> {
     /// A search with the analytic scorer.
@@ -228,6 +235,58 @@ impl<S: Scorer> Initialiser<S> {
             templates,
             rescore: Vec::with_capacity(MAX_RESCORE),
             view: UnitQuaternion::identity(),
+            scan_next: 0,
+            scan_best: None,
+        }
+    }
+
+    /// The template cost of the initialiser's truncation, reading every `stride`-th sample.
+    fn template_cost(&self, stride: usize) -> TemplateCost {
+        TemplateCost {
+            truncation_px: self.config.truncation_px,
+            crease_weight: crate::rpf::score::DEFAULT_CREASE_WEIGHT,
+            stride,
+        }
+    }
+
+    /// One slice of a scan of the whole grid while tracking: the next `⌈grid / steps⌉` templates
+    /// placed at `pose`'s centre and scored against `obs` (render-free), the best kept as the
+    /// object-frame turn `pose.rotation⁻¹ · R` from `pose` (turns within `min_turn_rad` of it,
+    /// modulo symmetry, are the track's own basin and skipped). Kept as a turn, a pass's best
+    /// stays valid while the object spins: a track in the wrong basin is off by a fixed turn of
+    /// the object. Returns the pass's best turn on the slice that completes a pass (every `steps`
+    /// calls), else `None`; always `None` without templates.
+    pub fn scan_turn(
+        &mut self,
+        obs: &Observation,
+        pose: &Isometry3<f64>,
+        steps: usize,
+        min_turn_rad: f64,
+    ) -> Option<UnitQuaternion<f64>> {
+        let templates = self.templates.as_ref()?;
+        let n = self.rotations.len();
+        let centre = pose.translation.vector;
+        if n == 0 || steps == 0 || centre.z <= f64::from(self.raster.near_m) {
+            return None;
+        }
+        let at = templates.placement(&self.camera, &centre);
+        let end = (self.scan_next + n.div_ceil(steps)).min(n);
+        let inverse = pose.rotation.inverse();
+        for i in self.scan_next..end {
+            let bound = self.scan_best.map_or(f32::INFINITY, |b| b.0);
+            let cost = templates.chamfer(i, &at, obs, &self.template_cost(SCAN_STRIDE), bound);
+            if cost < bound {
+                let rotation = at.view * self.rotations[i];
+                if self.group.angle(&rotation, &pose.rotation) > min_turn_rad {
+                    self.scan_best = Some((cost, inverse * rotation));
+                }
+            }
+        }
+        self.scan_next = if end == n { 0 } else { end };
+        if self.scan_next == 0 {
+            self.scan_best.take().map(|b| b.1)
+        } else {
+            None
         }
     }
 
@@ -318,14 +377,7 @@ impl<S: Scorer> Initialiser<S> {
                 } else {
                     -self.rescore[self.rescore.len() - 1].0
                 };
-                let cost = templates.chamfer(
-                    i,
-                    &at,
-                    obs,
-                    self.config.truncation_px,
-                    crate::rpf::score::DEFAULT_CREASE_WEIGHT,
-                    bound,
-                );
+                let cost = templates.chamfer(i, &at, obs, &self.template_cost(1), bound);
                 keep_best(&mut self.rescore, m, -cost, i);
             }
             for n in 0..self.rescore.len() {
@@ -411,6 +463,44 @@ mod test {
     use crate::raster::Passes;
     use crate::rpf::test::{synthetic_observation, true_pose, CALIB};
     use crate::symmetry::Symmetry;
+
+    #[test]
+    fn a_scan_pass_finds_the_turn_back_from_a_flipped_track() {
+        let mesh = crate::model::test_meshes::lblock();
+        let truth = true_pose();
+        let obs = synthetic_observation(&mesh, &truth);
+        let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+        let steps = 4;
+        for (k, axis) in mesh.principal_axes().iter().enumerate() {
+            // The track sits on the object half a turn about a principal axis from the truth.
+            let half = UnitQuaternion::from_axis_angle(
+                &nalgebra::Unit::new_normalize(*axis),
+                core::f64::consts::PI,
+            );
+            let track = Isometry3::from_parts(truth.translation, truth.rotation * half);
+            let turns: Vec<_> = (0..steps)
+                .map(|_| init.scan_turn(&obs, &track, steps, 0.5))
+                .collect();
+            // Only the slice that completes the pass answers.
+            assert!(turns[..steps - 1].iter().all(Option::is_none), "axis {k}");
+            let turn = turns[steps - 1].unwrap();
+            let e = (track.rotation * turn)
+                .angle_to(&truth.rotation)
+                .to_degrees();
+            // Measured 12.3° for each axis, the nearest grid rotation (4608 rotations fill SO(3)
+            // about 15° apart): within the refinement's basin.
+            assert!(
+                e < 15.0,
+                "axis {k}: the turned track is {e}° from the truth"
+            );
+        }
+        // A track on the truth is offered no turn back onto itself (turns under 0.5 rad skipped).
+        for _ in 0..steps - 1 {
+            assert_eq!(init.scan_turn(&obs, &truth, steps, 0.5), None);
+        }
+        let turn = init.scan_turn(&obs, &truth, steps, 0.5).unwrap();
+        assert!(turn.angle() > 0.5);
+    }
 
     #[test]
     fn grid_is_uniform_and_reduced_by_symmetry() {
@@ -611,7 +701,12 @@ mod test {
                     continue;
                 }
                 let tau = init.config.truncation_px;
-                cost.push(templates.chamfer(j, &at, &obs, tau, 1.0, f32::INFINITY));
+                let all = TemplateCost {
+                    truncation_px: tau,
+                    crease_weight: 1.0,
+                    stride: 1,
+                };
+                cost.push(templates.chamfer(j, &at, &obs, &all, f32::INFINITY));
                 let pose = Isometry3::from_parts(Translation3::from(c), q);
                 init.raster
                     .render(&mesh, &pose, &init.camera, &mut init.target, Passes::SCORE);

@@ -24,9 +24,11 @@
 //!    then (ours, [`Modules::stereo_depth`]) the refined pose's depth along the ray is taken from
 //!    the right eye's observation ([`crate::rpf::stereo_depth`]) when that view singles one out;
 //!    before that (ours, every [`TrackerConfig::challenge_every_k`]-th step) one challenger, the
-//!    refined pose of an object without symmetry turned about one of its principal axes
-//!    ([`crate::challenge`]), is refined in the same region and replaces the pose when it scores
-//!    better by [`TrackerConfig::challenge_margin_px`];
+//!    refined pose turned by the best turn of a scan of the initialiser's grid templates (spread
+//!    over [`SCAN_PASS_STEPS`] steps, [`Initialiser::scan_turn`]) when a pass ends, else, for an
+//!    object without symmetry, about one of its principal axes ([`crate::challenge`]), is refined
+//!    in the same region and replaces the pose when it scores better by
+//!    [`TrackerConfig::challenge_margin_px`];
 //! 5. the refined rotation goes into the AMQ (turned first with a winning challenger's turn).
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
@@ -128,8 +130,8 @@ pub struct TrackerConfig {
     /// Compute the observation only where this step's renders can land (see the module docs); off
     /// = the whole image every step (the reference the region reproduces, bit for bit).
     pub observation_region: bool,
-    /// Challenge the tracked pose every k-th step with the object turned about a principal axis
-    /// (`crate::challenge`; 0 = never). Objects with a symmetry have no challengers.
+    /// Challenge the tracked pose every k-th step (0 = never) with the object turned: by a grid
+    /// scan's best turn or about a principal axis (see the module docs and `crate::challenge`).
     pub challenge_every_k: u32,
     /// How much better a challenger must score to replace the tracked pose, pixels (the scorer's
     /// unit: mean truncated chamfer distance).
@@ -605,7 +607,11 @@ impl Tracker {
                         && k > 0
                         && self.steps % u64::from(k) == 0
                 }) {
-                    if let Some(turn) = self.challengers.next_turn() {
+                    // A pass over the grid ends with its best turn; the principal turns otherwise.
+                    let scanned =
+                        self.init
+                            .scan_turn(&self.obs, &r.pose, SCAN_PASS_STEPS, SCAN_MIN_TURN_RAD);
+                    if let Some(turn) = scanned.or_else(|| self.challengers.next_turn()) {
                         let margin = self.config.challenge_margin_px;
                         if let Some(c) = self.refine_only.challenge(&self.obs, r, &turn, margin) {
                             turned = Some(r.pose.rotation.inverse() * c.pose.rotation);
@@ -852,6 +858,12 @@ impl Tracker {
         self.amq.clear();
     }
 }
+
+/// Steps one scan of the initialiser's rotation grid for a challenger turn is spread over.
+pub const SCAN_PASS_STEPS: usize = 4;
+
+/// Smallest turn a scanned challenger must make, radians (nearer is the track's own basin).
+pub const SCAN_MIN_TURN_RAD: f64 = 0.5;
 
 /// Pixels the refinement may move the model's projection beyond its start, on top of the
 /// observation region's truncation margin (a larger move reads "far" at the region's edge).

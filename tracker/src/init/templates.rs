@@ -37,6 +37,17 @@ pub struct EdgeTemplates {
     reference_m: f64,
 }
 
+/// How [`EdgeTemplates::chamfer`] weighs a template's samples.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TemplateCost {
+    /// Distances are truncated here, pixels.
+    pub truncation_px: f32,
+    /// Weight of a crease sample (a silhouette sample weighs 1).
+    pub crease_weight: f32,
+    /// Every `stride`-th sample only (1: all; more: a cheaper, coarser cost).
+    pub stride: usize,
+}
+
 /// How the templates land in the image for one centre: the homography from template offsets
 /// (pixels) to image pixels, and the rotation that turns the optical axis onto the centre's ray.
 #[derive(Clone, Copy, Debug)]
@@ -185,15 +196,22 @@ impl EdgeTemplates {
         j: usize,
         at: &Placement,
         obs: &Observation,
-        truncation_px: f32,
-        crease_weight: f32,
+        cost: &TemplateCost,
         bound: f32,
     ) -> f32 {
+        let TemplateCost {
+            truncation_px,
+            crease_weight,
+            stride,
+        } = *cost;
         let Some(&(n, n_sil)) = self.counts.get(j) else {
             return truncation_px;
         };
+        let stride = stride.max(1);
         let (n, n_sil) = (usize::from(n), usize::from(n_sil));
-        let weight = n_sil as f32 + crease_weight * (n - n_sil) as f32;
+        // Samples k = 0, stride, 2·stride, …: the silhouette's come first.
+        let (taken, taken_sil) = (n.div_ceil(stride), n_sil.div_ceil(stride));
+        let weight = taken_sil as f32 + crease_weight * (taken - taken_sil) as f32;
         if weight <= 0.0 {
             return truncation_px;
         }
@@ -217,10 +235,10 @@ impl EdgeTemplates {
         };
         let limit = bound * weight;
         let mut sum = 0.0f32;
-        for (k, p) in pts.iter().enumerate() {
+        for (m, p) in pts.iter().step_by(stride).enumerate() {
             let d = read(p);
-            sum += if k < n_sil { d } else { crease_weight * d };
-            if k % EARLY_OUT_EVERY == EARLY_OUT_EVERY - 1 && sum > limit {
+            sum += if m < taken_sil { d } else { crease_weight * d };
+            if m % EARLY_OUT_EVERY == EARLY_OUT_EVERY - 1 && sum > limit {
                 return sum / weight;
             }
         }
