@@ -35,7 +35,10 @@
 //! initialisation (flag `REINITIALISED`; one whose pose the observation does not explain is rejected
 //! and retried [`INIT_RETRY_STEPS`] later). A track whose refined pose stays unexplained by the
 //! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
-//! centre, the last tracked rotation competing with the global search's candidates.
+//! centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
+//! tracked rotation competing with the global search's candidates. A step whose observation is too
+//! sparse to refine holds the prediction, the measured motion fading by [`HOLD_MOTION_DECAY`] per
+//! held step.
 //!
 //! The paper's Baseline is a configuration ([`Modules::BASELINE`]): RGB frames only, no events, no M3D,
 //! no AMQ, no ray hypotheses — frame-to-frame refinement from the last pose (it is still initialised
@@ -236,6 +239,13 @@ pub const MIN_INIT_EDGES: usize = 200;
 /// 0.5 s, and retrying on every step searched 486 times in 4 s.
 pub const INIT_RETRY_STEPS: u32 = 4;
 
+/// Share of the translation velocity and rotation rate a held step (no refinement) keeps.
+pub const HOLD_MOTION_DECAY: f64 = 0.5;
+
+/// For this many steps after a loss (0.25 s at 2 ms), a step without M3D's centre re-initialises
+/// at the last tracked centre.
+pub const REINIT_AT_LAST_STEPS: u32 = 125;
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum TrackState {
     /// No pose yet (or lost): waiting for a centre to initialise from.
@@ -281,6 +291,8 @@ pub struct Tracker {
     init_wait: u32,
     /// The turns the tracked pose is challenged with.
     challengers: Challengers,
+    /// Steps searched since the track was lost.
+    lost_steps: u32,
 }
 
 impl Tracker {
@@ -342,6 +354,7 @@ impl Tracker {
             ray_near_m: f64::from(crate::raster::DEFAULT_NEAR_M) + mesh.radius_m(),
             init_wait: 0,
             challengers: Challengers::new(mesh),
+            lost_steps: 0,
         })
     }
 
@@ -405,6 +418,15 @@ impl Tracker {
             }
         }
         let centre = out_m3d.centre_cam_m;
+        // Where an initialisation starts: M3D's centre or, without one (a slow object fires too
+        // few events for it), where a track lost moments ago was last.
+        let init_centre = if searching {
+            self.lost_steps = self.lost_steps.saturating_add(1);
+            let recent = self.reinit_count > 0 && self.lost_steps <= REINIT_AT_LAST_STEPS;
+            centre.or(recent.then_some(self.pose.translation.vector))
+        } else {
+            None
+        };
         // Where this step's renders can land: the observation is only computed there.
         let predicted_centre = self.pose.translation.vector + self.velocity;
         let centre_in = if modules.m3d {
@@ -448,7 +470,10 @@ impl Tracker {
         // region term reads (event edges cover the whole image).
         let square = |px: u32| if use_frame || !modules.events { px } else { 0 };
         let region = if searching {
-            self.observation_region(&[RegionSource::at(centre, square(self.config.init.roi_px))])
+            self.observation_region(&[RegionSource::at(
+                init_centre,
+                square(self.config.init.roi_px),
+            )])
         } else {
             self.observation_region(&[RegionSource::at(
                 Some(predicted_centre),
@@ -460,7 +485,7 @@ impl Tracker {
         // right camera, over the search's depth range.
         let right_region = self.config.observation_region.then(|| {
             let c = if searching {
-                centre
+                init_centre
             } else {
                 Some(predicted_centre)
             };
@@ -502,7 +527,7 @@ impl Tracker {
         sc.end(Stage::Events);
 
         let result = if searching {
-            match centre {
+            match init_centre {
                 Some(c)
                     if have_obs
                         && self.obs.edge_count() >= MIN_INIT_EDGES
@@ -839,6 +864,11 @@ impl Tracker {
                 self.velocity = Vector3::zeros();
             }
             self.amq.push(r.pose.rotation);
+        } else {
+            // A held step extrapolates the last measured motion; without a new measurement that
+            // motion fades, so that one noisy step's velocity cannot carry the pose away.
+            self.velocity *= HOLD_MOTION_DECAY;
+            self.rate = UnitQuaternion::identity().slerp(&self.rate, HOLD_MOTION_DECAY);
         }
         self.pose = r.pose;
     }
@@ -852,6 +882,7 @@ impl Tracker {
 
     fn lose(&mut self) {
         self.state = TrackState::Searching;
+        self.lost_steps = 0;
         self.init_wait = 0;
         self.unexplained = 0;
         self.confidence = 0.0;
@@ -948,6 +979,96 @@ mod test {
         };
         t.update_track(&r, true, None);
         t.state == TrackState::Tracking
+    }
+
+    #[test]
+    fn held_steps_let_the_motion_fade() {
+        let mesh = Mesh::cube(0.057);
+        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+        t.state = TrackState::Tracking;
+        t.pose = Isometry3::translation(0.0, 0.0, 0.45);
+        // One noisy step measured 1.3 cm/step in depth and 10°/step about z.
+        let v = Vector3::new(0.0, 0.0, 0.013);
+        t.velocity = v;
+        t.rate = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 10f64.to_radians());
+        let start = t.pose;
+        for _ in 0..50 {
+            let predicted = t.rate * t.pose.rotation;
+            let r = hold(t.pose.translation.vector + t.velocity, predicted);
+            t.update_track(&r, false, None);
+        }
+        // Without the decay the pose would have moved 50 × 1.3 cm and 500°; with it at most twice
+        // the first step (the geometric series of halves).
+        let drift = (t.pose.translation.vector - start.translation.vector).norm();
+        assert!(drift <= 2.0 * v.norm() + 1e-12, "{drift} m");
+        let turned = t.pose.rotation.angle_to(&start.rotation).to_degrees();
+        assert!(turned <= 20.0 + 1e-9, "{turned}°");
+        assert!(t.velocity.norm() < 1e-12 && t.rate.angle() < 1e-12);
+    }
+
+    #[test]
+    fn a_track_lost_moments_ago_reinitialises_where_it_was_without_a_centre() {
+        let mesh = Mesh::cube(0.057);
+        let truth = crate::rpf::test::true_pose();
+        // One window of events on the object's edges: M3D needs more than one to give a centre.
+        let mut target = crate::raster::RenderTarget::new(CALIB.width, CALIB.height);
+        let mut raster = crate::raster::Rasterizer::new(&mesh, 64);
+        let camera = crate::raster::Camera::from_calib(&CALIB);
+        raster.render(
+            &mesh,
+            &truth,
+            &camera,
+            &mut target,
+            crate::raster::Passes::ALL,
+        );
+        let w = CALIB.width as usize;
+        let events: Vec<Event> = target
+            .edges()
+            .iter()
+            .enumerate()
+            .filter(|(_, &e)| e != 0)
+            .map(|(i, _)| Event {
+                t_us: 1000,
+                x: (i % w) as u16,
+                y: (i / w) as u16,
+                polarity: posestreamer_hal::Polarity::On,
+            })
+            .collect();
+        assert!(
+            events.len() > MIN_EVENT_PIXELS,
+            "{} edge pixels",
+            events.len()
+        );
+        let input = StepInput {
+            t_us: 2000,
+            events_left: &events,
+            events_right: &[],
+            frames: None,
+        };
+        let run = |lost_before: bool| {
+            let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+            if lost_before {
+                t.reinit_count = 1;
+                t.pose = Isometry3::from_parts(
+                    Translation3::new(0.025, -0.012, 0.46),
+                    UnitQuaternion::from_euler_angles(0.45, -0.55, 0.35),
+                );
+                t.lose();
+            }
+            let out = t.step(&input, &mut posestreamer_hal::ManualClock::new(0, 1));
+            assert!(out.m3d.centre_cam_m.is_none());
+            (out, t.pose)
+        };
+        // Never tracked: without a centre there is nowhere to start.
+        let (out, _) = run(false);
+        assert!(!out.initialised && out.sample.flags.contains(PoseFlags::LOST));
+        // Lost moments ago, 1 cm and 5° off: re-initialised at its last centre, onto the truth.
+        let (out, pose) = run(true);
+        assert!(out.initialised);
+        let group = crate::symmetry::SymmetryGroup::new(mesh.symmetry());
+        let e = group.angle(&pose.rotation, &truth.rotation).to_degrees();
+        let et = (pose.translation.vector - truth.translation.vector).norm();
+        assert!(e < 2.0 && et < 0.01, "{e}° {et} m");
     }
 
     #[test]
