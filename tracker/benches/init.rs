@@ -1,6 +1,8 @@
 //! One initialisation (global rotation search at a known centre) of the cube and of the L-block at
 //! 346x260, on synthetic observations rendered by the rasterizer: the template pre-selection (the
-//! default) against the exhaustive render of every grid rotation (`template_points: 0`).
+//! default) against the exhaustive render of every grid rotation (`template_points: 0`); and one
+//! slice of the tracking scan for a challenger turn (`Initialiser::scan_turn`, a quarter of the
+//! grid, as the tracker runs it every step).
 #![allow(clippy::unwrap_used, missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -56,6 +58,19 @@ fn benches(c: &mut Criterion) {
                 b.iter(|| init.initialise(black_box(&obs), c0));
             });
         }
+        // The scan from a track half a turn off about the first principal axis.
+        let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+        let axis = nalgebra::Unit::new_normalize(mesh.principal_axes()[0]);
+        let half = nalgebra::UnitQuaternion::from_axis_angle(&axis, core::f64::consts::PI);
+        let track = nalgebra::Isometry3::from_parts(truth.translation, truth.rotation * half);
+        let steps = posestreamer_tracker::pipeline::SCAN_PASS_STEPS;
+        let min_turn = posestreamer_tracker::pipeline::SCAN_MIN_TURN_RAD;
+        g.bench_function(
+            format!("scan slice {name} 346x260 (1/{steps} of the grid)"),
+            |b| {
+                b.iter(|| init.scan_turn(black_box(&obs), &track, steps, min_turn));
+            },
+        );
     }
     g.finish();
 }
