@@ -63,12 +63,11 @@ fn benches(c: &mut Criterion) {
         let axis = nalgebra::Unit::new_normalize(mesh.principal_axes()[0]);
         let half = nalgebra::UnitQuaternion::from_axis_angle(&axis, core::f64::consts::PI);
         let track = nalgebra::Isometry3::from_parts(truth.translation, truth.rotation * half);
-        let steps = posestreamer_tracker::pipeline::SCAN_PASS_STEPS;
-        let min_turn = posestreamer_tracker::pipeline::SCAN_MIN_TURN_RAD;
+        let steps = posestreamer_tracker::init::SCAN_PASS_STEPS;
         g.bench_function(
             format!("scan slice {name} 346x260 (1/{steps} of the grid)"),
             |b| {
-                b.iter(|| init.scan_turn(black_box(&obs), &track, steps, min_turn));
+                b.iter(|| init.scan_turn(black_box(&obs), &track));
             },
         );
     }

@@ -170,6 +170,12 @@ fn keep_best(top: &mut Vec<(f32, usize)>, k: usize, s: f32, i: usize) {
 /// Every how many template samples a tracking scan reads ([`Initialiser::scan_turn`]).
 pub const SCAN_STRIDE: usize = 2;
 
+/// Calls one pass of the tracking scan over the whole grid is spread over ([`Initialiser::scan_turn`]).
+pub const SCAN_PASS_STEPS: usize = 4;
+
+/// Smallest turn a scanned challenger must make, radians (nearer is the track's own basin).
+pub const SCAN_MIN_TURN_RAD: f64 = 0.5;
+
 impl Initialiser<ChamferScorer> {
     /// A search with the analytic scorer.
     pub fn new(config: InitConfig, calib: StereoCalib, mesh: &Mesh) -> Self {
@@ -249,35 +255,34 @@ impl<S: Scorer> Initialiser<S> {
         }
     }
 
-    /// One slice of a scan of the whole grid while tracking: the next `⌈grid / steps⌉` templates
-    /// placed at `pose`'s centre and scored against `obs` (render-free), the best kept as the
-    /// object-frame turn `pose.rotation⁻¹ · R` from `pose` (turns within `min_turn_rad` of it,
-    /// modulo symmetry, are the track's own basin and skipped). Kept as a turn, a pass's best
-    /// stays valid while the object spins: a track in the wrong basin is off by a fixed turn of
-    /// the object. Returns the pass's best turn on the slice that completes a pass (every `steps`
-    /// calls), else `None`; always `None` without templates.
+    /// One slice of a scan of the whole grid while tracking: the next `⌈grid /`
+    /// [`SCAN_PASS_STEPS`]`⌉` templates placed at `pose`'s centre and scored against `obs`
+    /// (render-free, every [`SCAN_STRIDE`]-th sample), the best kept as the object-frame turn
+    /// `pose.rotation⁻¹ · R` from `pose` (turns within [`SCAN_MIN_TURN_RAD`] of it, modulo
+    /// symmetry, are the track's own basin and skipped). Kept as a turn, a pass's best stays valid
+    /// while the object spins: a track in the wrong basin is off by a fixed turn of the object.
+    /// Returns the pass's best turn on the slice that completes a pass, else `None`; always
+    /// `None` without templates.
     pub fn scan_turn(
         &mut self,
         obs: &Observation,
         pose: &Isometry3<f64>,
-        steps: usize,
-        min_turn_rad: f64,
     ) -> Option<UnitQuaternion<f64>> {
         let templates = self.templates.as_ref()?;
         let n = self.rotations.len();
         let centre = pose.translation.vector;
-        if n == 0 || steps == 0 || centre.z <= f64::from(self.raster.near_m) {
+        if n == 0 || centre.z <= f64::from(self.raster.near_m) {
             return None;
         }
         let at = templates.placement(&self.camera, &centre);
-        let end = (self.scan_next + n.div_ceil(steps)).min(n);
+        let end = (self.scan_next + n.div_ceil(SCAN_PASS_STEPS)).min(n);
         let inverse = pose.rotation.inverse();
         for i in self.scan_next..end {
             let bound = self.scan_best.map_or(f32::INFINITY, |b| b.0);
             let cost = templates.chamfer(i, &at, obs, &self.template_cost(SCAN_STRIDE), bound);
             if cost < bound {
                 let rotation = at.view * self.rotations[i];
-                if self.group.angle(&rotation, &pose.rotation) > min_turn_rad {
+                if self.group.angle(&rotation, &pose.rotation) > SCAN_MIN_TURN_RAD {
                     self.scan_best = Some((cost, inverse * rotation));
                 }
             }
@@ -470,7 +475,7 @@ mod test {
         let truth = true_pose();
         let obs = synthetic_observation(&mesh, &truth);
         let mut init = Initialiser::new(InitConfig::default(), CALIB, &mesh);
-        let steps = 4;
+        let steps = SCAN_PASS_STEPS;
         for (k, axis) in mesh.principal_axes().iter().enumerate() {
             // The track sits on the object half a turn about a principal axis from the truth.
             let half = UnitQuaternion::from_axis_angle(
@@ -478,9 +483,7 @@ mod test {
                 core::f64::consts::PI,
             );
             let track = Isometry3::from_parts(truth.translation, truth.rotation * half);
-            let turns: Vec<_> = (0..steps)
-                .map(|_| init.scan_turn(&obs, &track, steps, 0.5))
-                .collect();
+            let turns: Vec<_> = (0..steps).map(|_| init.scan_turn(&obs, &track)).collect();
             // Only the slice that completes the pass answers.
             assert!(turns[..steps - 1].iter().all(Option::is_none), "axis {k}");
             let turn = turns[steps - 1].unwrap();
@@ -494,12 +497,12 @@ mod test {
                 "axis {k}: the turned track is {e}° from the truth"
             );
         }
-        // A track on the truth is offered no turn back onto itself (turns under 0.5 rad skipped).
+        // A track on the truth is offered no turn back onto itself.
         for _ in 0..steps - 1 {
-            assert_eq!(init.scan_turn(&obs, &truth, steps, 0.5), None);
+            assert_eq!(init.scan_turn(&obs, &truth), None);
         }
-        let turn = init.scan_turn(&obs, &truth, steps, 0.5).unwrap();
-        assert!(turn.angle() > 0.5);
+        let turn = init.scan_turn(&obs, &truth).unwrap();
+        assert!(turn.angle() > SCAN_MIN_TURN_RAD);
     }
 
     #[test]

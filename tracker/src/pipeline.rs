@@ -25,7 +25,7 @@
 //!    the right eye's observation ([`crate::rpf::stereo_depth`]) when that view singles one out;
 //!    before that (ours, every [`TrackerConfig::challenge_every_k`]-th step) one challenger, the
 //!    refined pose turned by the best turn of a scan of the initialiser's grid templates (spread
-//!    over [`SCAN_PASS_STEPS`] steps, [`Initialiser::scan_turn`]) when a pass ends, else, for an
+//!    over [`crate::init::SCAN_PASS_STEPS`] steps, [`Initialiser::scan_turn`]) when a pass ends, else, for an
 //!    object without symmetry, about one of its principal axes ([`crate::challenge`]), is refined
 //!    in the same region and replaces the pose when it scores better by
 //!    [`TrackerConfig::challenge_margin_px`];
@@ -622,26 +622,10 @@ impl Tracker {
                 } else {
                     track
                 });
-                // One challenger per due step, in the region the refinement from the prediction
-                // aimed at (the challenger shares its centre).
                 let k = self.config.challenge_every_k;
-                if let Some(r) = rpf_out.as_mut().filter(|r| {
-                    r.valid
-                        && modules.rpf
-                        && degrade.is_none()
-                        && k > 0
-                        && self.steps % u64::from(k) == 0
-                }) {
-                    // A pass over the grid ends with its best turn; the principal turns otherwise.
-                    let scanned =
-                        self.init
-                            .scan_turn(&self.obs, &r.pose, SCAN_PASS_STEPS, SCAN_MIN_TURN_RAD);
-                    if let Some(turn) = scanned.or_else(|| self.challengers.next_turn()) {
-                        let margin = self.config.challenge_margin_px;
-                        if let Some(c) = self.refine_only.challenge(&self.obs, r, &turn, margin) {
-                            turned = Some(r.pose.rotation.inverse() * c.pose.rotation);
-                            *r = c;
-                        }
+                if modules.rpf && degrade.is_none() && k > 0 && self.steps % u64::from(k) == 0 {
+                    if let Some(r) = rpf_out.as_mut().filter(|r| r.valid) {
+                        turned = self.challenge(r);
                     }
                 }
                 // Depth along the ray from the right eye (the left eye's is biased by inner edges).
@@ -873,6 +857,19 @@ impl Tracker {
         self.pose = r.pose;
     }
 
+    /// One challenger for the refined `r`: the grid scan's best turn when a pass ends, else the next
+    /// principal turn, refined in the region the refinement from the prediction aimed at (the
+    /// challenger shares its centre). A winner replaces `r`; returns its object-frame turn.
+    fn challenge(&mut self, r: &mut RpfResult) -> Option<UnitQuaternion<f64>> {
+        let scanned = self.init.scan_turn(&self.obs, &r.pose);
+        let turn = scanned.or_else(|| self.challengers.next_turn())?;
+        let margin = self.config.challenge_margin_px;
+        let c = self.refine_only.challenge(&self.obs, r, &turn, margin)?;
+        let turned = r.pose.rotation.inverse() * c.pose.rotation;
+        *r = c;
+        Some(turned)
+    }
+
     /// `pose` moved along its ray to the depth the right eye's observation singles out, if any.
     fn right_eye_depth(&mut self, pose: Isometry3<f64>) -> Isometry3<f64> {
         self.stereo
@@ -889,12 +886,6 @@ impl Tracker {
         self.amq.clear();
     }
 }
-
-/// Steps one scan of the initialiser's rotation grid for a challenger turn is spread over.
-pub const SCAN_PASS_STEPS: usize = 4;
-
-/// Smallest turn a scanned challenger must make, radians (nearer is the track's own basin).
-pub const SCAN_MIN_TURN_RAD: f64 = 0.5;
 
 /// Pixels the refinement may move the model's projection beyond its start, on top of the
 /// observation region's truncation margin (a larger move reads "far" at the region's edge).
@@ -1011,18 +1002,8 @@ mod test {
         let mesh = Mesh::cube(0.057);
         let truth = crate::rpf::test::true_pose();
         // One window of events on the object's edges: M3D needs more than one to give a centre.
-        let mut target = crate::raster::RenderTarget::new(CALIB.width, CALIB.height);
-        let mut raster = crate::raster::Rasterizer::new(&mesh, 64);
-        let camera = crate::raster::Camera::from_calib(&CALIB);
-        raster.render(
-            &mesh,
-            &truth,
-            &camera,
-            &mut target,
-            crate::raster::Passes::ALL,
-        );
         let w = CALIB.width as usize;
-        let events: Vec<Event> = target
+        let events: Vec<Event> = crate::rpf::test::render_whole_image(&mesh, &truth)
             .edges()
             .iter()
             .enumerate()

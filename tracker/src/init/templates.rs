@@ -14,7 +14,7 @@ use alloc::vec::Vec;
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
 use crate::model::Mesh;
-use crate::raster::{round_px, Camera, Passes, Rasterizer, RenderTarget, Roi};
+use crate::raster::{round_px, Camera, Passes, Rasterizer, RenderTarget};
 use crate::rpf::Observation;
 
 /// Template offsets are stored in units of 1 / `SUBPIXEL` pixel.
@@ -83,9 +83,10 @@ impl EdgeTemplates {
         let mut points = alloc::vec![[0i16; 2]; rotations.len() * max_points];
         let mut counts = alloc::vec![(0u16, 0u16); rotations.len()];
         let (cx, cy) = (camera.cx, camera.cy);
-        let roi = Roi::centred(f64::from(cx), f64::from(cy), roi_px);
-        let placed = target.set_roi(roi).is_ok();
         let translation = Translation3::new(0.0, 0.0, reference_m);
+        let placed = target
+            .set_roi(camera.region_around(&translation.vector, roi_px))
+            .is_ok();
         let fixed = |x: f32| {
             let v = libm::roundf(x * SUBPIXEL);
             v.clamp(f32::from(i16::MIN), f32::from(i16::MAX)) as i16

@@ -219,28 +219,15 @@ impl StereoDepth {
 #[cfg(test)]
 mod test {
     use super::*;
-    use crate::raster::RenderTarget;
-    use crate::rpf::test::{true_pose, CALIB};
+    use crate::rpf::test::{synthetic_observation, true_pose, CALIB};
 
     /// The right camera's edge map of `mesh` at `pose` (object → left camera).
     fn right_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
-        let mut t = RenderTarget::new(CALIB.width, CALIB.height);
-        let mut r = Rasterizer::new(mesh, 256);
         let in_right = Isometry3::from_parts(
             Translation3::from(pose.translation.vector - Vector3::new(CALIB.baseline_m, 0.0, 0.0)),
             pose.rotation,
         );
-        r.render(
-            mesh,
-            &in_right,
-            &Camera::from_calib(&CALIB),
-            &mut t,
-            Passes::ALL,
-        );
-        let mut o = Observation::new(CALIB.width, CALIB.height);
-        o.set_from_edges(t.edges(), CALIB.width, CALIB.height)
-            .unwrap();
-        o
+        synthetic_observation(mesh, &in_right)
     }
 
     #[test]

@@ -6,11 +6,17 @@ use crate::symmetry::{Symmetry, SymmetryGroup};
 /// The simulator's default camera (346×260, f = 300 px, 0.1 m baseline).
 pub(crate) const CALIB: StereoCalib = posestreamer_sim::DEFAULT_CALIB;
 
-/// The edge map of `mesh` at `pose` over the whole image.
-pub(crate) fn synthetic_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
+/// A whole-image render of `mesh` at `pose` (object → camera), edge map included.
+pub(crate) fn render_whole_image(mesh: &Mesh, pose: &Isometry3<f64>) -> RenderTarget {
     let mut t = RenderTarget::new(CALIB.width, CALIB.height);
     let mut r = Rasterizer::new(mesh, 64);
     r.render(mesh, pose, &Camera::from_calib(&CALIB), &mut t, Passes::ALL);
+    t
+}
+
+/// The edge map of `mesh` at `pose` over the whole image.
+pub(crate) fn synthetic_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
+    let t = render_whole_image(mesh, pose);
     let mut o = Observation::new(CALIB.width, CALIB.height);
     o.set_from_edges(t.edges(), CALIB.width, CALIB.height)
         .unwrap();
