@@ -924,7 +924,8 @@ impl Tracker {
         let rel = c.map_or(0.0, |c| {
             let d = c.norm();
             if d > 0.0 {
-                self.config.stereo_depth.range_m / d
+                let sd = &self.config.stereo_depth;
+                sd.range_m.max(sd.extended_range_m) / d
             } else {
                 0.0
             }

@@ -26,6 +26,12 @@ use crate::raster::{Camera, Passes, Rasterizer, RenderTarget};
 pub struct StereoDepthConfig {
     /// Search half-range along the ray, metres.
     pub range_m: f64,
+    /// When the best depth of the `± range_m` search lies at its end, the coarse search goes on in
+    /// that direction up to this far from the pose, metres (no further than `range_m`: none). An
+    /// untextured object's left-eye depth is off by more than `range_m` on 5–13 % of the steps
+    /// (measured on the L-block and the wedge, against 1 % for the cube); a wider search from the
+    /// start picked wrong depths in the cluttered right views of the pendulum scene instead.
+    pub extended_range_m: f64,
     /// Coarse step of the search, metres.
     pub coarse_step_m: f64,
     /// Fine step around the coarse minimum, metres.
@@ -51,6 +57,7 @@ impl Default for StereoDepthConfig {
     fn default() -> Self {
         Self {
             range_m: 0.03,
+            extended_range_m: 0.08,
             coarse_step_m: 0.002,
             fine_step_m: 0.00025,
             truncation_px: 8.0,
@@ -190,10 +197,25 @@ impl StereoDepth {
             }
         }
         // A minimum at the end of the range is no minimum: the right view does not bracket it.
+        let mut count = 2 * steps + 1;
         if best_k.abs() == steps {
-            return None;
+            let last = libm::floor(c.extended_range_m / c.coarse_step_m) as i32;
+            let dir = best_k.signum();
+            for k in steps + 1..=last {
+                let s = f64::from(k * dir) * c.coarse_step_m;
+                let cost = cost_at(s);
+                sum += cost;
+                count += 1;
+                if cost < best.1 {
+                    best = (s, cost);
+                    best_k = k * dir;
+                }
+            }
+            if best_k.abs() >= steps.max(last) {
+                return None;
+            }
         }
-        let contrast = sum / (2 * steps + 1) as f32 - best.1;
+        let contrast = sum / count as f32 - best.1;
         let centre = best.0;
         let fine = libm::floor(c.coarse_step_m / c.fine_step_m) as i32;
         for k in -fine..=fine {
@@ -258,10 +280,40 @@ mod test {
         assert!(sd.search(&mesh, &truth, &empty).is_none());
         let right = right_observation(&mesh, &truth);
         let t = truth.translation.vector;
+        // Beyond the extended range too.
         let far = Isometry3::from_parts(
-            Translation3::from(t * (1.0 + 0.08 / t.norm())),
+            Translation3::from(t * (1.0 + 0.1 / t.norm())),
             truth.rotation,
         );
         assert!(sd.search(&mesh, &far, &right).is_none());
+    }
+
+    #[test]
+    fn goes_on_past_the_range_only_when_the_minimum_lies_beyond_it() {
+        let mesh = Mesh::cube(0.057);
+        let truth = true_pose();
+        let right = right_observation(&mesh, &truth);
+        let t = truth.translation.vector;
+        let config = StereoDepthConfig::default();
+        assert!(config.extended_range_m > 0.05 && config.range_m < 0.05);
+        let mut sd = StereoDepth::new(config, CALIB, &mesh);
+        let mut fixed = StereoDepth::new(
+            StereoDepthConfig {
+                extended_range_m: 0.0,
+                ..config
+            },
+            CALIB,
+            &mesh,
+        );
+        for err in [-0.05, 0.05] {
+            let moved = Isometry3::from_parts(
+                Translation3::from(t * (1.0 + err / t.norm())),
+                truth.rotation,
+            );
+            let fix = sd.search(&mesh, &moved, &right).unwrap();
+            let e = (fix.pose.translation.vector - t).norm();
+            assert!(e < 0.001, "start {err} m: {e} m off");
+            assert!(fixed.search(&mesh, &moved, &right).is_none());
+        }
     }
 }
