@@ -310,6 +310,9 @@ pub struct Tracker {
     pub challenge_every_k: u32,
     /// How much better a challenger must score to replace the tracked pose, pixels.
     pub challenge_margin_px: f64,
+    /// Weight of the right camera's residuals in the tracking refinement, relative to the left
+    /// camera's (0 = the left eye only; the right eye's depth search still runs).
+    pub stereo_refine_weight: f64,
 }
 
 impl Default for Tracker {
@@ -343,6 +346,7 @@ impl Default for Tracker {
             lost_max_jump_m: 0.1,
             challenge_every_k: 1,
             challenge_margin_px: 0.3,
+            stereo_refine_weight: 1.0,
         }
     }
 }
@@ -611,6 +615,11 @@ impl Profile {
             "tracker.challenge_margin_px",
             t.challenge_margin_px,
             0.0..=8.0,
+        )?;
+        v.float(
+            "tracker.stereo_refine_weight",
+            t.stereo_refine_weight,
+            0.0..=4.0,
         )?;
 
         let b = &self.budget;

@@ -83,6 +83,7 @@ pub fn tracker_config(p: &Profile) -> TrackerConfig {
     c.event_window_us = u64::from(t.event_window_us);
     c.challenge_every_k = t.challenge_every_k;
     c.challenge_margin_px = t.challenge_margin_px;
+    c.rpf.stereo_weight = t.stereo_refine_weight;
     let b = &p.budget;
     c.budgets = Budgets {
         stage_us: [b.events_us, b.m3d_us, b.amq_us, b.rpf_us],

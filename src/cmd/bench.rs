@@ -223,7 +223,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
                     ..Modules::FULL
                 },
             ),
-            ("+ stereo depth (ours)", Modules::FULL),
+            ("+ stereo depth and refinement (ours)", Modules::FULL),
         ];
         let mut rows = Vec::new();
         for (name, modules) in steps {

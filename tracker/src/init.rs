@@ -424,6 +424,7 @@ impl<S: Scorer> Initialiser<S> {
                     obs_truncation_px: crate::rpf::DEFAULT_OBS_TRUNCATION_PX,
                     ..RefineParams::default()
                 },
+                None,
             );
             let s = self.score_pose(obs, &refined.pose);
             match best {

@@ -595,7 +595,12 @@ impl Tracker {
                 // object moves little per window, so this tracks; a sharp frame is refined this way
                 // only (its texture edges make a ray search ambiguous). When the refined pose leaves
                 // the observation unexplained, RPF's ray hypotheses around M3D's centre take over.
-                let track = self.refine_only.step(&self.obs, predicted_centre, pivot);
+                // Both eyes refine it: the right eye's disparity pins the depth, and it sees an
+                // occluder or a near-symmetric outline from 0.1 m to the side.
+                let right = have_right.then_some(&self.obs_right);
+                let track = self
+                    .refine_only
+                    .step_stereo(&self.obs, right, predicted_centre, pivot);
                 let lost_px = LOST_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
                 let search = modules.rpf
                     && degrade.is_none()
@@ -625,7 +630,7 @@ impl Tracker {
                 let k = self.config.challenge_every_k;
                 if modules.rpf && degrade.is_none() && k > 0 && self.steps % u64::from(k) == 0 {
                     if let Some(r) = rpf_out.as_mut().filter(|r| r.valid) {
-                        turned = self.challenge(r);
+                        turned = self.challenge(r, have_right);
                     }
                 }
                 // Depth along the ray from the right eye (the left eye's is biased by inner edges).
@@ -860,11 +865,14 @@ impl Tracker {
     /// One challenger for the refined `r`: the grid scan's best turn when a pass ends, else the next
     /// principal turn, refined in the region the refinement from the prediction aimed at (the
     /// challenger shares its centre). A winner replaces `r`; returns its object-frame turn.
-    fn challenge(&mut self, r: &mut RpfResult) -> Option<UnitQuaternion<f64>> {
+    fn challenge(&mut self, r: &mut RpfResult, have_right: bool) -> Option<UnitQuaternion<f64>> {
         let scanned = self.init.scan_turn(&self.obs, &r.pose);
         let turn = scanned.or_else(|| self.challengers.next_turn())?;
         let margin = self.config.challenge_margin_px;
-        let c = self.refine_only.challenge(&self.obs, r, &turn, margin)?;
+        let right = have_right.then_some(&self.obs_right);
+        let c = self
+            .refine_only
+            .challenge_stereo(&self.obs, right, r, &turn, margin)?;
         let turned = r.pose.rotation.inverse() * c.pose.rotation;
         *r = c;
         Some(turned)

@@ -24,6 +24,10 @@
 //! windows sit at 2–4 px, so the multi-start runs on every event step (6 × 3 + 8 more LM iterations
 //! at most). Set `multistart_starts` to 0 where that cost matters more than the recovery.
 //!
+//! [`Rpf::step_stereo`] adds the right camera's observation to every refinement of 5–6 (residuals of
+//! both eyes in one system, see [`refine::RightView`]): the hypotheses and scores stay the left
+//! eye's, the Levenberg–Marquardt steps see both.
+//!
 //! All buffers are sized in [`Rpf::new`]; a step allocates nothing and its work is bounded by the
 //! configuration (hypotheses, region size, edge samples, iterations).
 
@@ -134,6 +138,15 @@ pub struct RpfConfig {
     /// A start replaces the first refinement only when its score is higher by more than this
     /// (score units, pixels): near-ties are noise, not a better basin.
     pub multistart_margin_px: f32,
+    /// Weight of the right camera's residuals in the refinements of [`Rpf::step_stereo`] and
+    /// [`Rpf::challenge_stereo`], relative to the left camera's (0 = the left eye only). The two
+    /// eyes see an occluder in front of the object, and the object's near-symmetric outlines, from
+    /// 0.1 m apart, and the right eye's disparity pins the depth that the left eye only reads from
+    /// the object's apparent size.
+    pub stereo_weight: f64,
+    /// Spacing of the right camera's edge samples, pixels (coarser than the left's: half the
+    /// samples cost less and, measured on 31 simulated sequences, lost nothing).
+    pub stereo_sample_spacing_px: f32,
     /// The multi-start runs only when the first refinement's mean residual exceeds this, pixels
     /// (0 = always).
     pub multistart_residual_px: f64,
@@ -166,6 +179,8 @@ impl Default for RpfConfig {
             multistart_iterations: 3,
             multistart_residual_px: 0.6,
             multistart_margin_px: 0.1,
+            stereo_weight: 1.0,
+            stereo_sample_spacing_px: 4.0,
         }
     }
 }
@@ -206,6 +221,10 @@ pub struct Rpf<S: Scorer = ChamferScorer> {
     offsets: Vec<f64>,
     scores: Vec<f32>,
     obs_points: Vec<[i32; 2]>,
+    /// The right camera's renders of a stereo refinement, and its centre in the left frame.
+    right_raster: Rasterizer,
+    right_target: RenderTarget,
+    baseline: Vector3<f64>,
 }
 
 impl Rpf<ChamferScorer> {
@@ -227,7 +246,11 @@ impl<S: Scorer> Rpf<S> {
         config.roi_px = config.roi_px.max(1);
         let mut raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
         raster.sample_spacing_px = config.sample_spacing_px;
+        // Built, not cloned: a clone would drop the sample buffers' reserved capacity.
+        let mut right_raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
+        right_raster.sample_spacing_px = config.stereo_sample_spacing_px;
         Self {
+            right_raster,
             config,
             camera: Camera::from_calib(&calib),
             mesh: mesh.clone(),
@@ -238,6 +261,8 @@ impl<S: Scorer> Rpf<S> {
             offsets: alloc::vec![0.0; config.hypotheses],
             scores: alloc::vec![0.0; config.hypotheses],
             obs_points: Vec::with_capacity(score::MAX_REGION_POINTS),
+            right_target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
+            baseline: Vector3::new(calib.baseline_m, 0.0, 0.0),
         }
     }
 
@@ -331,8 +356,21 @@ impl<S: Scorer> Rpf<S> {
         turn: &UnitQuaternion<f64>,
         margin_px: f64,
     ) -> Option<RpfResult> {
+        self.challenge_stereo(obs, None, result, turn, margin_px)
+    }
+
+    /// [`Rpf::challenge`] with the right camera's observation joining the refinement, as in
+    /// [`Rpf::step_stereo`].
+    pub fn challenge_stereo(
+        &mut self,
+        obs: &Observation,
+        right: Option<&Observation>,
+        result: &RpfResult,
+        turn: &UnitQuaternion<f64>,
+        margin_px: f64,
+    ) -> Option<RpfResult> {
         let start = Isometry3::from_parts(result.pose.translation, result.pose.rotation * turn);
-        let refined = self.refine(obs, start, self.config.refine_iterations, false);
+        let refined = self.refine(obs, right, start, self.config.refine_iterations, false);
         let score = f64::from(self.score_refined(obs, &refined));
         (score > result.score + margin_px).then_some(RpfResult {
             pose: refined.pose,
@@ -347,10 +385,21 @@ impl<S: Scorer> Rpf<S> {
     fn refine(
         &mut self,
         obs: &Observation,
+        right: Option<&Observation>,
         start: Isometry3<f64>,
         iterations: u32,
         probe: bool,
     ) -> refine::Refined {
+        let right = right
+            .filter(|_| self.config.stereo_weight > 0.0)
+            .map(|r| refine::RightView {
+                raster: &mut self.right_raster,
+                target: &mut self.right_target,
+                obs: r,
+                baseline: self.baseline,
+                weight: self.config.stereo_weight,
+                roi_px: self.config.roi_px,
+            });
         refine::refine(
             &mut self.raster,
             &mut self.target,
@@ -369,6 +418,7 @@ impl<S: Scorer> Rpf<S> {
                 subpixel_stage: !probe,
                 passes: Passes::SCORE,
             },
+            right,
         )
     }
 
@@ -377,6 +427,19 @@ impl<S: Scorer> Rpf<S> {
     pub fn step(
         &mut self,
         obs: &Observation,
+        centre_cam_m: Vector3<f64>,
+        pivot: UnitQuaternion<f64>,
+    ) -> RpfResult {
+        self.step_stereo(obs, None, centre_cam_m, pivot)
+    }
+
+    /// [`Rpf::step`] with the right camera's observation `right` (its distance transform around
+    /// the object) joining every refinement (see [`refine::RightView`]; `None` or
+    /// [`RpfConfig::stereo_weight`] 0: the left eye only).
+    pub fn step_stereo(
+        &mut self,
+        obs: &Observation,
+        right: Option<&Observation>,
         centre_cam_m: Vector3<f64>,
         pivot: UnitQuaternion<f64>,
     ) -> RpfResult {
@@ -457,7 +520,7 @@ impl<S: Scorer> Rpf<S> {
             }
             step *= 0.5;
         }
-        let mut refined = self.refine(obs, start, self.config.refine_iterations, false);
+        let mut refined = self.refine(obs, right, start, self.config.refine_iterations, false);
         let mut score = self.score_refined(obs, &refined);
         let mut iterations = refined.iterations;
         let ms = &self.config;
@@ -482,8 +545,13 @@ impl<S: Scorer> Rpf<S> {
                 let angle = f64::from(k) * core::f64::consts::TAU / f64::from(starts);
                 let axis = e1 * libm::cos(angle) + e2 * libm::sin(angle);
                 let rot = UnitQuaternion::from_scaled_axis(axis * step) * base.rotation;
-                let cand =
-                    self.refine(obs, Isometry3::from_parts(base.translation, rot), its, true);
+                let cand = self.refine(
+                    obs,
+                    right,
+                    Isometry3::from_parts(base.translation, rot),
+                    its,
+                    true,
+                );
                 iterations += cand.iterations;
                 let sc = self.score_refined(obs, &cand);
                 if sc > best_ms.map_or(score + ms_margin, |b| b.0) {
@@ -491,7 +559,7 @@ impl<S: Scorer> Rpf<S> {
                 }
             }
             if let Some((sc_cand, cand)) = best_ms {
-                let more = self.refine(obs, cand.pose, self.config.refine_iterations, false);
+                let more = self.refine(obs, right, cand.pose, self.config.refine_iterations, false);
                 iterations += more.iterations;
                 let sc_more = self.score_refined(obs, &more);
                 (score, refined) = if sc_more >= sc_cand {

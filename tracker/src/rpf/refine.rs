@@ -7,6 +7,10 @@
 //!   cover, the distance to the nearest visible silhouette segment. Edges inside the object (texture,
 //!   stickers) are covered and ignored, so they cannot pull the silhouette inwards.
 //!
+//! With a [`RightView`] the right camera's model → observation residuals join the same system
+//! (stereo refinement): the disparity constrains the depth, which one eye reads only from the
+//! object's apparent size.
+//!
 //! Update on the left, about the object's centre: `R ← exp(ω) R`, `t ← t + v` (camera frame), so
 //! rotation and translation stay decoupled. Each iteration renders once; the iteration count is
 //! capped by the caller.
@@ -269,6 +273,69 @@ fn linearise(
     }
 }
 
+/// The right eye's half of a joint (stereo) refinement: its residuals join the left eye's in one
+/// system. The right camera is the left one translated by `baseline` (rectified pair), so the
+/// same left-frame update `R ← exp(ω) R`, `t ← t + v` moves the object in both.
+pub struct RightView<'a> {
+    /// Rasterizer for the right camera's renders.
+    pub raster: &'a mut Rasterizer,
+    /// Target for the right camera's renders (its region follows the pose).
+    pub target: &'a mut RenderTarget,
+    /// The right eye's observation (distance transform only is enough).
+    pub obs: &'a Observation,
+    /// The right camera's centre in the left camera frame, metres.
+    pub baseline: Vector3<f64>,
+    /// Weight of the right eye's residuals relative to the left eye's.
+    pub weight: f64,
+    /// Side of the right render region, pixels.
+    pub roi_px: u32,
+}
+
+/// [`linearise`] in the left eye, plus the right eye's model → observation residuals when given.
+#[allow(clippy::too_many_arguments)]
+fn linearise_stereo(
+    raster: &mut Rasterizer,
+    target: &mut RenderTarget,
+    mesh: &Mesh,
+    camera: &Camera,
+    obs: &Observation,
+    obs_points: &[[i32; 2]],
+    pose: &Isometry3<f64>,
+    params: &RefineParams,
+    subpixel: bool,
+    right: &mut Option<RightView<'_>>,
+) -> System {
+    let mut sys = linearise(
+        raster, target, mesh, camera, obs, obs_points, pose, params, subpixel,
+    );
+    if let Some(rv) = right.as_mut() {
+        let t_r = pose.translation.vector - rv.baseline;
+        if t_r.z > 0.0
+            && rv
+                .target
+                .set_roi(camera.region_around(&t_r, rv.roi_px))
+                .is_ok()
+        {
+            let pose_r = Isometry3::from_parts(Translation3::from(t_r), pose.rotation);
+            let r = linearise(
+                rv.raster,
+                rv.target,
+                mesh,
+                camera,
+                rv.obs,
+                &[],
+                &pose_r,
+                params,
+                false,
+            );
+            sys.h += r.h * rv.weight;
+            sys.b += r.b * rv.weight;
+            sys.cost += r.cost * rv.weight;
+        }
+    }
+    sys
+}
+
 fn apply(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
     let w = Vector3::new(delta[0], delta[1], delta[2]);
     let v = Vector3::new(delta[3], delta[4], delta[5]);
@@ -289,11 +356,12 @@ pub fn refine(
     obs_points: &[[i32; 2]],
     pose: Isometry3<f64>,
     params: &RefineParams,
+    mut right: Option<RightView<'_>>,
 ) -> Refined {
     let iterations = params.iterations;
     let mut pose = pose;
-    let mut cur = linearise(
-        raster, target, mesh, camera, obs, obs_points, &pose, params, false,
+    let mut cur = linearise_stereo(
+        raster, target, mesh, camera, obs, obs_points, &pose, params, false, &mut right,
     );
     let mut lambda = LM_LAMBDA_INITIAL;
     let mut done = 0;
@@ -307,8 +375,8 @@ pub fn refine(
     };
     for it in 0..iterations {
         if it == switch_at {
-            cur = linearise(
-                raster, target, mesh, camera, obs, obs_points, &pose, params, true,
+            cur = linearise_stereo(
+                raster, target, mesh, camera, obs, obs_points, &pose, params, true, &mut right,
             );
             rendered = true;
             lambda = LM_LAMBDA_INITIAL;
@@ -331,7 +399,7 @@ pub fn refine(
             break;
         }
         let cand_pose = apply(&pose, &delta);
-        let cand = linearise(
+        let cand = linearise_stereo(
             raster,
             target,
             mesh,
@@ -341,6 +409,7 @@ pub fn refine(
             &cand_pose,
             params,
             it >= switch_at,
+            &mut right,
         );
         rendered = cand.cost < cur.cost;
         if rendered {

@@ -132,7 +132,7 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
             Translation3::from(c + Vector3::new(0.002, -0.001, 0.004) * f64::from(k % 3)),
             UnitQuaternion::from_euler_angles(d, -d, 0.5 * d) * truth.rotation,
         );
-        let refined = rpf.refine(&obs, start, 1 + k % 4, k % 2 == 0);
+        let refined = rpf.refine(&obs, None, start, 1 + k % 4, k % 2 == 0);
         let reused = rpf.score_refined(&obs, &refined);
         let fresh = rpf.score_pose(&obs, &refined.pose);
         if refined.rendered {
@@ -185,4 +185,50 @@ fn a_challenger_turned_back_recovers_a_flipped_l_block() {
     // Measured: 4 of 9 (three of them half turns); a third of a turn may leave the refinement
     // short of the truth, or not look different enough to win by the margin.
     assert!(recovered >= 4, "{recovered} of 9 flipped starts recovered");
+}
+
+/// The edge map `mesh` at `pose` (left camera frame) leaves in the right camera.
+pub(crate) fn right_eye_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
+    let b = Vector3::new(CALIB.baseline_m, 0.0, 0.0);
+    let in_right = Isometry3::from_parts(
+        Translation3::from(pose.translation.vector - b),
+        pose.rotation,
+    );
+    synthetic_observation(mesh, &in_right)
+}
+
+#[test]
+fn a_stereo_refinement_moves_the_depth_towards_what_the_right_eye_sees() {
+    let mesh = Mesh::cube(0.057);
+    let truth = true_pose();
+    let c = truth.translation.vector;
+    let ray = c.normalize();
+    let left = synthetic_observation(&mesh, &truth);
+    // The right eye sees the object 1 cm farther along the left ray than the left eye does.
+    let farther = Isometry3::from_parts(Translation3::from(c + ray * 0.01), truth.rotation);
+    let right = right_eye_observation(&mesh, &farther);
+    let depth_shift = |weight: f64| {
+        let config = RpfConfig {
+            hypotheses: 1,
+            include_prior: true,
+            stereo_weight: weight,
+            ..RpfConfig::default()
+        };
+        let r = Rpf::new(config, CALIB, &mesh).step_stereo(&left, Some(&right), c, truth.rotation);
+        (r.pose.translation.vector - c).dot(&ray)
+    };
+    let (none, equal, strong) = (depth_shift(0.0), depth_shift(1.0), depth_shift(4.0));
+    // The left eye alone stays put; the right eye pulls farther, the more the heavier it weighs,
+    // never past what it sees.
+    assert!(none.abs() < 0.002, "left only: {none} m");
+    assert!(equal > 0.004, "equal weights: {equal} m");
+    assert!(
+        strong > equal && strong < 0.011,
+        "weight 4: {strong} m, 1: {equal} m"
+    );
+    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
+    assert_eq!(
+        rpf.step_stereo(&left, None, c, truth.rotation),
+        Rpf::new(RpfConfig::default(), CALIB, &mesh).step(&left, c, truth.rotation)
+    );
 }
