@@ -144,9 +144,12 @@ pub struct RpfConfig {
     /// 0.1 m apart, and the right eye's disparity pins the depth that the left eye only reads from
     /// the object's apparent size.
     pub stereo_weight: f64,
-    /// Spacing of the right camera's edge samples, pixels (coarser than the left's: half the
-    /// samples cost less and, measured on 31 simulated sequences, lost nothing).
+    /// Spacing of the right camera's edge samples, pixels, and the scale of its render mask (image
+    /// pixels per mask pixel): coarser than the left's (2 px, 2), which costs less and, measured
+    /// on 31 simulated sequences, lost nothing (the right eye only refines, it does not score).
     pub stereo_sample_spacing_px: f32,
+    /// See [`RpfConfig::stereo_sample_spacing_px`].
+    pub stereo_mask_scale: u32,
     /// The multi-start runs only when the first refinement's mean residual exceeds this, pixels
     /// (0 = always).
     pub multistart_residual_px: f64,
@@ -181,6 +184,7 @@ impl Default for RpfConfig {
             multistart_margin_px: 0.1,
             stereo_weight: 1.0,
             stereo_sample_spacing_px: 4.0,
+            stereo_mask_scale: 4,
         }
     }
 }
@@ -261,7 +265,11 @@ impl<S: Scorer> Rpf<S> {
             offsets: alloc::vec![0.0; config.hypotheses],
             scores: alloc::vec![0.0; config.hypotheses],
             obs_points: Vec::with_capacity(score::MAX_REGION_POINTS),
-            right_target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
+            right_target: RenderTarget::with_scale(
+                config.roi_px,
+                config.roi_px,
+                config.stereo_mask_scale.max(1),
+            ),
             baseline: Vector3::new(calib.baseline_m, 0.0, 0.0),
         }
     }
