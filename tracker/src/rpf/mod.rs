@@ -138,6 +138,9 @@ pub struct RpfConfig {
     /// A start replaces the first refinement only when its score is higher by more than this
     /// (score units, pixels): near-ties are noise, not a better basin.
     pub multistart_margin_px: f32,
+    /// The multi-start runs only when the first refinement's mean residual exceeds this, pixels
+    /// (0 = always).
+    pub multistart_residual_px: f64,
     /// Weight of the right camera's residuals in the refinements of [`Rpf::step_stereo`] and
     /// [`Rpf::challenge_stereo`], relative to the left camera's (0 = the left eye only). The two
     /// eyes see an occluder in front of the object, and the object's near-symmetric outlines, from
@@ -150,9 +153,6 @@ pub struct RpfConfig {
     pub stereo_sample_spacing_px: f32,
     /// See [`RpfConfig::stereo_sample_spacing_px`].
     pub stereo_mask_scale: u32,
-    /// The multi-start runs only when the first refinement's mean residual exceeds this, pixels
-    /// (0 = always).
-    pub multistart_residual_px: f64,
 }
 
 impl Default for RpfConfig {
@@ -254,7 +254,6 @@ impl<S: Scorer> Rpf<S> {
         let mut right_raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
         right_raster.sample_spacing_px = config.stereo_sample_spacing_px;
         Self {
-            right_raster,
             config,
             camera: Camera::from_calib(&calib),
             mesh: mesh.clone(),
@@ -265,6 +264,7 @@ impl<S: Scorer> Rpf<S> {
             offsets: alloc::vec![0.0; config.hypotheses],
             scores: alloc::vec![0.0; config.hypotheses],
             obs_points: Vec::with_capacity(score::MAX_REGION_POINTS),
+            right_raster,
             right_target: RenderTarget::with_scale(
                 config.roi_px,
                 config.roi_px,

@@ -345,7 +345,8 @@ fn apply(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
 
 /// Refines `pose` (object → camera) for at most `params.iterations` Levenberg–Marquardt steps.
 /// `obs_points` are observed edge pixels of the target's region (image pixels, see
-/// [`super::score::collect_edge_points`]).
+/// [`super::score::collect_edge_points`]); `right` adds the right camera's residuals (see
+/// [`RightView`]; `None`: the left eye only).
 #[allow(clippy::too_many_arguments)]
 pub fn refine(
     raster: &mut Rasterizer,
