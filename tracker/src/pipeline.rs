@@ -23,6 +23,8 @@
 //!    unexplained, depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
 //!    then (ours, [`Modules::stereo_depth`]) the refined pose's depth along the ray is taken from
 //!    the right eye's observation ([`crate::rpf::stereo_depth`]) when that view singles one out;
+//!    with that module the refinements from the prediction also read the right eye's observation
+//!    ([`crate::rpf::Rpf::step_stereo`], weight [`crate::rpf::RpfConfig::stereo_weight`]);
 //!    before that (ours, every [`TrackerConfig::challenge_every_k`]-th step) one challenger, the
 //!    refined pose turned by the best turn of a scan of the initialiser's grid templates (spread
 //!    over [`crate::init::SCAN_PASS_STEPS`] steps, [`Initialiser::scan_turn`]) when a pass ends, else, for an
@@ -932,8 +934,7 @@ impl Tracker {
         let rel = c.map_or(0.0, |c| {
             let d = c.norm();
             if d > 0.0 {
-                let sd = &self.config.stereo_depth;
-                sd.range_m.max(sd.extended_range_m) / d
+                self.config.stereo_depth.reach_m() / d
             } else {
                 0.0
             }

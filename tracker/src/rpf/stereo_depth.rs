@@ -70,6 +70,13 @@ impl Default for StereoDepthConfig {
     }
 }
 
+impl StereoDepthConfig {
+    /// Farthest depth shift the search can try, metres (where the right view must be observed).
+    pub fn reach_m(&self) -> f64 {
+        self.range_m.max(self.extended_range_m)
+    }
+}
+
 /// A depth correction found by [`StereoDepth::search`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DepthFix {
@@ -241,29 +248,17 @@ impl StereoDepth {
 #[cfg(test)]
 mod test {
     use super::*;
-    use crate::rpf::test::{synthetic_observation, true_pose, CALIB};
-
-    /// The right camera's edge map of `mesh` at `pose` (object → left camera).
-    fn right_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
-        let in_right = Isometry3::from_parts(
-            Translation3::from(pose.translation.vector - Vector3::new(CALIB.baseline_m, 0.0, 0.0)),
-            pose.rotation,
-        );
-        synthetic_observation(mesh, &in_right)
-    }
+    use crate::rpf::test::{along_ray, right_eye_observation, true_pose, CALIB};
 
     #[test]
     fn recovers_a_depth_error_along_the_ray_from_the_right_view() {
         let mesh = Mesh::cube(0.057);
         let truth = true_pose();
-        let right = right_observation(&mesh, &truth);
+        let right = right_eye_observation(&mesh, &truth);
         let mut sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
         for err in [-0.02, -0.008, 0.0, 0.005, 0.015] {
             let t = truth.translation.vector;
-            let moved = Isometry3::from_parts(
-                Translation3::from(t * (1.0 + err / t.norm())),
-                truth.rotation,
-            );
+            let moved = along_ray(&truth, err);
             let fix = sd.search(&mesh, &moved, &right).unwrap();
             let e = (fix.pose.translation.vector - t).norm();
             assert!(e < 0.001, "start {err} m: {e} m off");
@@ -278,13 +273,9 @@ mod test {
         let mut sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
         let empty = Observation::new(CALIB.width, CALIB.height);
         assert!(sd.search(&mesh, &truth, &empty).is_none());
-        let right = right_observation(&mesh, &truth);
-        let t = truth.translation.vector;
+        let right = right_eye_observation(&mesh, &truth);
         // Beyond the extended range too.
-        let far = Isometry3::from_parts(
-            Translation3::from(t * (1.0 + 0.1 / t.norm())),
-            truth.rotation,
-        );
+        let far = along_ray(&truth, 0.1);
         assert!(sd.search(&mesh, &far, &right).is_none());
     }
 
@@ -292,7 +283,7 @@ mod test {
     fn goes_on_past_the_range_only_when_the_minimum_lies_beyond_it() {
         let mesh = Mesh::cube(0.057);
         let truth = true_pose();
-        let right = right_observation(&mesh, &truth);
+        let right = right_eye_observation(&mesh, &truth);
         let t = truth.translation.vector;
         let config = StereoDepthConfig::default();
         assert!(config.extended_range_m > 0.05 && config.range_m < 0.05);
@@ -306,10 +297,7 @@ mod test {
             &mesh,
         );
         for err in [-0.05, 0.05] {
-            let moved = Isometry3::from_parts(
-                Translation3::from(t * (1.0 + err / t.norm())),
-                truth.rotation,
-            );
+            let moved = along_ray(&truth, err);
             let fix = sd.search(&mesh, &moved, &right).unwrap();
             let e = (fix.pose.translation.vector - t).norm();
             assert!(e < 0.001, "start {err} m: {e} m off");

@@ -187,6 +187,15 @@ fn a_challenger_turned_back_recovers_a_flipped_l_block() {
     assert!(recovered >= 4, "{recovered} of 9 flipped starts recovered");
 }
 
+/// `pose` moved `shift_m` along the left camera's ray through its centre (positive = farther).
+pub(crate) fn along_ray(pose: &Isometry3<f64>, shift_m: f64) -> Isometry3<f64> {
+    let c = pose.translation.vector;
+    Isometry3::from_parts(
+        Translation3::from(c * (1.0 + shift_m / c.norm())),
+        pose.rotation,
+    )
+}
+
 /// The edge map `mesh` at `pose` (left camera frame) leaves in the right camera.
 pub(crate) fn right_eye_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
     let b = Vector3::new(CALIB.baseline_m, 0.0, 0.0);
@@ -205,7 +214,7 @@ fn a_stereo_refinement_moves_the_depth_towards_what_the_right_eye_sees() {
     let ray = c.normalize();
     let left = synthetic_observation(&mesh, &truth);
     // The right eye sees the object 1 cm farther along the left ray than the left eye does.
-    let farther = Isometry3::from_parts(Translation3::from(c + ray * 0.01), truth.rotation);
+    let farther = along_ray(&truth, 0.01);
     let right = right_eye_observation(&mesh, &farther);
     let depth_shift = |weight: f64| {
         let config = RpfConfig {
@@ -226,9 +235,13 @@ fn a_stereo_refinement_moves_the_depth_towards_what_the_right_eye_sees() {
         strong > equal && strong < 0.011,
         "weight 4: {strong} m, 1: {equal} m"
     );
-    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
+    // Weight 0 is the left eye alone, bit for bit, though the right view is given.
+    let off = RpfConfig {
+        stereo_weight: 0.0,
+        ..RpfConfig::default()
+    };
     assert_eq!(
-        rpf.step_stereo(&left, None, c, truth.rotation),
-        Rpf::new(RpfConfig::default(), CALIB, &mesh).step(&left, c, truth.rotation)
+        Rpf::new(off, CALIB, &mesh).step_stereo(&left, Some(&right), c, truth.rotation),
+        Rpf::new(off, CALIB, &mesh).step(&left, c, truth.rotation)
     );
 }
