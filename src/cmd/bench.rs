@@ -285,6 +285,20 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         );
     }
     md.push_str(&table::runtime(&runtime));
+    let per_sequence: Vec<_> = ours_runs
+        .iter()
+        .map(|(name, r)| {
+            let step: Vec<f64> = r.step_us.iter().map(|&v| f64::from(v)).collect();
+            table::SequenceTiming {
+                sequence: name.clone(),
+                steps_per_s: r.steps_per_s(),
+                p50_us: table::percentile(&step, 50.0),
+                p99_us: table::percentile(&step, 99.0),
+            }
+        })
+        .collect();
+    let _ = writeln!(md, "\nTracking steps per sequence (one workload each):\n");
+    md.push_str(&table::sequence_timing(&per_sequence));
     let over = overrun_share(ours_runs.iter().map(|(_, r)| r), &ours_cfg.budgets);
     let _ = writeln!(md, "\n{}", over.line(&ours_cfg.budgets));
 
@@ -313,6 +327,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             "steps_per_s": runtime.steps_per_s,
             "init_ms": runtime.init_ms,
             "stages": runtime.stages.iter().map(|s| json!({"stage": s.stage, "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})).collect::<Vec<_>>(),
+            "per_sequence": per_sequence.iter().map(|s| json!({"sequence": s.sequence, "steps_per_s": s.steps_per_s, "p50_us": s.p50_us, "p99_us": s.p99_us})).collect::<Vec<_>>(),
             "timing_runs": args.timing_runs,
             "budgets_us": {"stages": ours_cfg.budgets.stage_us, "step": ours_cfg.budgets.step_us},
             "overrun_steps": over.any,

@@ -325,6 +325,35 @@ pub fn runtime(r: &Runtime) -> String {
     s
 }
 
+/// One sequence's tracking-step timing: the per-step jitter of one workload, which the pooled
+/// percentiles of [`Runtime`] mix with the differences between workloads.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SequenceTiming {
+    /// Sequence name.
+    pub sequence: String,
+    /// Tracker steps per second on one core.
+    pub steps_per_s: f64,
+    /// Median tracking step, µs.
+    pub p50_us: f64,
+    /// 99th-percentile tracking step, µs.
+    pub p99_us: f64,
+}
+
+/// The per-sequence tracking-step table.
+pub fn sequence_timing(rows: &[SequenceTiming]) -> String {
+    let mut s = header(&["Sequence", "steps/s", "p50 µs", "p99 µs", "p99 / p50"]);
+    for r in rows {
+        s.push_str(&row(&[
+            r.sequence.clone(),
+            num(r.steps_per_s, 0),
+            num(r.p50_us, 1),
+            num(r.p99_us, 1),
+            num(r.p99_us / r.p50_us, 2),
+        ]));
+    }
+    s
+}
+
 /// The p-th percentile (0..=100, nearest rank) of `samples`; NaN when empty.
 pub fn percentile(samples: &[f64], p: f64) -> f64 {
     let mut v: Vec<f64> = samples.iter().copied().filter(|x| !x.is_nan()).collect();
@@ -339,6 +368,29 @@ pub fn percentile(samples: &[f64], p: f64) -> f64 {
 #[cfg(test)]
 mod test {
     use super::*;
+
+    #[test]
+    fn sequence_timing_gives_each_sequence_its_own_ratio() {
+        let rows = [
+            SequenceTiming {
+                sequence: "a".into(),
+                steps_per_s: 612.4,
+                p50_us: 1600.0,
+                p99_us: 2000.0,
+            },
+            SequenceTiming {
+                sequence: "c".into(),
+                steps_per_s: 400.0,
+                p50_us: 2000.0,
+                p99_us: 6000.0,
+            },
+        ];
+        let t = sequence_timing(&rows);
+        let lines: Vec<&str> = t.lines().collect();
+        assert_eq!(lines.len(), 4);
+        assert_eq!(lines[2], "| a | 612 | 1600.0 | 2000.0 | 1.25 |");
+        assert_eq!(lines[3], "| c | 400 | 2000.0 | 6000.0 | 3.00 |");
+    }
 
     #[test]
     fn percentile_nearest_rank() {
