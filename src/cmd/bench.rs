@@ -297,7 +297,10 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             }
         })
         .collect();
-    let _ = writeln!(md, "\nTracking steps per sequence (one workload each):\n");
+    let _ = writeln!(
+        md,
+        "\nPer sequence (one workload each): steps/s over all its steps, p50 / p99 of its tracking steps:\n"
+    );
     md.push_str(&table::sequence_timing(&per_sequence));
     let over = overrun_share(ours_runs.iter().map(|(_, r)| r), &ours_cfg.budgets);
     let _ = writeln!(md, "\n{}", over.line(&ours_cfg.budgets));

@@ -331,7 +331,7 @@ pub fn runtime(r: &Runtime) -> String {
 pub struct SequenceTiming {
     /// Sequence name.
     pub sequence: String,
-    /// Tracker steps per second on one core.
+    /// Tracker steps per second on one core, over all its steps (initialisation and lost ones too).
     pub steps_per_s: f64,
     /// Median tracking step, µs.
     pub p50_us: f64,
