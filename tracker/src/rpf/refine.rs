@@ -361,9 +361,13 @@ pub fn refine(
 ) -> Refined {
     let iterations = params.iterations;
     let mut pose = pose;
-    let mut cur = linearise_stereo(
-        raster, target, mesh, camera, obs, obs_points, &pose, params, false, &mut right,
-    );
+    // Everything but the pose and the stage is the same for every render of this refinement.
+    let mut lin = |p: &Isometry3<f64>, subpixel: bool| {
+        linearise_stereo(
+            raster, target, mesh, camera, obs, obs_points, p, params, subpixel, &mut right,
+        )
+    };
+    let mut cur = lin(&pose, false);
     let mut lambda = LM_LAMBDA_INITIAL;
     let mut done = 0;
     let mut rendered = true;
@@ -376,9 +380,7 @@ pub fn refine(
     };
     for it in 0..iterations {
         if it == switch_at {
-            cur = linearise_stereo(
-                raster, target, mesh, camera, obs, obs_points, &pose, params, true, &mut right,
-            );
+            cur = lin(&pose, true);
             rendered = true;
             lambda = LM_LAMBDA_INITIAL;
         }
@@ -400,18 +402,7 @@ pub fn refine(
             break;
         }
         let cand_pose = apply(&pose, &delta);
-        let cand = linearise_stereo(
-            raster,
-            target,
-            mesh,
-            camera,
-            obs,
-            obs_points,
-            &cand_pose,
-            params,
-            it >= switch_at,
-            &mut right,
-        );
+        let cand = lin(&cand_pose, it >= switch_at);
         rendered = cand.cost < cur.cost;
         if rendered {
             pose = cand_pose;
