@@ -8,6 +8,7 @@ use posestreamer_hal::{Event, EventSource, ImageFrame, StereoFrameSource};
 use posestreamer_sim::{SceneKind, SimConfig, SimRig};
 use posestreamer_tracker::init::{InitConfig, Initialiser};
 use posestreamer_tracker::model::Mesh;
+use posestreamer_tracker::rpf::observation::DEFAULT_FRAME_DENOISE_ABOVE_SIGMA;
 use posestreamer_tracker::rpf::{Observation, Rpf, RpfConfig};
 use posestreamer_tracker::symmetry::{Symmetry, SymmetryGroup};
 
@@ -24,6 +25,11 @@ struct Shot {
 
 /// The `index`-th RGB frame of `scene` (left eye) with the events of a 2 ms window around it.
 fn shot(scene: SceneKind, index: usize) -> Shot {
+    shot_denoised_above(scene, index, DEFAULT_FRAME_DENOISE_ABOVE_SIGMA)
+}
+
+/// [`shot`], the frame median-filtered when its noise σ exceeds `sigma` (grey levels).
+fn shot_denoised_above(scene: SceneKind, index: usize, sigma: f32) -> Shot {
     let rig = SimRig::new(SimConfig::new(scene, 1).with_seconds(0.5)).unwrap();
     let calib = rig.calib();
     let model = rig.model().clone();
@@ -40,6 +46,7 @@ fn shot(scene: SceneKind, index: usize) -> Shot {
     let t = meta.t_us;
     let frame = ImageFrame::new(meta, &left).unwrap();
     let mut frame_obs = Observation::new(calib.width, calib.height);
+    frame_obs.frame_denoise_above_sigma = sigma;
     frame_obs.set_from_frame(&frame).unwrap();
     // Events in [t − w, t + w).
     let mut counts = vec![0i16; (calib.width * calib.height) as usize];
@@ -178,6 +185,34 @@ fn initialisation_on_the_first_frames_of_scenes_a_and_b() {
         );
         assert!(r.valid && e < 5.0 && et < 0.01, "{scene:?}: {e}° {et} m");
     }
+}
+
+/// Scene c damages its frames (Gaussian noise, salt and pepper, replaced pixels): its noise edges
+/// hide the cube's unless the frame is median-filtered first. Frame 0: the occluders are to the
+/// sides of the cube.
+#[test]
+fn initialisation_on_a_damaged_frame_of_scene_c() {
+    let g = SymmetryGroup::new(Symmetry::Cube);
+    let filtered = shot(SceneKind::C, 0);
+    let raw = shot_denoised_above(SceneKind::C, 0, f32::INFINITY);
+    assert!(filtered.frame_obs.frame_noise_sigma() > DEFAULT_FRAME_DENOISE_ABOVE_SIGMA);
+    let mut found = Vec::new();
+    for s in [&filtered, &raw] {
+        let mut init = Initialiser::new(InitConfig::default(), s.calib, &s.mesh);
+        let r = init.initialise(&s.frame_obs, s.truth.translation.vector);
+        let (e, et) = errors(&g, &r.pose, &s.truth);
+        println!(
+            "{e:.2}° {:.2} mm (score {:.2}), {} edge pixels",
+            et * 1e3,
+            r.score,
+            s.frame_obs.edge_count()
+        );
+        found.push((r.valid && e < 5.0 && et < 0.01, r.score));
+    }
+    // Filtered: the cube is found, and its edges explain the observation better than the noise's.
+    assert!(found[0].0, "not found on the filtered frame");
+    assert!(found[0].1 > found[1].1, "{found:?}");
+    assert!(2 * filtered.frame_obs.edge_count() < raw.frame_obs.edge_count());
 }
 
 /// Event-window observations (2 ms around frame 6 of scene a, while the cube spins): figures for

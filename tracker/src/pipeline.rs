@@ -224,8 +224,6 @@ pub const MIN_OBSERVED_EDGES: usize = 24;
 /// The initial search's best pose is accepted when its cost (−score) is below this share of the
 /// chamfer truncation (good fits measure 0.5–2 px of 8, fits to nothing ≈ 8).
 pub const INIT_MAX_COST_FRACTION: f64 = 0.5;
-/// An RGB pair replaces the event observation when the window lit fewer pixels than this.
-pub const FRAME_PREFERRED_BELOW_EVENT_PIXELS: usize = 400;
 /// The ray search runs when the refined pose's residual exceeds this share of the lost threshold.
 pub const RAY_SEARCH_RESIDUAL_FRACTION: f64 = 0.5;
 /// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
@@ -436,18 +434,21 @@ impl Tracker {
         } else {
             self.pose.translation.vector
         };
-        // Slow motion fires few events but leaves the frame sharp: then the frame's edges are the
-        // better observation (fast motion: the reverse, the frame blurs and events abound). The
-        // choice needs only the event pixel count, so only the chosen observation is computed.
+        // A step with an RGB pair observes the frame's edges, any other the event window's. The
+        // frame was once taken only when the window lit few pixels (slow motion leaves it sharp,
+        // fast motion blurs it); taking every frame measured better in every speed bin, Faster and
+        // Extreme included (the frame's outline is whole, an event window's only where edges
+        // moved), and noise or an occluder's events no longer decide the choice. Only the chosen
+        // observation is computed.
         let mut have_obs = false;
         let mut have_right = false;
         let mut obs_from_frame = false;
         sc.begin();
         let (w, h) = (self.calib.width, self.calib.height);
+        let use_frame = input.frames.is_some();
         let view = self.m3d.event_frame(Side::Left);
-        // The left eye's event edges first (their pixel count chooses between events and frame,
-        // and so the region); the distance transform follows once the region is known.
-        let event_edges = if modules.events {
+        // The left eye's event edges first; the distance transform follows once the region is known.
+        let event_edges = if modules.events && !use_frame {
             let look = LookBack {
                 window_us: self.config.event_window_us,
                 min_pixels: MIN_EVENT_PIXELS,
@@ -463,9 +464,7 @@ impl Tracker {
         } else {
             None
         };
-        let (look_back_us, event_pixels) = event_edges.unwrap_or((0, 0));
-        let use_frame = input.frames.is_some()
-            && (!modules.events || event_pixels < FRAME_PREFERRED_BELOW_EVENT_PIXELS);
+        let look_back_us = event_edges.map_or(0, |(look_back_us, _)| look_back_us);
         // The refinement from the prediction reads around the predicted centre; the ray search
         // (rare: only when that refinement fails) extends the region when it runs. Frame edges are
         // only detected in the region, so it then also covers the render square, whose edges the
@@ -516,14 +515,12 @@ impl Tracker {
             }
         }
         if let Some((left, right)) = &input.frames {
-            if use_frame || !have_obs {
-                self.obs.set_region(region);
-                have_obs = self.obs.set_from_frame(left).is_ok();
-                obs_from_frame = have_obs;
-                if modules.stereo_depth {
-                    self.obs_right.set_region(right_region);
-                    have_right = self.obs_right.set_from_frame(right).is_ok();
-                }
+            self.obs.set_region(region);
+            have_obs = self.obs.set_from_frame(left).is_ok();
+            obs_from_frame = have_obs;
+            if modules.stereo_depth {
+                self.obs_right.set_region(right_region);
+                have_right = self.obs_right.set_from_frame(right).is_ok();
             }
         }
         sc.end(Stage::Events);
@@ -621,7 +618,18 @@ impl Tracker {
                     sc.end(Stage::Events);
                     sc.begin();
                     let ray = self.rpf.step(&self.obs, centre_in, pivot);
-                    if ray.valid && ray.score > track.score {
+                    // Both eyes judge: the left eye alone can prefer a wrong scale (a Rubik's
+                    // cube's 2 × 2 sticker block at 1.5 × the depth fits its edges about as well
+                    // as the whole cube), which the right eye's disparity rules out.
+                    let (ray_right, track_right) = if have_right {
+                        (
+                            self.right_eye_cost(&ray.pose),
+                            self.right_eye_cost(&track.pose),
+                        )
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    if ray.valid && ray.score - ray_right > track.score - track_right {
                         ray
                     } else {
                         track
@@ -885,6 +893,14 @@ impl Tracker {
         self.stereo
             .search(self.rpf.mesh(), &pose, &self.obs_right)
             .map_or(pose, |fix| fix.pose)
+    }
+
+    /// Mean truncated distance of `pose`'s edges in the right eye's observation, pixels (the
+    /// truncation when too little of the model is in view there).
+    fn right_eye_cost(&mut self, pose: &Isometry3<f64>) -> f64 {
+        self.stereo
+            .cost(self.rpf.mesh(), pose, &self.obs_right)
+            .map_or(f64::from(self.config.stereo_depth.truncation_px), f64::from)
     }
 
     fn lose(&mut self) {

@@ -26,13 +26,20 @@ pub const DEFAULT_EVENT_MIN_COUNT: i16 = 1;
 /// Default Sobel gradient magnitude (|gx| + |gy| on 0..=255 luma, up to 2040) above which a
 /// non-maximum-suppressed pixel is an edge.
 pub const DEFAULT_FRAME_EDGE_THRESHOLD: f32 = 60.0;
+/// Default noise level of a frame's luma (σ, grey levels of 0..=255) above which the frame is
+/// median-filtered (3 × 3) before edge detection. Measured on the simulated benchmark: clean frames
+/// estimate 1.1–2.4 (camera shot and read noise, the cube's sticker texture), scene c's damaged
+/// frames (σ 0.03 Gaussian noise, salt and pepper, replaced pixels) 7.3–7.5. Unfiltered, their
+/// noise passes the edge threshold everywhere and the RGB-only Baseline never initialises there.
+pub const DEFAULT_FRAME_DENOISE_ABOVE_SIGMA: f32 = 4.0;
 /// Large value standing for "infinitely far" in the squared-distance passes, px².
 const FAR_SQ: f32 = 1.0e10;
 /// Pixels to add to a consumer's truncation when growing its render region into an observation
 /// region: the bilinear neighbour (1 px), the sub-pixel edge offset (< 1 px) and rounding (1 px), px.
 pub const REGION_MARGIN_PX: i32 = 3;
 /// Extra rows/columns of luma, gradient and suppression computed around a frame region so that its
-/// edges equal the whole-image ones (Sobel 1 px + non-maximum suppression 1 px + the edges' 1 px).
+/// edges equal the whole-image ones (Sobel 1 px + non-maximum suppression 1 px + the edges' 1 px);
+/// luma has one more for the median filter's radius.
 const FRAME_HALO_PX: usize = 3;
 
 /// A clamped pixel rectangle `x0..x1 × y0..y1` (exclusive ends).
@@ -195,6 +202,10 @@ pub struct Observation {
     mag: Vec<f32>,
     dir: Vec<u8>,
     sq: Vec<f32>,
+    /// Median-filtered luma of a noisy frame (scratch).
+    smooth: Vec<f32>,
+    /// The last frame's luma noise σ, grey levels (see [`Observation::frame_noise_sigma`]).
+    frame_noise: f32,
     line_d: Vec<f32>,
     hull: Hull,
     /// Where the next `set_from_*` computes the distance transform (clamped to the image).
@@ -215,6 +226,9 @@ pub struct Observation {
     pub event_min_count: i16,
     /// Gradient threshold for frame edges, see [`DEFAULT_FRAME_EDGE_THRESHOLD`].
     pub frame_edge_threshold: f32,
+    /// Luma noise σ above which a frame is median-filtered before edge detection, grey levels
+    /// (see [`DEFAULT_FRAME_DENOISE_ABOVE_SIGMA`]; infinite = never).
+    pub frame_denoise_above_sigma: f32,
 }
 
 impl Observation {
@@ -235,6 +249,8 @@ impl Observation {
             mag: alloc::vec![0.0; n],
             dir: alloc::vec![0; n],
             sq: alloc::vec![0.0; n],
+            smooth: alloc::vec![0.0; n],
+            frame_noise: 0.0,
             line_d: alloc::vec![0.0; m],
             hull: Hull {
                 v: alloc::vec![0; m],
@@ -254,6 +270,7 @@ impl Observation {
             event_min_count: DEFAULT_EVENT_MIN_COUNT,
             keep_nearest: true,
             frame_edge_threshold: DEFAULT_FRAME_EDGE_THRESHOLD,
+            frame_denoise_above_sigma: DEFAULT_FRAME_DENOISE_ABOVE_SIGMA,
         }
     }
 
@@ -595,9 +612,43 @@ impl Observation {
         Ok(())
     }
 
+    /// Noise σ of the last frame's luma over its region, grey levels: Immerkær's estimate, the
+    /// mean absolute response of a mask that cancels planar and linear intensity
+    /// (`[1 −2 1; −2 4 −2; 1 −2 1]`), scaled to σ for Gaussian noise. Edges raise it a little (the
+    /// benchmark's clean frames: 1.1–2.4). Set by [`Observation::set_from_frame`] (0 before, and
+    /// for an empty region).
+    pub fn frame_noise_sigma(&self) -> f32 {
+        self.frame_noise
+    }
+
+    /// [`Observation::frame_noise_sigma`] of the luma in `sq`.
+    fn estimate_frame_noise(&self) -> f32 {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let r = self.region;
+        let l = &self.sq;
+        let mut sum = 0.0f64;
+        let mut n = 0usize;
+        for y in r.y0.max(1)..r.y1.min(h.saturating_sub(1)) {
+            for x in r.x0.max(1)..r.x1.min(w.saturating_sub(1)) {
+                let i = y * w + x;
+                let corners = l[i - w - 1] + l[i - w + 1] + l[i + w - 1] + l[i + w + 1];
+                let sides = l[i - w] + l[i - 1] + l[i + 1] + l[i + w];
+                sum += f64::from((corners - 2.0 * sides + 4.0 * l[i]).abs());
+                n += 1;
+            }
+        }
+        if n == 0 {
+            return 0.0;
+        }
+        (libm::sqrt(core::f64::consts::FRAC_PI_2) * sum / (6.0 * n as f64)) as f32
+    }
+
     /// Edges from an RGB or grey frame: Sobel gradient, thinned by non-maximum suppression along the
     /// gradient direction, thresholded at `frame_edge_threshold`; detected in the region (grown by
-    /// one pixel) only, identical there to a whole-image detection; none elsewhere.
+    /// one pixel) only, identical there to a whole-image detection; none elsewhere. A frame whose
+    /// luma noise in the region ([`Observation::frame_noise_sigma`]) exceeds
+    /// `frame_denoise_above_sigma` is median-filtered (3 × 3) first: the median removes salt and
+    /// pepper and thins Gaussian noise while keeping step edges where they are.
     pub fn set_from_frame(&mut self, frame: &ImageFrame<'_>) -> Result<(), ObservationError> {
         let (w, h) = (frame.width(), frame.height());
         self.check(w as usize * h as usize, w, h)?;
@@ -609,11 +660,13 @@ impl Observation {
         self.centred_edges = false;
         if edge_rect.is_empty() {
             self.edge_count = 0;
+            self.frame_noise = 0.0;
             self.update_distance();
             return Ok(());
         }
         let mag_rect = self.region.grown(FRAME_HALO_PX - 1, wu, hu);
-        let luma_rect = self.region.grown(FRAME_HALO_PX, wu, hu);
+        let filtered_rect = self.region.grown(FRAME_HALO_PX, wu, hu);
+        let luma_rect = self.region.grown(FRAME_HALO_PX + 1, wu, hu);
         // Luma into `sq` (reused as scratch before the distance transform).
         let format = frame.meta().format;
         for y in luma_rect.y0..luma_rect.y1 {
@@ -634,8 +687,13 @@ impl Observation {
                 }
             }
         }
+        self.frame_noise = self.estimate_frame_noise();
+        let denoise = self.frame_noise > self.frame_denoise_above_sigma;
+        if denoise {
+            median_3x3(&self.sq, &mut self.smooth, filtered_rect, wu, hu);
+        }
         // Gradient of the interior pixels of the halo (the image border keeps magnitude 0).
-        let l = &self.sq;
+        let l = if denoise { &self.smooth } else { &self.sq };
         for y in mag_rect.y0.max(1)..mag_rect.y1.min(hu.saturating_sub(1)) {
             for x in mag_rect.x0.max(1)..mag_rect.x1.min(wu.saturating_sub(1)) {
                 let i = y * wu + x;
@@ -885,6 +943,63 @@ impl Observation {
 
 /// Sets `edges` to the pixels of `surface` that `lit` lights, returns their number. Narrow
 /// per-chunk counters let the pass vectorise.
+/// `out` = the 3 × 3 median of `luma` over `rect` (row-major `w × h`); pixels on the image
+/// border, which lack a full neighbourhood, are copied.
+fn median_3x3(luma: &[f32], out: &mut [f32], rect: Rect, w: usize, h: usize) {
+    for y in rect.y0..rect.y1 {
+        for x in rect.x0..rect.x1 {
+            let i = y * w + x;
+            out[i] = if x == 0 || y == 0 || x + 1 >= w || y + 1 >= h {
+                luma[i]
+            } else {
+                median9([
+                    luma[i - w - 1],
+                    luma[i - w],
+                    luma[i - w + 1],
+                    luma[i - 1],
+                    luma[i],
+                    luma[i + 1],
+                    luma[i + w - 1],
+                    luma[i + w],
+                    luma[i + w + 1],
+                ])
+            };
+        }
+    }
+}
+
+/// The median of nine values by a fixed network of 19 compare-exchanges (no branches on data
+/// beyond the exchanges, no sort).
+fn median9(mut v: [f32; 9]) -> f32 {
+    const NET: [(usize, usize); 19] = [
+        (1, 2),
+        (4, 5),
+        (7, 8),
+        (0, 1),
+        (3, 4),
+        (6, 7),
+        (1, 2),
+        (4, 5),
+        (7, 8),
+        (0, 3),
+        (5, 8),
+        (4, 7),
+        (3, 6),
+        (1, 4),
+        (2, 5),
+        (4, 7),
+        (4, 2),
+        (6, 4),
+        (4, 2),
+    ];
+    for (a, b) in NET {
+        if v[a] > v[b] {
+            v.swap(a, b);
+        }
+    }
+    v[4]
+}
+
 fn write_lit(edges: &mut [u8], surface: &[u64], lit: Lit) -> usize {
     edges
         .chunks_mut(256)
@@ -1232,25 +1347,133 @@ mod test {
             exposure_us: 0,
         };
         let frame = ImageFrame::new(meta, &px).unwrap();
-        let mut full = Observation::new(w, h);
-        full.set_from_frame(&frame).unwrap();
-        let mut part = Observation::new(w, h);
-        let roi = Roi {
-            x0: -5,
-            y0: 10,
-            width: 40,
-            height: 30,
-        };
-        part.set_region(Some(roi));
-        part.set_from_frame(&frame).unwrap();
-        let mut n = 0;
-        for y in 10..40 {
-            for x in 0..35 {
-                assert_eq!(part.is_edge(x, y), full.is_edge(x, y), "{x},{y}");
-                n += usize::from(full.is_edge(x, y));
+        // Uniform noise is far above the denoising level: both detections filter it, or (with the
+        // level at infinity) neither does.
+        for denoise_above in [DEFAULT_FRAME_DENOISE_ABOVE_SIGMA, f32::INFINITY] {
+            let mut full = Observation::new(w, h);
+            full.frame_denoise_above_sigma = denoise_above;
+            full.set_from_frame(&frame).unwrap();
+            let mut part = Observation::new(w, h);
+            part.frame_denoise_above_sigma = denoise_above;
+            let roi = Roi {
+                x0: -5,
+                y0: 10,
+                width: 40,
+                height: 30,
+            };
+            part.set_region(Some(roi));
+            part.set_from_frame(&frame).unwrap();
+            assert!(part.frame_noise_sigma() > 30.0);
+            let mut n = 0;
+            for y in 10..40 {
+                for x in 0..35 {
+                    assert_eq!(part.is_edge(x, y), full.is_edge(x, y), "{x},{y}");
+                    n += usize::from(full.is_edge(x, y));
+                }
             }
+            assert!(n > 50, "{n} edges");
+            assert!(!part.is_edge(50, 5) && part.distance_at(50, 5) == Some(DT_NO_EDGE_PX));
         }
-        assert!(n > 50, "{n} edges");
-        assert!(!part.is_edge(50, 5) && part.distance_at(50, 5) == Some(DT_NO_EDGE_PX));
+    }
+
+    #[test]
+    fn median9_is_the_middle_of_the_sorted_nine() {
+        let mut rng = crate::rng::Rng::new(11);
+        for _ in 0..2000 {
+            // Few distinct values, so that ties are exercised too.
+            let v: [f32; 9] = core::array::from_fn(|_| rng.below(6) as f32);
+            let mut sorted = v;
+            sorted.sort_by(f32::total_cmp);
+            assert_eq!(median9(v), sorted[4], "{v:?}");
+        }
+    }
+
+    /// A grey frame: a vertical step from 60 to 190 at x = 32, plus Gaussian noise of `sigma` and
+    /// salt and pepper on a share `impulses` of the pixels.
+    fn noisy_step(w: u32, h: u32, sigma: f64, impulses: f64, seed: u64) -> Vec<u8> {
+        let mut rng = crate::rng::Rng::new(seed);
+        (0..w * h)
+            .map(|i| {
+                let base = if i % w < 32 { 60.0 } else { 190.0 };
+                if rng.uniform() < impulses {
+                    if rng.uniform() < 0.5 {
+                        0
+                    } else {
+                        255
+                    }
+                } else {
+                    (base + sigma * rng.gaussian()).round().clamp(0.0, 255.0) as u8
+                }
+            })
+            .collect()
+    }
+
+    fn grey_meta(w: u32, h: u32) -> FrameMeta {
+        FrameMeta {
+            width: w,
+            height: h,
+            stride: w as usize,
+            format: PixelFormat::Gray8,
+            t_us: 0,
+            exposure_us: 0,
+        }
+    }
+
+    #[test]
+    fn frame_noise_sigma_measures_gaussian_noise() {
+        let (w, h) = (64u32, 48u32);
+        for sigma in [0.0, 4.0, 8.0] {
+            let px = noisy_step(w, h, sigma, 0.0, 5);
+            let frame = ImageFrame::new(grey_meta(w, h), &px).unwrap();
+            let mut o = Observation::new(w, h);
+            o.set_from_frame(&frame).unwrap();
+            let est = f64::from(o.frame_noise_sigma());
+            // The step adds a little: it is one column of 62 measured.
+            assert!(
+                (est - sigma).abs() < 0.12 * sigma + 0.6,
+                "σ {sigma}: estimated {est}"
+            );
+        }
+    }
+
+    /// The damage of the benchmark's scene c (σ 7.65 grey levels, 0.8 % impulses): unfiltered, noise
+    /// edges outnumber the step's; median-filtered, nearly every edge is on the step.
+    #[test]
+    fn a_noisy_frame_is_denoised_before_edge_detection() {
+        let (w, h) = (64u32, 48u32);
+        let px = noisy_step(w, h, 7.65, 0.008, 9);
+        let frame = ImageFrame::new(grey_meta(w, h), &px).unwrap();
+        let off_step = |o: &Observation| {
+            let (mut on, mut off) = (0, 0);
+            for y in 0..h as i32 {
+                for x in 0..w as i32 {
+                    if o.is_edge(x, y) {
+                        if (30..=33).contains(&x) {
+                            on += 1;
+                        } else {
+                            off += 1;
+                        }
+                    }
+                }
+            }
+            (on, off)
+        };
+        let mut raw = Observation::new(w, h);
+        raw.frame_denoise_above_sigma = f32::INFINITY;
+        raw.set_from_frame(&frame).unwrap();
+        let mut filtered = Observation::new(w, h);
+        filtered.set_from_frame(&frame).unwrap();
+        let (raw_on, raw_off) = off_step(&raw);
+        let (on, off) = off_step(&filtered);
+        assert!(raw.frame_noise_sigma() > DEFAULT_FRAME_DENOISE_ABOVE_SIGMA);
+        assert!(
+            raw_off > raw_on,
+            "unfiltered: {raw_on} on the step, {raw_off} off"
+        );
+        assert!(on >= h as usize - 4, "filtered: {on} on the step");
+        assert!(
+            off < on && off * 4 < raw_off,
+            "filtered: {on} on, {off} off; unfiltered {raw_off} off"
+        );
     }
 }

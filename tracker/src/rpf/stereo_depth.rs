@@ -121,6 +121,39 @@ impl StereoDepth {
         }
     }
 
+    /// Mean truncated distance of `pose`'s edge samples in the right view `right` (pose: object →
+    /// left camera), pixels; `None` when fewer than `min_samples` are visible there. One render.
+    pub fn cost(&mut self, mesh: &Mesh, pose: &Isometry3<f64>, right: &Observation) -> Option<f32> {
+        let c = &self.config;
+        let t = pose.translation.vector - self.right_centre;
+        if !(t.iter().all(|v| v.is_finite()) && t.z > 0.0) {
+            return None;
+        }
+        self.target
+            .set_roi(self.camera.region_around(&t, c.roi_px.max(8)))
+            .ok()?;
+        self.raster.render(
+            mesh,
+            &Isometry3::from_parts(Translation3::from(t), pose.rotation),
+            &self.camera,
+            &mut self.target,
+            Passes::SCORE,
+        );
+        let samples = self.raster.samples();
+        if samples.len() < c.min_samples {
+            return None;
+        }
+        let sum: f32 = samples
+            .iter()
+            .map(|s| {
+                right
+                    .sample_bilinear(s.uv[0], s.uv[1])
+                    .map_or(c.truncation_px, |(d, _)| d.min(c.truncation_px))
+            })
+            .sum();
+        Some(sum / samples.len() as f32)
+    }
+
     /// Moves `pose` (object → left camera) along the left ray to where its edges best match `right`
     /// (the right camera's observation); `None` when the right view cannot decide (too few visible
     /// edges, the object off the right image, the best match poor, not distinct or at the end of
@@ -264,6 +297,27 @@ mod test {
             assert!(e < 0.001, "start {err} m: {e} m off");
             assert!(fix.cost_px <= fix.cost_before_px);
         }
+    }
+
+    /// The right view tells a wrong scale apart: the model 1.5 × as far along the same left ray
+    /// (it then covers two thirds of the cube's outline in the left image) misses the right eye's
+    /// edges by the disparity change (44 against 66 px).
+    #[test]
+    fn right_view_cost_is_low_at_the_truth_and_high_at_a_wrong_scale() {
+        let mesh = Mesh::cube(0.057);
+        let truth = true_pose();
+        let right = right_eye_observation(&mesh, &truth);
+        let mut sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
+        let at_truth = sd.cost(&mesh, &truth, &right).unwrap();
+        let t = truth.translation.vector;
+        let far = along_ray(&truth, 0.5 * t.norm());
+        let at_far = sd.cost(&mesh, &far, &right).unwrap();
+        assert!(at_truth < 0.5, "{at_truth} px at the truth");
+        assert!(at_far > 4.0, "{at_far} px at 1.5 × the depth");
+        let empty = Observation::new(CALIB.width, CALIB.height);
+        assert_eq!(sd.cost(&mesh, &truth, &empty), Some(8.0));
+        let behind = Isometry3::from_parts(Translation3::new(0.0, 0.0, -0.5), truth.rotation);
+        assert_eq!(sd.cost(&mesh, &behind, &right), None);
     }
 
     #[test]
