@@ -694,17 +694,28 @@ impl Observation {
         }
         // Gradient of the interior pixels of the halo (the image border keeps magnitude 0).
         let l = if denoise { &self.smooth } else { &self.sq };
+        let (x0, x1) = (mag_rect.x0.max(1), mag_rect.x1.min(wu.saturating_sub(1)));
         for y in mag_rect.y0.max(1)..mag_rect.y1.min(hu.saturating_sub(1)) {
-            for x in mag_rect.x0.max(1)..mag_rect.x1.min(wu.saturating_sub(1)) {
-                let i = y * wu + x;
-                let gx = (l[i - wu + 1] + 2.0 * l[i + 1] + l[i + wu + 1])
-                    - (l[i - wu - 1] + 2.0 * l[i - 1] + l[i + wu - 1]);
-                let gy = (l[i + wu - 1] + 2.0 * l[i + wu] + l[i + wu + 1])
-                    - (l[i - wu - 1] + 2.0 * l[i - wu] + l[i - wu + 1]);
-                self.mag[i] = gx.abs() + gy.abs();
+            if x0 >= x1 {
+                break;
+            }
+            // Rows above, at and below, from x0 − 1 to x1 (inclusive): window k is centred on
+            // x0 + k. Slices and windows instead of indices let the loop run without bounds checks.
+            let row = |yy: usize| &l[yy * wu + x0 - 1..yy * wu + x1 + 1];
+            let (up, mid, down) = (row(y - 1), row(y), row(y + 1));
+            let out = y * wu + x0..y * wu + x1;
+            let windows = up.windows(3).zip(mid.windows(3)).zip(down.windows(3));
+            for ((m, d), ((u, c), w)) in self.mag[out.clone()]
+                .iter_mut()
+                .zip(&mut self.dir[out])
+                .zip(windows)
+            {
+                let gx = (u[2] + 2.0 * c[2] + w[2]) - (u[0] + 2.0 * c[0] + w[0]);
+                let gy = (w[0] + 2.0 * w[1] + w[2]) - (u[0] + 2.0 * u[1] + u[2]);
+                *m = gx.abs() + gy.abs();
                 // Direction quantised to 0°, 45°, 90°, 135° (tan 22.5° ≈ 0.4142).
                 let (ax, ay) = (gx.abs(), gy.abs());
-                self.dir[i] = if ay <= 0.4142 * ax {
+                *d = if ay <= 0.4142 * ax {
                     0
                 } else if ax <= 0.4142 * ay {
                     2
