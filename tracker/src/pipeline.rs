@@ -5,7 +5,8 @@
 //! 1. **events**: the left and right event windows are accumulated by M3D into event frames, and the
 //!    left one becomes RPF's observation (edges where events fired recently: the object's moving edges,
 //!    not the static background; a sparse window looks back over earlier ones, see
-//!    [`EVENT_LOOKBACK_DOUBLINGS`]);
+//!    [`EVENT_LOOKBACK_DOUBLINGS`]); a step with a stereo RGB pair observes the frames' edges
+//!    instead (median-filtered first when noisy, see [`crate::rpf::Observation::set_from_frame`]);
 //! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
 //!    pair is due, M3D also runs on it only where the event M3D gave no centre, while searching, or
 //!    without events (the event centre wins when both exist, it is newer; while tracking, M3D's
@@ -20,7 +21,8 @@
 //!    at a fraction of the cost;
 //! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction;
 //! 4. **rpf**: refinement from the predicted pose, and when that leaves the observation
-//!    unexplained, depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined;
+//!    unexplained, depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined,
+//!    the better of the two judged by both eyes (the right eye's cost added to the left's score);
 //!    then (ours, [`Modules::stereo_depth`]) the refined pose's depth along the ray is taken from
 //!    the right eye's observation ([`crate::rpf::stereo_depth`]) when that view singles one out;
 //!    with that module the refinements from the prediction also read the right eye's observation
