@@ -1227,15 +1227,7 @@ mod test {
                 px[(y * w + x) as usize] = 200;
             }
         }
-        let meta = FrameMeta {
-            width: w,
-            height: h,
-            stride: w as usize,
-            format: PixelFormat::Gray8,
-            t_us: 0,
-            exposure_us: 0,
-        };
-        let frame = ImageFrame::new(meta, &px).unwrap();
+        let frame = ImageFrame::new(grey_meta(w, h), &px).unwrap();
         let mut o = Observation::new(w, h);
         o.set_from_frame(&frame).unwrap();
         // One column of edge pixels at the step (x = 19 or 20), rows 1..h-1.
