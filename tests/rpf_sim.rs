@@ -6,7 +6,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use posestreamer_hal::{Event, EventSource, ImageFrame, StereoFrameSource};
 use posestreamer_sim::{SceneKind, SimConfig, SimRig};
-use posestreamer_tracker::init::{InitConfig, Initialiser};
+use posestreamer_tracker::init::{InitConfig, InitResult, Initialiser};
 use posestreamer_tracker::model::Mesh;
 use posestreamer_tracker::rpf::observation::DEFAULT_FRAME_DENOISE_ABOVE_SIGMA;
 use posestreamer_tracker::rpf::{Observation, Rpf, RpfConfig};
@@ -168,15 +168,21 @@ fn rpf_refines_a_10_degree_rotation_error_scene_b() {
     refines_10_degree_rotation_errors(SceneKind::B);
 }
 
+/// The global initialisation on `s`'s frame from the true centre (standing in for M3D's), and its
+/// rotation (degrees, modulo the cube's symmetry) and centre (metres) errors.
+fn initialise_at_true_centre(s: &Shot) -> (InitResult, f64, f64) {
+    let g = SymmetryGroup::new(Symmetry::Cube);
+    let mut init = Initialiser::new(InitConfig::default(), s.calib, &s.mesh);
+    let r = init.initialise(&s.frame_obs, s.truth.translation.vector);
+    let (e, et) = errors(&g, &r.pose, &s.truth);
+    (r, e, et)
+}
+
 #[test]
 fn initialisation_on_the_first_frames_of_scenes_a_and_b() {
-    let g = SymmetryGroup::new(Symmetry::Cube);
     for scene in [SceneKind::A, SceneKind::B] {
         let s = shot(scene, 0);
-        let mut init = Initialiser::new(InitConfig::default(), s.calib, &s.mesh);
-        // The true centre stands in for M3D's.
-        let r = init.initialise(&s.frame_obs, s.truth.translation.vector);
-        let (e, et) = errors(&g, &r.pose, &s.truth);
+        let (r, e, et) = initialise_at_true_centre(&s);
         println!(
             "{scene:?}: {e:.2}° {:.2} mm (score {:.2}, runner-up {:.2})",
             et * 1e3,
@@ -192,15 +198,12 @@ fn initialisation_on_the_first_frames_of_scenes_a_and_b() {
 /// sides of the cube.
 #[test]
 fn initialisation_on_a_damaged_frame_of_scene_c() {
-    let g = SymmetryGroup::new(Symmetry::Cube);
     let filtered = shot(SceneKind::C, 0);
     let raw = shot_denoised_above(SceneKind::C, 0, f32::INFINITY);
     assert!(filtered.frame_obs.frame_noise_sigma() > DEFAULT_FRAME_DENOISE_ABOVE_SIGMA);
     let mut found = Vec::new();
     for s in [&filtered, &raw] {
-        let mut init = Initialiser::new(InitConfig::default(), s.calib, &s.mesh);
-        let r = init.initialise(&s.frame_obs, s.truth.translation.vector);
-        let (e, et) = errors(&g, &r.pose, &s.truth);
+        let (r, e, et) = initialise_at_true_centre(s);
         println!(
             "{e:.2}° {:.2} mm (score {:.2}), {} edge pixels",
             et * 1e3,

@@ -623,15 +623,14 @@ impl Tracker {
                     // Both eyes judge: the left eye alone can prefer a wrong scale (a Rubik's
                     // cube's 2 × 2 sticker block at 1.5 × the depth fits its edges about as well
                     // as the whole cube), which the right eye's disparity rules out.
-                    let (ray_right, track_right) = if have_right {
-                        (
-                            self.right_eye_cost(&ray.pose),
-                            self.right_eye_cost(&track.pose),
-                        )
-                    } else {
-                        (0.0, 0.0)
-                    };
-                    if ray.valid && ray.score - ray_right > track.score - track_right {
+                    let ray_wins = ray.valid
+                        && if have_right {
+                            ray.score - self.right_eye_cost(&ray.pose)
+                                > track.score - self.right_eye_cost(&track.pose)
+                        } else {
+                            ray.score > track.score
+                        };
+                    if ray_wins {
                         ray
                     } else {
                         track

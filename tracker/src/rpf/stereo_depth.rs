@@ -121,16 +121,16 @@ impl StereoDepth {
         }
     }
 
-    /// Mean truncated distance of `pose`'s edge samples in the right view `right` (pose: object →
-    /// left camera), pixels; `None` when fewer than `min_samples` are visible there. One render.
-    pub fn cost(&mut self, mesh: &Mesh, pose: &Isometry3<f64>, right: &Observation) -> Option<f32> {
-        let c = &self.config;
+    /// Renders `mesh` at `pose` (object → left camera) in the right camera, its region centred on
+    /// the object there; `None` when the pose is not finite and in front of the camera or the
+    /// region does not fit. The samples are then `self.raster.samples()`.
+    fn render_in_right(&mut self, mesh: &Mesh, pose: &Isometry3<f64>) -> Option<()> {
         let t = pose.translation.vector - self.right_centre;
         if !(t.iter().all(|v| v.is_finite()) && t.z > 0.0) {
             return None;
         }
         self.target
-            .set_roi(self.camera.region_around(&t, c.roi_px.max(8)))
+            .set_roi(self.camera.region_around(&t, self.config.roi_px.max(8)))
             .ok()?;
         self.raster.render(
             mesh,
@@ -139,6 +139,14 @@ impl StereoDepth {
             &mut self.target,
             Passes::SCORE,
         );
+        Some(())
+    }
+
+    /// Mean truncated distance of `pose`'s edge samples in the right view `right` (pose: object →
+    /// left camera), pixels; `None` when fewer than `min_samples` are visible there. One render.
+    pub fn cost(&mut self, mesh: &Mesh, pose: &Isometry3<f64>, right: &Observation) -> Option<f32> {
+        self.render_in_right(mesh, pose)?;
+        let c = &self.config;
         let samples = self.raster.samples();
         if samples.len() < c.min_samples {
             return None;
@@ -171,20 +179,8 @@ impl StereoDepth {
             return None;
         }
         let to_right = self.right_centre;
-        let in_right = Isometry3::from_parts(Translation3::from(t - to_right), pose.rotation);
-        self.target
-            .set_roi(
-                self.camera
-                    .region_around(&in_right.translation.vector, c.roi_px.max(8)),
-            )
-            .ok()?;
-        self.raster.render(
-            mesh,
-            &in_right,
-            &self.camera,
-            &mut self.target,
-            Passes::SCORE,
-        );
+        self.render_in_right(mesh, pose)?;
+        let c = &self.config;
         self.points.clear();
         for s in self.raster.samples() {
             if self.points.len() == self.points.capacity() {
