@@ -15,6 +15,7 @@
 //! and scores every grid rotation instead (the exhaustive reference).
 //! [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
 
+pub mod proposal;
 pub mod templates;
 
 use alloc::vec::Vec;

@@ -37,7 +37,12 @@
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
 //! initialisation (flag `REINITIALISED`; one whose pose the observation does not explain is rejected
-//! and retried [`INIT_RETRY_STEPS`] later). A track whose refined pose stays unexplained by the
+//! and retried [`INIT_RETRY_STEPS`] later). M3D finds the object by its motion, so a still object
+//! (a slow start) gives it nothing: while searching, each stereo RGB pair also proposes centres by
+//! stereo depth alone ([`crate::init::proposal`], [`TrackerConfig::stereo_proposals`]), tried after
+//! M3D's centre; an initial pose found at a proposal is refined with both eyes and kept only when
+//! the right eye agrees with it ([`PROPOSAL_MAX_RIGHT_COST_PX`]; without the right eye's
+//! observation, never). A track whose refined pose stays unexplained by the
 //! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
 //! centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
 //! tracked rotation competing with the global search's candidates. A step whose observation is too
@@ -59,6 +64,7 @@ use posestreamer_hal::{Clock, Event, ImageFrame, PoseFlags, PoseSample, StereoCa
 use crate::amq::{Amq, AmqBlend, AmqError};
 use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, StepTiming};
 use crate::challenge::Challengers;
+use crate::init::proposal::{ProposalConfig, Proposer, MAX_PROPOSALS};
 use crate::init::{InitConfig, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
@@ -143,6 +149,9 @@ pub struct TrackerConfig {
     /// How much better a challenger must score to replace the tracked pose, pixels (the scorer's
     /// unit: mean truncated chamfer distance).
     pub challenge_margin_px: f64,
+    /// While searching, an RGB pair proposes initialisation centres by stereo depth alone (see
+    /// [`crate::init::proposal`]), tried after M3D's centre.
+    pub stereo_proposals: bool,
 }
 
 impl Default for TrackerConfig {
@@ -164,6 +173,7 @@ impl Default for TrackerConfig {
             observation_region: true,
             challenge_every_k: 1,
             challenge_margin_px: 0.3,
+            stereo_proposals: true,
         }
     }
 }
@@ -233,13 +243,21 @@ pub const MIN_EVENT_PIXELS: usize = 300;
 /// A window lighting fewer than [`MIN_EVENT_PIXELS`] is observed over up to `2^this` windows back
 /// (slow motion: the object moved little meanwhile, and a full outline beats a fragment).
 pub const EVENT_LOOKBACK_DOUBLINGS: u32 = 3;
-/// Fewest observed edge pixels for the global initialisation to run.
-pub const MIN_INIT_EDGES: usize = 200;
+/// Fewest observed edge pixels for the global initialisation to run. 100, not 200: a small, plain
+/// object on a smooth background shows under 200 frame edge pixels (the L-block's first frame at
+/// 0.45 m: 189), and the initialisation's own score rejects a centre without an object.
+pub const MIN_INIT_EDGES: usize = 100;
 /// After a rejected initialisation, the next attempt comes this many steps later. A global search
 /// costs several event windows of time (the benchmark's initialisations take 19–33 ms), and the
 /// next window's centre is rarely a better one: scene c's occluders held M3D's centre for up to
 /// 0.5 s, and retrying on every step searched 486 times in 4 s.
 pub const INIT_RETRY_STEPS: u32 = 4;
+/// An initial pose found at a stereo proposal (not M3D's centre) is accepted only when the right
+/// eye's mean truncated edge distance at it, after the right eye's depth fix, is at most this,
+/// pixels. Measured on the first frames of 31 simulated sequences: right initial poses 0.5–1.6
+/// px, wrong ones (a wedge turned 120° at 5 cm too far, say) 3–4 px; of the thresholds 2.5, 2, 1.5
+/// and 1, 1 ended best (fewest wrong starts, at the cost of waiting for a later frame).
+pub const PROPOSAL_MAX_RIGHT_COST_PX: f64 = 1.0;
 
 /// Share of the translation velocity and rotation rate a held step (no refinement) keeps.
 pub const HOLD_MOTION_DECAY: f64 = 0.5;
@@ -293,6 +311,10 @@ pub struct Tracker {
     init_wait: u32,
     /// The turns the tracked pose is challenged with.
     challengers: Challengers,
+    /// Centre proposals from a still RGB pair, while searching.
+    proposer: Proposer,
+    /// How far the object's centre lies behind its visible surface, metres (M3D's offset).
+    centre_behind_surface_m: f64,
     /// Steps searched since the track was lost.
     lost_steps: u32,
 }
@@ -357,6 +379,8 @@ impl Tracker {
             init_wait: 0,
             challengers: Challengers::new(mesh),
             lost_steps: 0,
+            proposer: Proposer::new(ProposalConfig::default(), calib),
+            centre_behind_surface_m: m3d_config.centre_depth_offset_m,
         })
     }
 
@@ -409,11 +433,13 @@ impl Tracker {
                 .step_events(input.events_left, input.events_right, input.t_us);
             sc.end(Stage::M3d);
         }
+        let mut frames_loaded = false;
         if let Some((left, right)) = &input.frames {
             if !modules.events || searching || (modules.m3d && out_m3d.centre_cam_m.is_none()) {
                 sc.begin();
                 let f = self.m3d.step_frames(left, right);
                 sc.end(Stage::M3d);
+                frames_loaded = !f.rejected_input;
                 if out_m3d.centre_cam_m.is_none() {
                     out_m3d = f;
                 }
@@ -429,6 +455,39 @@ impl Tracker {
         } else {
             None
         };
+        // While searching, an RGB pair also proposes centres by depth alone (see
+        // `crate::init::proposal`): M3D's centre needs motion, and a still object has none.
+        let mut proposals = [Vector3::zeros(); MAX_PROPOSALS];
+        let n_proposals = if searching && frames_loaded && self.config.stereo_proposals {
+            sc.begin();
+            let (left, right) = self.m3d.frame_pyramids();
+            let level = usize::from(left.len() > 1);
+            let n = self.proposer.propose(
+                &left.level(level),
+                &right.level(level),
+                1 << level,
+                self.model_radius_m,
+                (self.config.m3d.depth_min_m, self.config.m3d.depth_max_m),
+                self.centre_behind_surface_m,
+                &mut proposals,
+            );
+            sc.end(Stage::M3d);
+            n
+        } else {
+            0
+        };
+        // M3D's centre first; then the proposals that are not the same place.
+        let mut init_candidates: heapless::Vec<Vector3<f64>, { MAX_PROPOSALS + 1 }> =
+            heapless::Vec::new();
+        if let Some(c) = init_centre {
+            let _ = init_candidates.push(c);
+        }
+        for p in &proposals[..n_proposals] {
+            let apart = |c: &Vector3<f64>| (c - p).norm() > 2.0 * self.model_radius_m;
+            if init_candidates.iter().all(apart) {
+                let _ = init_candidates.push(*p);
+            }
+        }
         // Where this step's renders can land: the observation is only computed there.
         let predicted_centre = self.pose.translation.vector + self.velocity;
         let centre_in = if modules.m3d {
@@ -473,10 +532,11 @@ impl Tracker {
         // region term reads (event edges cover the whole image).
         let square = |px: u32| if use_frame || !modules.events { px } else { 0 };
         let region = if searching {
-            self.observation_region(&[RegionSource::at(
-                init_centre,
-                square(self.config.init.roi_px),
-            )])
+            let mut sources = [RegionSource::at(None, 0); MAX_PROPOSALS + 1];
+            for (s, c) in sources.iter_mut().zip(&init_candidates) {
+                *s = RegionSource::at(Some(*c), square(self.config.init.roi_px));
+            }
+            self.observation_region(&sources)
         } else {
             self.observation_region(&[RegionSource::at(
                 Some(predicted_centre),
@@ -487,12 +547,15 @@ impl Tracker {
         // The right eye's observation, for the depth search: around the same centre seen from the
         // right camera, over the search's depth range.
         let right_region = self.config.observation_region.then(|| {
-            let c = if searching {
-                init_centre
+            if searching {
+                let mut sources = [RegionSource::at(None, 0); MAX_PROPOSALS + 1];
+                for (s, c) in sources.iter_mut().zip(&init_candidates) {
+                    *s = self.stereo_region_source(Some(*c));
+                }
+                self.observation_region(&sources)
             } else {
-                Some(predicted_centre)
-            };
-            self.observation_region(&[self.stereo_region_source(c)])
+                self.observation_region(&[self.stereo_region_source(Some(predicted_centre))])
+            }
         });
         if modules.events && !use_frame {
             have_obs = event_edges.is_some();
@@ -528,22 +591,56 @@ impl Tracker {
         sc.end(Stage::Events);
 
         let result = if searching {
-            match init_centre {
-                Some(c)
-                    if have_obs
-                        && self.obs.edge_count() >= MIN_INIT_EDGES
-                        && self.init_wait == 0 =>
-                {
-                    sc.begin();
-                    // After a loss, the last tracked rotation is one more candidate.
-                    let prior = (self.reinit_count > 0).then_some(self.pose.rotation);
-                    let r = self.init.initialise_with_prior(&self.obs, c, prior);
-                    sc.end(Stage::Rpf);
-                    // An initial pose that leaves the observation unexplained (a centre on the
-                    // background, say) is no pose: keep searching.
-                    let max_cost =
-                        INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
-                    if r.valid && r.score > -max_cost {
+            if !init_candidates.is_empty()
+                && have_obs
+                && self.obs.edge_count() >= MIN_INIT_EDGES
+                && self.init_wait == 0
+            {
+                sc.begin();
+                // After a loss, the last tracked rotation is one more candidate.
+                let prior = (self.reinit_count > 0).then_some(self.pose.rotation);
+                // An initial pose that leaves the observation unexplained (a centre on the
+                // background, say) is no pose: the next candidate is tried, then the search goes on.
+                let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
+                let mut found = None;
+                for (i, &c) in init_candidates.iter().enumerate() {
+                    let mut r = self.init.initialise_with_prior(&self.obs, c, prior);
+                    let proposed = i > 0 || init_centre.is_none();
+                    if proposed && have_right && r.valid {
+                        // A still object's outline fits a wrong rotation at a wrong depth about
+                        // as well (one eye reads depth from size): refine with both eyes, then
+                        // demand that the right eye agrees closely.
+                        let right = Some(&self.obs_right);
+                        let t = self.refine_only.step_stereo(
+                            &self.obs,
+                            right,
+                            r.pose.translation.vector,
+                            r.pose.rotation,
+                        );
+                        if t.valid {
+                            r.pose = t.pose;
+                            r.score = t.score;
+                        }
+                    }
+                    if !(r.valid && r.score > -max_cost) {
+                        continue;
+                    }
+                    if proposed {
+                        let fixed = if have_right {
+                            self.right_eye_depth(r.pose)
+                        } else {
+                            r.pose
+                        };
+                        if !have_right || self.right_eye_cost(&fixed) > PROPOSAL_MAX_RIGHT_COST_PX {
+                            continue;
+                        }
+                    }
+                    found = Some(r);
+                    break;
+                }
+                sc.end(Stage::Rpf);
+                match found {
+                    Some(r) => {
                         self.pose = if have_right {
                             self.right_eye_depth(r.pose)
                         } else {
@@ -559,16 +656,13 @@ impl Tracker {
                         self.reinit_count += 1;
                         initialised = true;
                         flags.insert(PoseFlags::REINITIALISED);
-                    } else {
-                        self.init_wait = INIT_RETRY_STEPS.saturating_sub(1);
                     }
-                    None
+                    None => self.init_wait = INIT_RETRY_STEPS.saturating_sub(1),
                 }
-                _ => {
-                    self.init_wait = self.init_wait.saturating_sub(1);
-                    None
-                }
+            } else {
+                self.init_wait = self.init_wait.saturating_sub(1);
             }
+            None
         } else {
             // AMQ: pivot from the history, seeded with a constant-rate prediction.
             sc.begin();

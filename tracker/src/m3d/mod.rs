@@ -618,6 +618,12 @@ impl M3d {
         self.engine.step(t, t_us, None)
     }
 
+    /// The pyramids (left, right) of the last RGB pair that [`M3d::step_frames`] loaded.
+    pub fn frame_pyramids(&self) -> (&Pyramid, &Pyramid) {
+        let t = &self.frames;
+        (&t.left[t.cur], &t.right[t.cur])
+    }
+
     /// The current event frame of one camera (signed counts, time surface, tracking image), for the
     /// Ray Pose Filter to score against.
     pub fn event_frame(&self, side: Side) -> EventFrameView<'_> {

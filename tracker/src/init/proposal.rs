@@ -1,0 +1,408 @@
+//! Where an object might be before anything has moved: centre proposals from one stereo RGB pair.
+//!
+//! M3D finds the object by its motion, so it has nothing to offer while the object is still (the
+//! first frames of a sequence, a slow start): every feature moves alike and its cluster is the whole
+//! scene, the background included. The stereo pair alone still separates the object from what is
+//! behind it, by depth:
+//! 1. block matching: the image is cut into `block`² blocks (of the pyramid level given); each
+//!    textured block is matched along its row in the right image over the disparity range of the
+//!    depth range (sum of absolute differences, sub-pixel by a parabola through the minimum), and
+//!    kept when the best match is clearly better than any other (`uniqueness`);
+//! 2. each kept block is a 3D point (left camera frame);
+//! 3. a point's support is the number of points within the object's diameter, less the number
+//!    between one and two diameters: an object hanging in front of the scene has support and an
+//!    empty shell (what is around it is far behind), a wall, a table or a textured background has
+//!    points all around;
+//! 4. the best-supported points, at least two diameters apart, are the proposals: the mean of the
+//!    points within a diameter, pushed back along its ray by the caller's surface-to-centre depth
+//!    (the matched blocks lie on the surface facing the camera).
+//!
+//! Proposals are hypotheses: the initialisation's own score decides whether one holds an object.
+//! The work is bounded by the image size and the disparity range; nothing is allocated after
+//! [`Proposer::new`].
+
+use alloc::vec::Vec;
+
+use nalgebra::Vector3;
+use posestreamer_hal::StereoCalib;
+
+use crate::m3d::image::GrayView;
+
+/// Most proposals one pair yields.
+pub const MAX_PROPOSALS: usize = 3;
+
+/// Configuration of the proposals.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProposalConfig {
+    /// Block side, pixels of the level matched.
+    pub block: usize,
+    /// Blocks whose mean absolute horizontal gradient is below this are not matched (grey levels
+    /// per pixel): a uniform block matches anywhere.
+    pub min_texture: f32,
+    /// A block is kept when its best cost is below this fraction of the best cost at any
+    /// disparity more than one pixel away.
+    pub uniqueness: f32,
+    /// Fewest points within a diameter for a proposal.
+    pub min_support: usize,
+}
+
+impl Default for ProposalConfig {
+    fn default() -> Self {
+        Self {
+            block: 4,
+            min_texture: 3.0,
+            uniqueness: 0.7,
+            min_support: 4,
+        }
+    }
+}
+
+/// Centre proposals from a stereo pair, sized once for an image size.
+pub struct Proposer {
+    config: ProposalConfig,
+    calib: StereoCalib,
+    /// The matched blocks as points, left camera frame, metres.
+    points: Vec<Vector3<f64>>,
+    /// Per point: its support (see the module docs).
+    support: Vec<i32>,
+    /// Per point: already within two diameters of a proposal.
+    taken: Vec<bool>,
+    /// One block's matching cost per disparity.
+    costs: Vec<u32>,
+}
+
+impl Proposer {
+    /// Buffers for the blocks of a `calib.width × calib.height` image (at most one point per block
+    /// of the finest level).
+    pub fn new(config: ProposalConfig, calib: StereoCalib) -> Self {
+        let block = config.block.max(2);
+        let n = (calib.width as usize).div_ceil(block) * (calib.height as usize).div_ceil(block);
+        Self {
+            config: ProposalConfig { block, ..config },
+            calib,
+            points: Vec::with_capacity(n),
+            support: Vec::with_capacity(n),
+            taken: Vec::with_capacity(n),
+            costs: alloc::vec![0; calib.width as usize + 1],
+        }
+    }
+
+    /// The points of the last [`Proposer::propose`], left camera frame, metres.
+    pub fn points(&self) -> &[Vector3<f64>] {
+        &self.points
+    }
+
+    /// Proposals (left camera frame, metres, best first) for an object of `radius_m` (the largest
+    /// distance of its surface from its centre) between `depth_m.0` and `depth_m.1`, from a left /
+    /// right pair of one rectified level whose pixels are `scale` image pixels wide (1 = full
+    /// resolution, 2 = the first pyramid level, ...). `behind_surface_m`: how far the centre lies
+    /// behind the visible surface, metres. Returns how many were written to `out`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn propose(
+        &mut self,
+        left: &GrayView<'_>,
+        right: &GrayView<'_>,
+        scale: u32,
+        radius_m: f64,
+        depth_m: (f64, f64),
+        behind_surface_m: f64,
+        out: &mut [Vector3<f64>; MAX_PROPOSALS],
+    ) -> usize {
+        self.points.clear();
+        if left.width != right.width || left.height != right.height || radius_m <= 0.0 {
+            return 0;
+        }
+        self.match_blocks(left, right, f64::from(scale.max(1)), depth_m);
+        let diameter = 2.0 * radius_m;
+        let (d2, shell2) = (diameter * diameter, 4.0 * diameter * diameter);
+        self.support.clear();
+        for p in &self.points {
+            let (mut inner, mut shell) = (0i32, 0i32);
+            for q in &self.points {
+                let e = (p - q).norm_squared();
+                if e <= d2 {
+                    inner += 1;
+                } else if e <= shell2 {
+                    shell += 1;
+                }
+            }
+            self.support
+                .push(if inner as usize >= self.config.min_support {
+                    inner - shell
+                } else {
+                    i32::MIN
+                });
+        }
+        self.taken.clear();
+        self.taken.resize(self.points.len(), false);
+        let mut count = 0;
+        while count < MAX_PROPOSALS {
+            let best = (0..self.points.len())
+                .filter(|&i| !self.taken[i] && self.support[i] > 0)
+                .max_by_key(|&i| (self.support[i], core::cmp::Reverse(i)));
+            let Some(i) = best else { break };
+            let p = self.points[i];
+            let (mut sum, mut n) = (Vector3::zeros(), 0.0);
+            for (q, taken) in self.points.iter().zip(self.taken.iter_mut()) {
+                let e = (p - q).norm_squared();
+                if e <= d2 {
+                    sum += q;
+                    n += 1.0;
+                }
+                if e <= shell2 {
+                    *taken = true;
+                }
+            }
+            let surface: Vector3<f64> = sum / n;
+            out[count] = surface * ((surface.norm() + behind_surface_m) / surface.norm());
+            count += 1;
+        }
+        count
+    }
+
+    /// Step 1 and 2 of the module docs: one point per textured, uniquely matched block.
+    fn match_blocks(
+        &mut self,
+        left: &GrayView<'_>,
+        right: &GrayView<'_>,
+        scale: f64,
+        depth_m: (f64, f64),
+    ) {
+        let c = &self.calib;
+        let (w, h, b) = (left.width, left.height, self.config.block);
+        if w < b || h < b || c.fx <= 0.0 || c.baseline_m <= 0.0 {
+            return;
+        }
+        // Disparity range in the level's pixels.
+        let fb = c.fx * c.baseline_m / scale;
+        let d_lo = libm::floor(fb / depth_m.1.max(1e-3)).max(1.0) as usize;
+        let d_hi = libm::ceil(fb / depth_m.0.max(1e-3)) as usize;
+        let min_grad = (self.config.min_texture * (b * (b - 1)) as f32) as u32;
+        for by in 0..h / b {
+            for bx in 0..w / b {
+                let (x0, y0) = (bx * b, by * b);
+                let mut grad = 0u32;
+                for y in y0..y0 + b {
+                    let r = block_row(left, y, x0, b);
+                    grad += r
+                        .windows(2)
+                        .map(|p| u32::from(p[0].abs_diff(p[1])))
+                        .sum::<u32>();
+                }
+                if grad < min_grad || x0 < d_lo {
+                    continue;
+                }
+                let top = d_hi.min(x0);
+                let costs = &mut self.costs[..=top - d_lo];
+                for (k, cost) in costs.iter_mut().enumerate() {
+                    let d = d_lo + k;
+                    *cost = (y0..y0 + b)
+                        .map(|y| {
+                            let (l, r) =
+                                (block_row(left, y, x0, b), block_row(right, y, x0 - d, b));
+                            l.iter()
+                                .zip(r)
+                                .map(|(p, q)| u32::from(p.abs_diff(*q)))
+                                .sum::<u32>()
+                        })
+                        .sum();
+                }
+                let Some((k, &best)) = costs.iter().enumerate().min_by_key(|&(k, &c)| (c, k))
+                else {
+                    continue;
+                };
+                let runner_up = costs
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j + 1 < k || j > k + 1)
+                    .map(|(_, &c)| c)
+                    .min()
+                    .unwrap_or(u32::MAX);
+                // A minimum at the end of the range may lie beyond it.
+                if k == 0
+                    || k + 1 == costs.len()
+                    || best as f32 >= self.config.uniqueness * runner_up as f32
+                {
+                    continue;
+                }
+                let (cm, c0, cp) = (
+                    f64::from(costs[k - 1]),
+                    f64::from(best),
+                    f64::from(costs[k + 1]),
+                );
+                let denom = cm - 2.0 * c0 + cp;
+                let sub = if denom > 0.0 {
+                    (0.5 * (cm - cp) / denom).clamp(-0.5, 0.5)
+                } else {
+                    0.0
+                };
+                let disparity = ((d_lo + k) as f64 + sub) * scale;
+                let z = c.fx * c.baseline_m / disparity;
+                // The block's centre in image pixels: level pixel i covers image pixels
+                // scale·i .. scale·(i + 1), so its centre is at scale·(i + ½) − ½.
+                let u = scale * (x0 as f64 + 0.5 * b as f64) - 0.5;
+                let v = scale * (y0 as f64 + 0.5 * b as f64) - 0.5;
+                self.points.push(Vector3::new(
+                    (u - c.cx) * z / c.fx,
+                    (v - c.cy) * z / c.fy,
+                    z,
+                ));
+            }
+        }
+    }
+}
+
+/// `len` pixels of row `y` of `img` from column `x`.
+fn block_row<'a>(img: &GrayView<'a>, y: usize, x: usize, len: usize) -> &'a [u8] {
+    &img.data[y * img.width + x..][..len]
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::rng::Rng;
+    use alloc::vec;
+
+    const CALIB: StereoCalib = posestreamer_sim::DEFAULT_CALIB;
+    /// The cube's radius (57 mm side), metres.
+    const RADIUS_M: f64 = 0.0494;
+
+    /// A texture of 2 × 2-pixel cells of seeded random grey levels, 0 outside `0..size`.
+    struct Texture {
+        size: (usize, usize),
+        cells: Vec<u8>,
+    }
+
+    impl Texture {
+        fn new(size: (usize, usize), seed: u64) -> Self {
+            let mut rng = Rng::new(seed);
+            let n = size.0.div_ceil(2) * size.1.div_ceil(2);
+            let cells = (0..n).map(|_| (rng.next_u32() >> 24) as u8).collect();
+            Self { size, cells }
+        }
+
+        fn at(&self, x: i64, y: i64) -> u8 {
+            if x < 0 || y < 0 || x as usize >= self.size.0 || y as usize >= self.size.1 {
+                return 0;
+            }
+            self.cells[(y as usize / 2) * self.size.0.div_ceil(2) + x as usize / 2]
+        }
+    }
+
+    /// A rectified pair: a textured wall at disparity `wall_px` (none: no wall, black), and
+    /// optionally a textured square of `side` pixels with its top-left corner at `at` in the left
+    /// image, at disparity `object_px`.
+    fn pair(wall_px: Option<i64>, object: Option<((i64, i64), i64, i64)>) -> (Vec<u8>, Vec<u8>) {
+        let (w, h) = (CALIB.width as usize, CALIB.height as usize);
+        let wall = Texture::new((w + 64, h), 1);
+        let face = Texture::new((64, 64), 2);
+        let (mut left, mut right) = (vec![0u8; w * h], vec![0u8; w * h]);
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let i = y as usize * w + x as usize;
+                for (img, shift) in [(&mut left, 0), (&mut right, 1)] {
+                    let mut v = wall_px.map_or(0, |d| wall.at(x + shift * d, y));
+                    if let Some(((x0, y0), side, d)) = object {
+                        let xo = x + shift * d - x0;
+                        if (0..side).contains(&xo) && (0..side).contains(&(y - y0)) {
+                            v = face.at(xo, y - y0);
+                        }
+                    }
+                    img[i] = v;
+                }
+            }
+        }
+        (left, right)
+    }
+
+    /// 2 × 2 means: the first pyramid level.
+    fn halve(img: &[u8]) -> Vec<u8> {
+        let (w, h) = (CALIB.width as usize, CALIB.height as usize);
+        let mut out = vec![0u8; (w / 2) * (h / 2)];
+        for y in 0..h / 2 {
+            for x in 0..w / 2 {
+                let s: u32 = [(0, 0), (1, 0), (0, 1), (1, 1)]
+                    .iter()
+                    .map(|(dx, dy)| u32::from(img[(2 * y + dy) * w + 2 * x + dx]))
+                    .sum();
+                out[y * (w / 2) + x] = ((s + 2) / 4) as u8;
+            }
+        }
+        out
+    }
+
+    fn propose(left: &[u8], right: &[u8], scale: u32) -> Vec<Vector3<f64>> {
+        let (w, h) = (
+            CALIB.width as usize / scale as usize,
+            CALIB.height as usize / scale as usize,
+        );
+        let view = |data| GrayView {
+            width: w,
+            height: h,
+            data,
+        };
+        let mut p = Proposer::new(ProposalConfig::default(), CALIB);
+        let mut out = [Vector3::zeros(); MAX_PROPOSALS];
+        let n = p.propose(
+            &view(left),
+            &view(right),
+            scale,
+            RADIUS_M,
+            (0.1, 5.0),
+            0.0,
+            &mut out,
+        );
+        out[..n].to_vec()
+    }
+
+    #[test]
+    fn an_object_in_front_of_a_wall_is_the_first_proposal() {
+        // Wall at 2 m (disparity 15 px), a 34 px square at 0.5 m (60 px) centred on (190, 120).
+        let fb = CALIB.fx * CALIB.baseline_m;
+        let (left, right) = pair(Some(15), Some(((173, 103), 34, 60)));
+        let z = fb / 60.0;
+        let truth = Vector3::new(
+            (189.5 - CALIB.cx) * z / CALIB.fx,
+            (119.5 - CALIB.cy) * z / CALIB.fy,
+            z,
+        );
+        for scale in [1, 2] {
+            let (l, r) = if scale == 1 {
+                (left.clone(), right.clone())
+            } else {
+                (halve(&left), halve(&right))
+            };
+            let found = propose(&l, &r, scale);
+            assert!(!found.is_empty(), "scale {scale}: no proposal");
+            let e = found[0] - truth;
+            assert!(
+                e.xy().norm() < 0.01 && e.z.abs() < 0.01,
+                "scale {scale}: first proposal {:?} is {:?} from the square's centre",
+                found[0],
+                e
+            );
+        }
+    }
+
+    #[test]
+    fn a_wall_alone_proposes_nothing() {
+        let (left, right) = pair(Some(15), None);
+        let found = propose(&halve(&left), &halve(&right), 2);
+        assert!(found.is_empty(), "a bare wall proposed {found:?}");
+    }
+
+    #[test]
+    fn untextured_images_match_no_block() {
+        let (w, h) = (CALIB.width as usize, CALIB.height as usize);
+        let grey = vec![128u8; w * h];
+        let view = GrayView {
+            width: w,
+            height: h,
+            data: &grey,
+        };
+        let mut p = Proposer::new(ProposalConfig::default(), CALIB);
+        let mut out = [Vector3::zeros(); MAX_PROPOSALS];
+        let n = p.propose(&view, &view, 1, RADIUS_M, (0.1, 5.0), 0.0, &mut out);
+        assert_eq!((n, p.points().len()), (0, 0));
+    }
+}
