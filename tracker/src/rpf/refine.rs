@@ -136,23 +136,8 @@ fn accumulate(
         f64::from(jp.z),
     );
     let wf = f64::from(w) * scale;
-    // The upper triangle only (`mirror_lower` completes `h` once per system): the same products in
-    // the same order as the full outer product, so the sums are bit-identical to it.
-    for c in 0..6 {
-        for r in 0..=c {
-            h[(r, c)] += j[r] * j[c] * wf;
-        }
-    }
+    *h += (j * j.transpose()) * wf;
     *b += j * (wf * f64::from(d));
-}
-
-/// Copies the upper triangle that [`accumulate`] fills into the lower one.
-fn mirror_lower(h: &mut Matrix6<f64>) {
-    for c in 0..6 {
-        for r in 0..c {
-            h[(c, r)] = h[(r, c)];
-        }
-    }
 }
 
 /// Renders at `pose` and builds the normal equations.
@@ -275,7 +260,6 @@ fn linearise(
             accumulate(&mut h, &mut b, camera, q, q + t, g, d, inv_m);
         }
     }
-    mirror_lower(&mut h);
     System {
         h,
         b,
