@@ -10,12 +10,14 @@
 //!    kept when the best match is clearly better than any other (`uniqueness`);
 //! 2. each kept block is a 3D point (left camera frame);
 //! 3. a point's support is the number of points within the object's diameter, less the number
-//!    between one and two diameters: an object hanging in front of the scene has support and an
-//!    empty shell (what is around it is far behind), a wall, a table or a textured background has
-//!    points all around;
-//! 4. the best-supported points, at least two diameters apart, are the proposals: the mean of the
-//!    points within a diameter, pushed back along its ray by the caller's surface-to-centre depth
-//!    (the matched blocks lie on the surface facing the camera).
+//!    between one and two diameters at its own depth (within a radius of it, plus the depth error
+//!    of one pixel of disparity): an object hanging
+//!    in front of the scene has support and an empty shell (what is around it is far behind, or,
+//!    an occluder, well in front), a wall, a table or a textured background has points all around;
+//! 4. the best-supported points are the proposals, each taking the points around it at its own
+//!    depth (so that the next is two diameters away, or at another depth): the mean of the points
+//!    within a diameter, pushed back along its ray by the caller's surface-to-centre depth (the
+//!    matched blocks lie on the surface facing the camera).
 //!
 //! Proposals are hypotheses: the initialisation's own score decides whether one holds an object.
 //! The work is bounded by the image size and the disparity range; nothing is allocated after
@@ -114,6 +116,13 @@ impl Proposer {
         }
         self.match_blocks(left, right, f64::from(scale.max(1)), depth_m);
         let diameter = 2.0 * radius_m;
+        // At its own depth: within a radius, widened by the depth error of one pixel of disparity
+        // at the level matched (a far wall's points scatter in depth by more than an object's size).
+        let depth_px_m = f64::from(scale.max(1)) / (self.calib.fx * self.calib.baseline_m);
+        let same_depth = |p: &Vector3<f64>, q: &Vector3<f64>| {
+            let z = p.z.max(q.z);
+            (q.z - p.z).abs() <= radius_m + z * z * depth_px_m
+        };
         let (d2, shell2) = (diameter * diameter, 4.0 * diameter * diameter);
         self.support.clear();
         for p in &self.points {
@@ -122,7 +131,7 @@ impl Proposer {
                 let e = (p - q).norm_squared();
                 if e <= d2 {
                     inner += 1;
-                } else if e <= shell2 {
+                } else if e <= shell2 && same_depth(p, q) {
                     shell += 1;
                 }
             }
@@ -149,7 +158,7 @@ impl Proposer {
                     sum += q;
                     n += 1.0;
                 }
-                if e <= shell2 {
+                if e <= d2 || (e <= shell2 && same_depth(&p, q)) {
                     *taken = true;
                 }
             }
@@ -289,23 +298,35 @@ mod test {
         }
     }
 
-    /// A rectified pair: a textured wall at disparity `wall_px` (none: no wall, black), and
-    /// optionally a textured square of `side` pixels with its top-left corner at `at` in the left
-    /// image, at disparity `object_px`.
-    fn pair(wall_px: Option<i64>, object: Option<((i64, i64), i64, i64)>) -> (Vec<u8>, Vec<u8>) {
+    /// A textured rectangle of a rectified pair: its top-left corner in the left image, its size
+    /// and its disparity, pixels.
+    struct Patch {
+        at: (i64, i64),
+        size: (i64, i64),
+        disparity: i64,
+    }
+
+    /// A rectified pair: a textured wall at disparity `wall_px` (none: no wall, black) and the
+    /// `patches`, each with its own texture, a later one drawn over an earlier one (nearer).
+    fn pair(wall_px: Option<i64>, patches: &[Patch]) -> (Vec<u8>, Vec<u8>) {
         let (w, h) = (CALIB.width as usize, CALIB.height as usize);
         let wall = Texture::new((w + 64, h), 1);
-        let face = Texture::new((64, 64), 2);
+        let faces: Vec<Texture> = (0..patches.len())
+            .map(|k| {
+                let (pw, ph) = patches[k].size;
+                Texture::new((pw as usize, ph as usize), 2 + k as u64)
+            })
+            .collect();
         let (mut left, mut right) = (vec![0u8; w * h], vec![0u8; w * h]);
         for y in 0..h as i64 {
             for x in 0..w as i64 {
                 let i = y as usize * w + x as usize;
                 for (img, shift) in [(&mut left, 0), (&mut right, 1)] {
                     let mut v = wall_px.map_or(0, |d| wall.at(x + shift * d, y));
-                    if let Some(((x0, y0), side, d)) = object {
-                        let xo = x + shift * d - x0;
-                        if (0..side).contains(&xo) && (0..side).contains(&(y - y0)) {
-                            v = face.at(xo, y - y0);
+                    for (p, face) in patches.iter().zip(&faces) {
+                        let (xo, yo) = (x + shift * p.disparity - p.at.0, y - p.at.1);
+                        if (0..p.size.0).contains(&xo) && (0..p.size.1).contains(&yo) {
+                            v = face.at(xo, yo);
                         }
                     }
                     img[i] = v;
@@ -313,6 +334,23 @@ mod test {
             }
         }
         (left, right)
+    }
+
+    /// The centre of the 34 px square at 0.5 m (disparity 60 px) of the tests, centred on (190,
+    /// 120), and the square.
+    fn square_at_half_a_metre() -> (Vector3<f64>, Patch) {
+        let z = CALIB.fx * CALIB.baseline_m / 60.0;
+        let centre = Vector3::new(
+            (189.5 - CALIB.cx) * z / CALIB.fx,
+            (119.5 - CALIB.cy) * z / CALIB.fy,
+            z,
+        );
+        let square = Patch {
+            at: (173, 103),
+            size: (34, 34),
+            disparity: 60,
+        };
+        (centre, square)
     }
 
     /// 2 × 2 means: the first pyramid level.
@@ -357,15 +395,9 @@ mod test {
 
     #[test]
     fn an_object_in_front_of_a_wall_is_the_first_proposal() {
-        // Wall at 2 m (disparity 15 px), a 34 px square at 0.5 m (60 px) centred on (190, 120).
-        let fb = CALIB.fx * CALIB.baseline_m;
-        let (left, right) = pair(Some(15), Some(((173, 103), 34, 60)));
-        let z = fb / 60.0;
-        let truth = Vector3::new(
-            (189.5 - CALIB.cx) * z / CALIB.fx,
-            (119.5 - CALIB.cy) * z / CALIB.fy,
-            z,
-        );
+        // Wall at 2 m (disparity 15 px), the square at 0.5 m.
+        let (truth, square) = square_at_half_a_metre();
+        let (left, right) = pair(Some(15), &[square]);
         for scale in [1, 2] {
             let (l, r) = if scale == 1 {
                 (left.clone(), right.clone())
@@ -385,8 +417,28 @@ mod test {
     }
 
     #[test]
+    fn an_occluder_beside_the_object_does_not_hide_its_proposal() {
+        // Scene c: a bar 15 cm nearer than the object, 3 cm beside it (within two diameters):
+        // what is around a point only counts against it at the point's own depth.
+        let (truth, square) = square_at_half_a_metre();
+        let bar = Patch {
+            at: (224, 60),
+            size: (14, 130),
+            disparity: 86,
+        };
+        let (left, right) = pair(Some(15), &[square, bar]);
+        let found = propose(&halve(&left), &halve(&right), 2);
+        let near =
+            |p: &Vector3<f64>| (p - truth).xy().norm() < 0.01 && (p.z - truth.z).abs() < 0.01;
+        assert!(
+            found.iter().any(near),
+            "no proposal at the square's centre {truth:?}: {found:?}"
+        );
+    }
+
+    #[test]
     fn a_wall_alone_proposes_nothing() {
-        let (left, right) = pair(Some(15), None);
+        let (left, right) = pair(Some(15), &[]);
         let found = propose(&halve(&left), &halve(&right), 2);
         assert!(found.is_empty(), "a bare wall proposed {found:?}");
     }
