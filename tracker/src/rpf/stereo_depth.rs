@@ -148,21 +148,7 @@ impl StereoDepth {
     /// Mean truncated distance of `pose`'s edge samples in the right view `right` (pose: object →
     /// left camera), pixels; `None` when fewer than `min_samples` are visible there. One render.
     pub fn cost(&mut self, mesh: &Mesh, pose: &Isometry3<f64>, right: &Observation) -> Option<f32> {
-        self.render_in_right(mesh, pose)?;
-        let c = &self.config;
-        let samples = self.raster.samples();
-        if samples.len() < c.min_samples {
-            return None;
-        }
-        let sum: f32 = samples
-            .iter()
-            .map(|s| {
-                right
-                    .sample_bilinear(s.uv[0], s.uv[1])
-                    .map_or(c.truncation_px, |(d, _)| d.min(c.truncation_px))
-            })
-            .sum();
-        Some(sum / samples.len() as f32)
+        self.trimmed_cost(mesh, pose, right, 1.0)
     }
 
     /// As [`StereoDepth::cost`], the mean over the best `keep` share of the samples only (see
