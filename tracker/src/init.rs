@@ -148,8 +148,6 @@ pub struct Initialiser<S: Scorer = ChamferScorer> {
     templates: Option<EdgeTemplates>,
     /// Template candidates of the last initialisation: (template cost, grid index), best first.
     rescore: Vec<(f32, usize)>,
-    /// Per-sample distances of [`Initialiser::trimmed_chamfer`].
-    costs: Vec<f32>,
     /// Rotation of the template frame into the camera frame at the last initialisation.
     view: UnitQuaternion<f64>,
     /// The grid index the next [`Initialiser::scan_turn`] slice starts at.
@@ -243,7 +241,6 @@ impl<S: Scorer> Initialiser<S> {
             obs_points: Vec::with_capacity(crate::rpf::score::MAX_REGION_POINTS),
             templates,
             rescore: Vec::with_capacity(MAX_RESCORE),
-            costs: Vec::with_capacity(config.max_edge_samples.max(1)),
             view: UnitQuaternion::identity(),
             scan_next: 0,
             scan_best: None,
@@ -327,50 +324,6 @@ impl<S: Scorer> Initialiser<S> {
             obs,
             pose,
         )
-    }
-
-    /// Trimmed mean truncated chamfer distance of `pose`'s edge samples in `obs` (see
-    /// [`crate::rpf::score::trimmed_mean`]: the best `keep` share), pixels; `None` when the pose is
-    /// not in front of the camera or shows no edges. Creases read the mean either side along their
-    /// normal, as the scorer's chamfer does; the region term is left out (an occluder's edges beside
-    /// the object are not the pose's fault). One render.
-    pub fn trimmed_chamfer(
-        &mut self,
-        obs: &Observation,
-        pose: &Isometry3<f64>,
-        keep: f32,
-    ) -> Option<f32> {
-        let t = pose.translation.vector;
-        if !(t.iter().all(|c| c.is_finite()) && t.z > f64::from(self.raster.near_m)) {
-            return None;
-        }
-        let roi = self.camera.region_around(&t, self.config.roi_px);
-        self.target.set_roi(roi).ok()?;
-        self.raster.render(
-            &self.mesh,
-            pose,
-            &self.camera,
-            &mut self.target,
-            crate::raster::Passes::SCORE,
-        );
-        let tau = self.config.truncation_px;
-        let h = self.config.crease_spread_px.max(0.0);
-        let at = |u: f32, v: f32| {
-            obs.distance_at(crate::raster::round_px(u), crate::raster::round_px(v))
-                .unwrap_or(tau)
-                .min(tau)
-        };
-        self.costs.clear();
-        for s in self.raster.samples() {
-            let [u, v] = s.uv;
-            let [nx, ny] = s.normal;
-            self.costs.push(if s.silhouette || h == 0.0 {
-                at(u, v)
-            } else {
-                0.5 * (at(u + h * nx, v + h * ny) + at(u - h * nx, v - h * ny))
-            });
-        }
-        crate::rpf::score::trimmed_mean(&mut self.costs, keep)
     }
 
     /// Searches the rotation at centre `centre_cam_m` (left camera frame, metres) that best explains `obs`.

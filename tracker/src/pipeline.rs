@@ -41,9 +41,8 @@
 //! (a slow start) gives it nothing: while searching, each stereo RGB pair also proposes centres by
 //! stereo depth alone ([`crate::init::proposal`], [`TrackerConfig::stereo_proposals`]), tried after
 //! M3D's centre; an initial pose found at a proposal is refined with both eyes and kept only when
-//! the right eye agrees with it ([`PROPOSAL_MAX_RIGHT_COST_PX`]) or both eyes find most of its
-//! edges ([`PROPOSAL_TRIMMED_KEEP`]: robust to an occluder); without the right eye's observation,
-//! never. A track whose refined pose stays unexplained by the
+//! the right eye agrees with it ([`PROPOSAL_MAX_RIGHT_COST_PX`]; without the right eye's
+//! observation, never). A track whose refined pose stays unexplained by the
 //! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
 //! centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
 //! tracked rotation competing with the global search's candidates. A step whose observation is too
@@ -259,16 +258,6 @@ pub const INIT_RETRY_STEPS: u32 = 4;
 /// px, wrong ones (a wedge turned 120° at 5 cm too far, say) 3–4 px; of the thresholds 2.5, 2, 1.5
 /// and 1, 1 ended best (fewest wrong starts, at the cost of waiting for a later frame).
 pub const PROPOSAL_MAX_RIGHT_COST_PX: f64 = 1.0;
-/// An initial pose found at a stereo proposal is also accepted when the trimmed mean truncated
-/// edge distance (the best [`PROPOSAL_TRIMMED_KEEP`] share of its edge samples) is at most
-/// [`PROPOSAL_TRIMMED_MAX_PX`] in both eyes, whatever its score: two views that each find most of
-/// the model's edges where the pose puts them hold it even when an occluder hides the rest or
-/// clutter beside it costs the score's region term (scene c: a still cube between two moving bars
-/// scores −5 at its true pose, its chamfer 0.3 px). Measured on 15 simulated sequences (cube a, b,
-/// c; L-block and wedge): keep 0.5–0.7 with 0.6–0.8 px end alike; 1.0 px accepted wrong starts.
-pub const PROPOSAL_TRIMMED_KEEP: f32 = 0.6;
-/// See [`PROPOSAL_TRIMMED_KEEP`], pixels.
-pub const PROPOSAL_TRIMMED_MAX_PX: f32 = 0.7;
 
 /// Share of the translation velocity and rotation rate a held step (no refinement) keeps.
 pub const HOLD_MOTION_DECAY: f64 = 0.5;
@@ -633,7 +622,7 @@ impl Tracker {
                             r.score = t.score;
                         }
                     }
-                    if !(r.valid && (proposed || r.score > -max_cost)) {
+                    if !(r.valid && r.score > -max_cost) {
                         continue;
                     }
                     if proposed {
@@ -642,27 +631,7 @@ impl Tracker {
                         } else {
                             r.pose
                         };
-                        if !have_right {
-                            continue;
-                        }
-                        // The right eye agrees with the pose, or both eyes see most of its edges
-                        // where it puts them (an occluder or clutter beside a still object costs
-                        // the score's region term and the plain means, not this).
-                        let agrees = r.score > -max_cost
-                            && self.right_eye_cost(&fixed) <= PROPOSAL_MAX_RIGHT_COST_PX;
-                        let accepted = agrees || {
-                            let keep = PROPOSAL_TRIMMED_KEEP;
-                            let left = self.init.trimmed_chamfer(&self.obs, &fixed, keep);
-                            let right = self.stereo.trimmed_cost(
-                                self.rpf.mesh(),
-                                &fixed,
-                                &self.obs_right,
-                                keep,
-                            );
-                            let max = PROPOSAL_TRIMMED_MAX_PX;
-                            left.is_some_and(|c| c <= max) && right.is_some_and(|c| c <= max)
-                        };
-                        if !accepted {
+                        if !have_right || self.right_eye_cost(&fixed) > PROPOSAL_MAX_RIGHT_COST_PX {
                             continue;
                         }
                     }

@@ -95,21 +95,6 @@ pub(crate) fn score_rendered<S: Scorer>(
     scorer.score(&view, obs)
 }
 
-/// Mean of the smallest `keep` share (0..=1, at least one) of `costs`, which it reorders; `None`
-/// when `costs` is empty. A pose partly hidden by an occluder still has its visible edges on the
-/// observed ones: the trimmed mean measures those, where a plain mean pays the truncation for
-/// every hidden sample.
-pub fn trimmed_mean(costs: &mut [f32], keep: f32) -> Option<f32> {
-    if costs.is_empty() {
-        return None;
-    }
-    let n = ((costs.len() as f32 * keep.clamp(0.0, 1.0)) as usize).clamp(1, costs.len());
-    if n < costs.len() {
-        costs.select_nth_unstable_by(n - 1, f32::total_cmp);
-    }
-    Some(costs[..n].iter().sum::<f32>() / n as f32)
-}
-
 /// Default truncation of chamfer distances, pixels.
 pub const DEFAULT_TRUNCATION_PX: f32 = 8.0;
 /// Default weight of the region term, in units of the truncation distance.
@@ -312,20 +297,5 @@ impl Scorer for ChamferScorer {
         let chamfer = self.chamfer(render.samples, obs);
         let region = self.unexplained(render.target);
         -(chamfer + self.region_weight * self.truncation_px * region)
-    }
-}
-
-#[cfg(test)]
-mod test {
-    use super::trimmed_mean;
-
-    #[test]
-    fn the_trimmed_mean_keeps_the_smallest_share() {
-        let mut costs = [4.0, 1.0, 8.0, 3.0, 2.0, 8.0];
-        assert_eq!(trimmed_mean(&mut costs, 0.5), Some(2.0));
-        assert_eq!(trimmed_mean(&mut costs, 1.0), Some(26.0 / 6.0));
-        // At least one sample, whatever the share.
-        assert_eq!(trimmed_mean(&mut costs, 0.0), Some(1.0));
-        assert_eq!(trimmed_mean(&mut [], 0.6), None);
     }
 }

@@ -104,8 +104,6 @@ pub struct StereoDepth {
     target: RenderTarget,
     /// Object-frame points of the edge samples visible in the right view.
     points: Vec<Vector3<f64>>,
-    /// Per-sample distances of [`StereoDepth::trimmed_cost`].
-    costs: Vec<f32>,
 }
 
 impl StereoDepth {
@@ -120,7 +118,6 @@ impl StereoDepth {
             raster: Rasterizer::new(mesh, max_samples),
             target: RenderTarget::new(roi, roi),
             points: Vec::with_capacity(max_samples),
-            costs: Vec::with_capacity(max_samples),
         }
     }
 
@@ -148,31 +145,21 @@ impl StereoDepth {
     /// Mean truncated distance of `pose`'s edge samples in the right view `right` (pose: object →
     /// left camera), pixels; `None` when fewer than `min_samples` are visible there. One render.
     pub fn cost(&mut self, mesh: &Mesh, pose: &Isometry3<f64>, right: &Observation) -> Option<f32> {
-        self.trimmed_cost(mesh, pose, right, 1.0)
-    }
-
-    /// As [`StereoDepth::cost`], the mean over the best `keep` share of the samples only (see
-    /// [`crate::rpf::score::trimmed_mean`]): what the right eye sees of a partly occluded object.
-    pub fn trimmed_cost(
-        &mut self,
-        mesh: &Mesh,
-        pose: &Isometry3<f64>,
-        right: &Observation,
-        keep: f32,
-    ) -> Option<f32> {
         self.render_in_right(mesh, pose)?;
         let c = &self.config;
         let samples = self.raster.samples();
         if samples.len() < c.min_samples {
             return None;
         }
-        self.costs.clear();
-        self.costs.extend(samples.iter().map(|s| {
-            right
-                .sample_bilinear(s.uv[0], s.uv[1])
-                .map_or(c.truncation_px, |(d, _)| d.min(c.truncation_px))
-        }));
-        crate::rpf::score::trimmed_mean(&mut self.costs, keep)
+        let sum: f32 = samples
+            .iter()
+            .map(|s| {
+                right
+                    .sample_bilinear(s.uv[0], s.uv[1])
+                    .map_or(c.truncation_px, |(d, _)| d.min(c.truncation_px))
+            })
+            .sum();
+        Some(sum / samples.len() as f32)
     }
 
     /// Moves `pose` (object → left camera) along the left ray to where its edges best match `right`
