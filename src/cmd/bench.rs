@@ -249,7 +249,13 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         md.push_str(&table::cumulative_ablation(&rows));
         json_ablations.insert("cumulative".into(), json!(rows.iter().map(|r| json!({"setting": r.setting, "add_pct": r.add_pct, "add_s_pct": r.add_or_s_pct, "proj5_pct": r.proj5_pct, "switch": r.switch, "fps": r.fps})).collect::<Vec<_>>()));
 
-        // RPF sampling distributions.
+        // RPF sampling distributions, on scene c: the ray hypotheses only run where the refinement
+        // from the prediction fails, which on scenes a and b it never does (0 searches in 2000 steps
+        // of each), and the occluders of scene c make it fail (219 searches, 60 won).
+        let c = seqs
+            .iter()
+            .find(|s| s.name == "c")
+            .ok_or_else(|| "bench: scene c was not generated".to_string())?;
         let mut rows = Vec::new();
         for (name, d) in [
             ("uniform", Distribution::Uniform),
@@ -259,7 +265,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         ] {
             let mut cfg = ours_cfg;
             cfg.rpf.distribution = d;
-            let r = run_logged(a, cfg, name)?;
+            let r = run_logged(c, cfg, name)?;
             let o = &r.report.overall;
             rows.push(table::RpfDistributionRow {
                 distribution: name.into(),
@@ -269,7 +275,10 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
                 er_deg_mean: o.er_deg_mean,
             });
         }
-        let _ = writeln!(md, "\n## RPF sampling distribution ablation (scene a)\n");
+        let _ = writeln!(
+            md,
+            "\n## RPF sampling distribution ablation (scene c: on a and b the ray search never runs)\n"
+        );
         md.push_str(&table::rpf_distribution_ablation(&rows));
         json_ablations.insert("rpf_distribution".into(), json!(rows.iter().map(|r| json!({"distribution": r.distribution, "add_pct": r.add_pct, "add_s_pct": r.add_or_s_pct, "ep_cm": r.ep_cm_mean, "er_deg": r.er_deg_mean})).collect::<Vec<_>>()));
     }
