@@ -11,9 +11,9 @@
 //! 2. each kept block is a 3D point (left camera frame);
 //! 3. a point's support is the number of points within the object's diameter, less the number
 //!    between one and two diameters at its own depth (within a radius of it, plus the depth error
-//!    of one pixel of disparity): an object hanging
-//!    in front of the scene has support and an empty shell (what is around it is far behind, or,
-//!    an occluder, well in front), a wall, a table or a textured background has points all around;
+//!    of one pixel of disparity): an object hanging in front of the scene has support and an empty
+//!    shell (what is around it is far behind, or, an occluder, well in front), a wall, a table or
+//!    a textured background has points all around;
 //! 4. the best-supported points are the proposals, each taking the points around it at its own
 //!    depth (so that the next is two diameters away, or at another depth): the mean of the points
 //!    within a diameter, pushed back along its ray by the caller's surface-to-centre depth (the
