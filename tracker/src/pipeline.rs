@@ -530,32 +530,29 @@ impl Tracker {
         // (rare: only when that refinement fails) extends the region when it runs. Frame edges are
         // only detected in the region, so it then also covers the render square, whose edges the
         // region term reads (event edges cover the whole image).
-        let square = |px: u32| if use_frame || !modules.events { px } else { 0 };
-        let region = if searching {
-            let mut sources = [RegionSource::at(None, 0); MAX_PROPOSALS + 1];
-            for (s, c) in sources.iter_mut().zip(&init_candidates) {
-                *s = RegionSource::at(Some(*c), square(self.config.init.roi_px));
-            }
-            self.observation_region(&sources)
+        // Renders start at every initialisation candidate while searching, else at the prediction.
+        let (centres, roi_px) = if searching {
+            (&init_candidates[..], self.config.init.roi_px)
         } else {
-            self.observation_region(&[RegionSource::at(
-                Some(predicted_centre),
-                square(self.config.rpf.roi_px),
-            )])
+            (
+                core::slice::from_ref(&predicted_centre),
+                self.config.rpf.roi_px,
+            )
         };
-        let region = self.config.observation_region.then_some(region);
-        // The right eye's observation, for the depth search: around the same centre seen from the
+        let roi_px = if use_frame || !modules.events {
+            roi_px
+        } else {
+            0
+        };
+        let sources = centres.iter().map(|&c| RegionSource::at(c, roi_px));
+        let region = self
+            .config
+            .observation_region
+            .then(|| self.observation_region(sources));
+        // The right eye's observation, for the depth search: around the same centres seen from the
         // right camera, over the search's depth range.
         let right_region = self.config.observation_region.then(|| {
-            if searching {
-                let mut sources = [RegionSource::at(None, 0); MAX_PROPOSALS + 1];
-                for (s, c) in sources.iter_mut().zip(&init_candidates) {
-                    *s = self.stereo_region_source(Some(*c));
-                }
-                self.observation_region(&sources)
-            } else {
-                self.observation_region(&[self.stereo_region_source(Some(predicted_centre))])
-            }
+            self.observation_region(centres.iter().map(|&c| self.stereo_region_source(c)))
         });
         if modules.events && !use_frame {
             have_obs = event_edges.is_some();
@@ -625,27 +622,23 @@ impl Tracker {
                     if !(r.valid && r.score > -max_cost) {
                         continue;
                     }
-                    if proposed {
-                        let fixed = if have_right {
-                            self.right_eye_depth(r.pose)
-                        } else {
-                            r.pose
-                        };
-                        if !have_right || self.right_eye_cost(&fixed) > PROPOSAL_MAX_RIGHT_COST_PX {
-                            continue;
-                        }
+                    let pose = if have_right {
+                        self.right_eye_depth(r.pose)
+                    } else {
+                        r.pose
+                    };
+                    if proposed
+                        && (!have_right || self.right_eye_cost(&pose) > PROPOSAL_MAX_RIGHT_COST_PX)
+                    {
+                        continue;
                     }
-                    found = Some(r);
+                    found = Some(pose);
                     break;
                 }
                 sc.end(Stage::Rpf);
                 match found {
-                    Some(r) => {
-                        self.pose = if have_right {
-                            self.right_eye_depth(r.pose)
-                        } else {
-                            r.pose
-                        };
+                    Some(pose) => {
+                        self.pose = pose;
                         self.rate = UnitQuaternion::identity();
                         self.velocity = Vector3::zeros();
                         self.amq.clear();
@@ -708,7 +701,7 @@ impl Tracker {
                     sc.end(Stage::Rpf);
                     sc.begin();
                     if self.config.observation_region {
-                        let ray_region = self.observation_region(&[self.ray_source(centre_in)]);
+                        let ray_region = self.observation_region([self.ray_source(centre_in)]);
                         self.obs.extend_region(ray_region);
                     }
                     sc.end(Stage::Events);
@@ -803,7 +796,7 @@ impl Tracker {
             (1.0, 1.0)
         };
         RegionSource {
-            centre: Some(centre),
+            centre,
             // The search runs on event observations only, whose edges cover the whole image.
             roi_px: 0,
             depth_lo,
@@ -818,7 +811,7 @@ impl Tracker {
     /// truncation, [`REGION_MARGIN_PX`] and [`REGION_MOTION_MARGIN_PX`], so that every
     /// distance a render reads equals the whole-image one (see [`crate::rpf::observation`]).
     /// Unusable centres (behind the camera, not finite) add nothing; none gives an empty region.
-    fn observation_region(&self, sources: &[RegionSource]) -> Roi {
+    fn observation_region(&self, sources: impl IntoIterator<Item = RegionSource>) -> Roi {
         let trunc = self
             .config
             .rpf
@@ -841,7 +834,7 @@ impl Tracker {
         // Union as x0, y0, x1, y1 (image pixels, exclusive ends), clamped to the image.
         let mut union: Option<[f64; 4]> = None;
         for src in sources {
-            let Some(c) = src.centre else { continue };
+            let c = src.centre;
             if !c.iter().all(|v| v.is_finite()) || c.z <= 1.0e-6 {
                 continue;
             }
@@ -1015,8 +1008,8 @@ pub const REGION_MOTION_MARGIN_PX: i32 = 4;
 /// One centre whose renders the observation region must cover.
 #[derive(Clone, Copy, Debug)]
 struct RegionSource {
-    /// The centre (left camera frame, metres), if any.
-    centre: Option<Vector3<f64>>,
+    /// The centre (left camera frame, metres).
+    centre: Vector3<f64>,
     /// Side of the render square around its projection, pixels.
     roi_px: u32,
     /// Nearest and farthest hypothesis along the ray, as factors of the centre's depth.
@@ -1026,7 +1019,7 @@ struct RegionSource {
 
 impl RegionSource {
     /// Renders at the centre only.
-    const fn at(centre: Option<Vector3<f64>>, roi_px: u32) -> Self {
+    const fn at(centre: Vector3<f64>, roi_px: u32) -> Self {
         Self {
             centre,
             roi_px,
@@ -1039,17 +1032,14 @@ impl RegionSource {
 impl Tracker {
     /// Where the right eye's depth search reads: `centre` (left camera frame) seen from the right
     /// camera, over the search's depth range.
-    fn stereo_region_source(&self, centre: Option<Vector3<f64>>) -> RegionSource {
-        let b = Vector3::new(self.calib.baseline_m, 0.0, 0.0);
-        let c = centre.map(|c| c - b);
-        let rel = c.map_or(0.0, |c| {
-            let d = c.norm();
-            if d > 0.0 {
-                self.config.stereo_depth.reach_m() / d
-            } else {
-                0.0
-            }
-        });
+    fn stereo_region_source(&self, centre: Vector3<f64>) -> RegionSource {
+        let c = centre - Vector3::new(self.calib.baseline_m, 0.0, 0.0);
+        let d = c.norm();
+        let rel = if d > 0.0 {
+            self.config.stereo_depth.reach_m() / d
+        } else {
+            0.0
+        };
         RegionSource {
             centre: c,
             roi_px: 0,

@@ -67,7 +67,7 @@ pub struct Proposer {
     points: Vec<Vector3<f64>>,
     /// Per point: its support (see the module docs).
     support: Vec<i32>,
-    /// Per point: already within two diameters of a proposal.
+    /// Per point: already around a proposal (see step 4 of the module docs).
     taken: Vec<bool>,
     /// One block's matching cost per disparity.
     costs: Vec<u32>,

@@ -952,8 +952,6 @@ impl Observation {
     }
 }
 
-/// Sets `edges` to the pixels of `surface` that `lit` lights, returns their number. Narrow
-/// per-chunk counters let the pass vectorise.
 /// `out` = the 3 × 3 median of `luma` over `rect` (row-major `w × h`); pixels on the image
 /// border, which lack a full neighbourhood, are copied.
 fn median_3x3(luma: &[f32], out: &mut [f32], rect: Rect, w: usize, h: usize) {
@@ -1011,6 +1009,8 @@ fn median9(mut v: [f32; 9]) -> f32 {
     v[4]
 }
 
+/// Sets `edges` to the pixels of `surface` that `lit` lights, returns their number. Narrow
+/// per-chunk counters let the pass vectorise.
 fn write_lit(edges: &mut [u8], surface: &[u64], lit: Lit) -> usize {
     edges
         .chunks_mut(256)

@@ -279,12 +279,18 @@ mod test {
     use super::*;
     use crate::rpf::test::{along_ray, right_eye_observation, true_pose, CALIB};
 
-    #[test]
-    fn recovers_a_depth_error_along_the_ray_from_the_right_view() {
+    /// The test cube at its true pose, the right eye's observation of it and a default search.
+    fn cube_seen_by_the_right_eye() -> (Mesh, Isometry3<f64>, Observation, StereoDepth) {
         let mesh = Mesh::cube(0.057);
         let truth = true_pose();
         let right = right_eye_observation(&mesh, &truth);
-        let mut sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
+        let sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
+        (mesh, truth, right, sd)
+    }
+
+    #[test]
+    fn recovers_a_depth_error_along_the_ray_from_the_right_view() {
+        let (mesh, truth, right, mut sd) = cube_seen_by_the_right_eye();
         for err in [-0.02, -0.008, 0.0, 0.005, 0.015] {
             let t = truth.translation.vector;
             let moved = along_ray(&truth, err);
@@ -300,10 +306,7 @@ mod test {
     /// edges by the disparity change (44 against 66 px).
     #[test]
     fn right_view_cost_is_low_at_the_truth_and_high_at_a_wrong_scale() {
-        let mesh = Mesh::cube(0.057);
-        let truth = true_pose();
-        let right = right_eye_observation(&mesh, &truth);
-        let mut sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
+        let (mesh, truth, right, mut sd) = cube_seen_by_the_right_eye();
         let at_truth = sd.cost(&mesh, &truth, &right).unwrap();
         let t = truth.translation.vector;
         let far = along_ray(&truth, 0.5 * t.norm());
@@ -318,12 +321,9 @@ mod test {
 
     #[test]
     fn declines_when_the_right_view_is_empty_or_the_minimum_is_out_of_range() {
-        let mesh = Mesh::cube(0.057);
-        let truth = true_pose();
-        let mut sd = StereoDepth::new(StereoDepthConfig::default(), CALIB, &mesh);
+        let (mesh, truth, right, mut sd) = cube_seen_by_the_right_eye();
         let empty = Observation::new(CALIB.width, CALIB.height);
         assert!(sd.search(&mesh, &truth, &empty).is_none());
-        let right = right_eye_observation(&mesh, &truth);
         // Beyond the extended range too.
         let far = along_ray(&truth, 0.1);
         assert!(sd.search(&mesh, &far, &right).is_none());
