@@ -17,6 +17,14 @@
 //! before RPF: pass the initial hypothesis `H(C)` while the queue is empty (first frame, after a
 //! re-initialisation) and `None` afterwards, or a motion-predicted rotation if one is available.
 //!
+//! # Carried forward (ours)
+//! The blend trails a turning object: at α = 0.5, N = 4 the weights put the pivot about 1.6 steps
+//! behind the prediction, 19° at the simulated scene a's fastest spin (12° per 2 ms step), and past
+//! a cube's 45° half-symmetry the oldest entries even align to the wrong equivalent.
+//! [`Amq::pivot_carried`] first turns each stored rotation forward to the current step at a rate
+//! (the tracker passes [`Amq::mean_rate`], the history's own mean turn per step), so the blend
+//! averages noise, not lag. With the identity rate it is Algorithm 1.
+//!
 //! # Blend modes
 //! - [`AmqBlend::Euler`] is the paper's: every rotation becomes Euler angles (`E⁻¹`, nalgebra's
 //!   roll-pitch-yaw, `R = Rz(yaw)·Ry(pitch)·Rx(roll)`), the angles are blended component-wise and mapped
@@ -180,11 +188,32 @@ impl Amq {
     /// The pivot rotation R̂ of Algorithm 1 from the queue and the current estimate (see the module doc);
     /// `None` only when there is neither a current estimate nor a stored rotation.
     pub fn pivot(&self, current: Option<&UnitQuaternion<f64>>) -> Option<UnitQuaternion<f64>> {
+        self.pivot_carried(current, &UnitQuaternion::identity())
+    }
+
+    /// [`Amq::pivot`] of the stored rotations each carried forward to the current step at `rate`
+    /// (camera frame, per step): the entry `j` places before the newest becomes `rate^(j+1) · M`.
+    /// The blend then averages the history's noise without its lag behind a turning object (the
+    /// plain blend trails a constant turn by about 1.6 steps at α = 0.5, N = 4). Identity: Algorithm 1.
+    pub fn pivot_carried(
+        &self,
+        current: Option<&UnitQuaternion<f64>>,
+        rate: &UnitQuaternion<f64>,
+    ) -> Option<UnitQuaternion<f64>> {
         let reference = match current {
             Some(c) => *c,
             None => *self.queue.back()?,
         };
-        let mut entries = self.queue.iter().map(|q| self.aligned(q, &reference));
+        let n = self.queue.len();
+        let carry = rate.angle() > 0.0;
+        let mut entries = self.queue.iter().enumerate().map(|(i, q)| {
+            let q = if carry {
+                rate.powf((n - i) as f64) * q
+            } else {
+                *q
+            };
+            self.aligned(&q, &reference)
+        });
         let start = match current {
             Some(c) => *c,
             // Non-empty: `back()` succeeded above.
@@ -215,6 +244,25 @@ impl Amq {
                 UnitQuaternion::from_euler_angles(r, p, y)
             }
         })
+    }
+
+    /// The mean rotation per step (camera frame) from the oldest stored rotation to the newest, for
+    /// a queue filled by consecutive steps; `None` with fewer than two. Each rotation is first taken
+    /// to its symmetric equivalent nearest its successor's, so a symmetric object turning less than
+    /// half its symmetry angle per step reads as the turn, not as a flip.
+    pub fn mean_rate(&self) -> Option<UnitQuaternion<f64>> {
+        let n = self.queue.len();
+        let newest = *self.queue.back()?;
+        if n < 2 {
+            return None;
+        }
+        let oldest = self
+            .queue
+            .iter()
+            .rev()
+            .skip(1)
+            .fold(newest, |successor, q| self.aligned(q, &successor));
+        Some((newest * oldest.inverse()).powf(1.0 / (n - 1) as f64))
     }
 
     /// `q`'s symmetric equivalent nearest `reference`, sign-flipped into `reference`'s hemisphere.
@@ -304,5 +352,47 @@ mod test {
                 p.angle()
             );
         }
+    }
+
+    #[test]
+    fn a_carried_history_does_not_trail_a_steady_turn() {
+        // An object turning 12° per step about z, the queue full of the last four steps and the
+        // prediction one step on: carried forward, every entry lands on the prediction.
+        let mut amq = Amq::new(4, 0.5, AmqBlend::Manifold, Symmetry::None).unwrap();
+        for k in 0..4 {
+            amq.push(rz(12.0 * f64::from(k)));
+        }
+        let rate = amq.mean_rate().unwrap();
+        assert!(
+            (rate.angle().to_degrees() - 12.0).abs() < 1e-9,
+            "{}",
+            rate.angle()
+        );
+        let predicted = rz(48.0);
+        let carried = amq.pivot_carried(Some(&predicted), &rate).unwrap();
+        assert!(carried.angle_to(&predicted) < 1e-9);
+        // Algorithm 1 itself trails by (0.5·1 + 0.25·2 + 0.125·3 + 0.0625·4) steps.
+        let plain = amq.pivot(Some(&predicted)).unwrap();
+        let lag = plain.angle_to(&predicted).to_degrees();
+        assert!((lag - 1.625 * 12.0).abs() < 0.5, "lag {lag}°");
+    }
+
+    #[test]
+    fn the_mean_rate_follows_a_symmetric_object_past_its_symmetry_angle() {
+        // 30° per step: oldest to newest is 90°, the cube's own symmetry. Compared directly, the
+        // two are the same rotation up to symmetry (no turn); step by step, the turn is 30°.
+        let mut amq = Amq::new(4, 0.5, AmqBlend::Manifold, Symmetry::Cube).unwrap();
+        for k in 0..4 {
+            amq.push(rz(30.0 * f64::from(k)));
+        }
+        let rate = amq.mean_rate().unwrap();
+        assert!(
+            rate.angle_to(&rz(30.0)) < 1e-9,
+            "{}°",
+            rate.angle().to_degrees()
+        );
+        let mut one = Amq::new(4, 0.5, AmqBlend::Manifold, Symmetry::Cube).unwrap();
+        one.push(rz(5.0));
+        assert_eq!(one.mean_rate(), None);
     }
 }

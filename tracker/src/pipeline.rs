@@ -19,7 +19,8 @@
 //!    refinement moves the model more than [`REGION_MOTION_MARGIN_PX`] beyond its start (bit for
 //!    bit on the simulated scenes, `TrackerConfig::observation_region = false` is the reference),
 //!    at a fraction of the cost;
-//! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction;
+//! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction
+//!    (the history carried forward at its mean rate once it is one run of refined steps);
 //! 4. **rpf**: refinement from the predicted pose, and when that leaves the observation
 //!    unexplained, depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined,
 //!    the better of the two judged by both eyes (the right eye's cost added to the left's score);
@@ -289,7 +290,8 @@ pub struct Tracker {
     stereo: StereoDepth,
     state: TrackState,
     pose: Isometry3<f64>,
-    /// Rotation per step of the last two refined poses (constant-rate prediction).
+    /// Rotation per step of the last two refined poses (the constant-rate prediction until the
+    /// AMQ's history gives a steadier one).
     rate: UnitQuaternion<f64>,
     /// Translation per step.
     velocity: Vector3<f64>,
@@ -301,6 +303,9 @@ pub struct Tracker {
     reinit_count: u32,
     /// The previous step's pose came from RPF (so the step-to-step motion is a rate).
     refined_last: bool,
+    /// Consecutive refined steps (0 after a held step or a loss): how far back the AMQ's history
+    /// is one unbroken run of steps.
+    refined_run: usize,
     /// Largest distance of a model vertex from its origin, metres (observation region).
     model_radius_m: f64,
     /// RPF's depth spread β, metres (observation region).
@@ -373,6 +378,7 @@ impl Tracker {
             confidence: 0.0,
             reinit_count: 0,
             refined_last: false,
+            refined_run: 0,
             model_radius_m: mesh.radius_m(),
             ray_beta_m: config.rpf.beta_scale * mesh.diameter_m(),
             ray_near_m: f64::from(crate::raster::DEFAULT_NEAR_M) + mesh.radius_m(),
@@ -657,11 +663,23 @@ impl Tracker {
             }
             None
         } else {
-            // AMQ: pivot from the history, seeded with a constant-rate prediction.
+            // AMQ: pivot from the history, seeded with a constant-rate prediction. Once every
+            // stored rotation comes from one run of refined steps (the first after a (re)start,
+            // which may still correct the initial pose, left out), the history's mean turn per
+            // step is the rate: steadier than the last step's, and the history is carried forward
+            // at it, so that the blend smooths a fast turn without trailing it.
             sc.begin();
-            let predicted = self.rate * self.pose.rotation;
+            let history_rate = if self.refined_run > self.amq.len() {
+                self.amq.mean_rate()
+            } else {
+                None
+            };
+            let predicted = history_rate.unwrap_or(self.rate) * self.pose.rotation;
             let pivot = if modules.amq {
-                self.amq.pivot(Some(&predicted)).unwrap_or(predicted)
+                let carry = history_rate.unwrap_or_else(UnitQuaternion::identity);
+                self.amq
+                    .pivot_carried(Some(&predicted), &carry)
+                    .unwrap_or(predicted)
             } else {
                 self.pose.rotation
             };
@@ -915,6 +933,7 @@ impl Tracker {
     /// pose and the history turn with it, so that the rate and the pivot stay those of one object.
     fn update_track(&mut self, r: &RpfResult, refined: bool, turned: Option<UnitQuaternion<f64>>) {
         let refined_before = core::mem::replace(&mut self.refined_last, refined);
+        self.refined_run = if refined { self.refined_run + 1 } else { 0 };
         if let Some(turn) = turned {
             self.pose.rotation *= turn;
             self.amq.turn_object(&turn);
@@ -998,6 +1017,7 @@ impl Tracker {
         self.unexplained = 0;
         self.confidence = 0.0;
         self.amq.clear();
+        self.refined_run = 0;
     }
 }
 
