@@ -120,3 +120,44 @@ fn a_still_object_is_found_on_the_first_rgb_pair() {
     assert!(e < 0.005, "first pose {e} m from the truth");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The L-block's outline from one eye fits it turned half a turn about a principal axis about as
+/// well (scene a, seed 2: the initial pose was 176° off, and the track kept it for 0.17 s until the
+/// challenger cycle reached the turn). Every challenger is tried at the start, with both eyes.
+#[test]
+fn a_flipped_start_is_turned_back_at_initialisation() {
+    let lblock = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/firmware-config/objects/lblock.obj"
+    );
+    let (dir, seq, est, _) = sim_then_track_blind(
+        "flipped",
+        &[
+            "--scene",
+            "a",
+            "--seconds",
+            "0.1",
+            "--seed",
+            "2",
+            "--object",
+            lblock,
+        ],
+    );
+    let est = read_tum(&est).unwrap();
+    let truth = read_tum(&seq.join("gt.tum")).unwrap();
+    let first = est.first().expect("no pose at all in 0.1 s");
+    let q = truth
+        .iter()
+        .min_by_key(|g| g.t_us.abs_diff(first.t_us))
+        .unwrap();
+    let dot: f64 = (0..4)
+        .map(|k| first.orientation_wxyz[k] * q.orientation_wxyz[k])
+        .sum();
+    let angle_deg = 2.0 * dot.abs().min(1.0).acos().to_degrees();
+    // Measured 12.0° (the refinement brings it under 4° within 70 ms); before: 175.7°.
+    assert!(
+        angle_deg < 30.0,
+        "first pose turned {angle_deg:.1}° from the truth"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

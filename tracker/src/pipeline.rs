@@ -641,6 +641,9 @@ impl Tracker {
                     found = Some(pose);
                     break;
                 }
+                if let Some(pose) = found.as_mut() {
+                    *pose = self.challenge_start(pose, have_right);
+                }
                 sc.end(Stage::Rpf);
                 match found {
                     Some(pose) => {
@@ -993,6 +996,36 @@ impl Tracker {
         let turned = r.pose.rotation.inverse() * c.pose.rotation;
         *r = c;
         Some(turned)
+    }
+
+    /// The initial `pose`, or the best of its challengers when one scores better: every turn is
+    /// tried at once, with both eyes, where the track tries one per step. A near-symmetric
+    /// object's outline fits the object turned about a principal axis about as well from one eye,
+    /// and a track that starts turned keeps its turn until the cycle reaches the turn that undoes
+    /// it.
+    fn challenge_start(&mut self, pose: &Isometry3<f64>, have_right: bool) -> Isometry3<f64> {
+        let right = have_right.then_some(&self.obs_right);
+        let start =
+            self.refine_only
+                .step_stereo(&self.obs, right, pose.translation.vector, pose.rotation);
+        if !start.valid {
+            return *pose;
+        }
+        // No track to protect yet: the best score wins, without the tracking challenger's margin
+        // (which kept a flipped L-block start at -2.15 against its true turn's -1.87).
+        let mut best: Option<RpfResult> = None;
+        for turn in self.challengers.turns() {
+            let to_beat = best.map_or(0.0, |b| b.score - start.score);
+            let c = self
+                .refine_only
+                .challenge_stereo(&self.obs, right, &start, turn, to_beat);
+            best = c.or(best);
+        }
+        match best {
+            Some(b) if have_right => self.right_eye_depth(b.pose),
+            Some(b) => b.pose,
+            None => *pose,
+        }
     }
 
     /// `pose` moved along its ray to the depth the right eye's observation singles out, if any.
