@@ -628,10 +628,12 @@ impl Tracker {
                     if !(r.valid && r.score > -max_cost) {
                         continue;
                     }
-                    let pose = if have_right {
-                        self.right_eye_depth(r.pose)
-                    } else {
-                        r.pose
+                    // Turned back before the right eye judges a proposal: its check is of the
+                    // object as it will be tracked.
+                    let pose = match self.challenge_start(&r.pose, have_right) {
+                        Some(turned) => turned,
+                        None if have_right => self.right_eye_depth(r.pose),
+                        None => r.pose,
                     };
                     if proposed
                         && (!have_right || self.right_eye_cost(&pose) > PROPOSAL_MAX_RIGHT_COST_PX)
@@ -640,9 +642,6 @@ impl Tracker {
                     }
                     found = Some(pose);
                     break;
-                }
-                if let Some(pose) = found.as_mut() {
-                    *pose = self.challenge_start(pose, have_right);
                 }
                 sc.end(Stage::Rpf);
                 match found {
@@ -998,18 +997,25 @@ impl Tracker {
         Some(turned)
     }
 
-    /// The initial `pose`, or the best of its challengers when one scores better: every turn is
-    /// tried at once, with both eyes, where the track tries one per step. A near-symmetric
-    /// object's outline fits the object turned about a principal axis about as well from one eye,
-    /// and a track that starts turned keeps its turn until the cycle reaches the turn that undoes
-    /// it.
-    fn challenge_start(&mut self, pose: &Isometry3<f64>, have_right: bool) -> Isometry3<f64> {
+    /// The best of an initial `pose`'s challengers when one scores better than the pose itself
+    /// (its depth then from the right eye), else `None`: every turn is tried at once, with both
+    /// eyes, where the track tries one per step. A near-symmetric object's outline fits the object
+    /// turned about a principal axis about as well from one eye, and a track that starts turned
+    /// keeps its turn until the cycle reaches the turn that undoes it.
+    fn challenge_start(
+        &mut self,
+        pose: &Isometry3<f64>,
+        have_right: bool,
+    ) -> Option<Isometry3<f64>> {
+        if self.challengers.turns().is_empty() {
+            return None;
+        }
         let right = have_right.then_some(&self.obs_right);
         let start =
             self.refine_only
                 .step_stereo(&self.obs, right, pose.translation.vector, pose.rotation);
         if !start.valid {
-            return *pose;
+            return None;
         }
         // No track to protect yet: the best score wins, without the tracking challenger's margin
         // (which kept a flipped L-block start at -2.15 against its true turn's -1.87).
@@ -1021,11 +1027,12 @@ impl Tracker {
                 .challenge_stereo(&self.obs, right, &start, turn, to_beat);
             best = c.or(best);
         }
-        match best {
-            Some(b) if have_right => self.right_eye_depth(b.pose),
-            Some(b) => b.pose,
-            None => *pose,
-        }
+        let b = best?;
+        Some(if have_right {
+            self.right_eye_depth(b.pose)
+        } else {
+            b.pose
+        })
     }
 
     /// `pose` moved along its ray to the depth the right eye's observation singles out, if any.
