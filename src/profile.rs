@@ -257,6 +257,8 @@ pub struct Tracker {
     pub seed: u64,
     /// Event window length, µs.
     pub event_window_us: u32,
+    /// Shortest look-back of an event step's edges, µs (doubled while too few pixels light).
+    pub event_look_back_us: u32,
     /// Most events accumulated per window and camera; beyond it, deterministic subsampling.
     pub event_window_max_events: u32,
     /// Most feature points tracked.
@@ -320,6 +322,7 @@ impl Default for Tracker {
         Self {
             seed: 7,
             event_window_us: 2000,
+            event_look_back_us: 500,
             event_window_max_events: 20_000,
             max_features: 256,
             min_features: 48,
@@ -557,6 +560,11 @@ impl Profile {
 
         let t = &self.tracker;
         v.int("tracker.event_window_us", t.event_window_us, 100..=100_000)?;
+        v.int(
+            "tracker.event_look_back_us",
+            t.event_look_back_us,
+            50..=t.event_window_us,
+        )?;
         v.int(
             "tracker.event_window_max_events",
             t.event_window_max_events,

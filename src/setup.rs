@@ -81,6 +81,7 @@ pub fn tracker_config(p: &Profile) -> TrackerConfig {
     c.lost_min_confidence = t.lost_min_confidence;
     c.lost_max_jump_m = t.lost_max_jump_m;
     c.event_window_us = u64::from(t.event_window_us);
+    c.event_look_back_us = u64::from(t.event_look_back_us);
     c.challenge_every_k = t.challenge_every_k;
     c.challenge_margin_px = t.challenge_margin_px;
     c.rpf.stereo_weight = t.stereo_refine_weight;

@@ -162,4 +162,5 @@ fn built_in_profile_maps_to_the_tracker_defaults() {
         (defaults.amq_len, defaults.amq_alpha, defaults.rpf_every_k)
     );
     assert_eq!(from_profile.event_window_us, defaults.event_window_us);
+    assert_eq!(from_profile.event_look_back_us, defaults.event_look_back_us);
 }

@@ -4,8 +4,9 @@
 //! Per step (full configuration):
 //! 1. **events**: the left and right event windows are accumulated by M3D into event frames, and the
 //!    left one becomes RPF's observation (edges where events fired recently: the object's moving edges,
-//!    not the static background; a sparse window looks back over earlier ones, see
-//!    [`EVENT_LOOKBACK_DOUBLINGS`]); a step with a stereo RGB pair observes the frames' edges
+//!    not the static background: pixels whose latest event is within
+//!    [`TrackerConfig::event_look_back_us`], further back when that lights too few, see
+//!    [`EVENT_LOOKBACK_MAX_WINDOWS`]); a step with a stereo RGB pair observes the frames' edges
 //!    instead (median-filtered first when noisy, see [`crate::rpf::Observation::set_from_frame`]);
 //! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
 //!    pair is due, M3D also runs on it only where the event M3D gave no centre, while searching, or
@@ -70,7 +71,7 @@ use crate::init::{InitConfig, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
 use crate::raster::Roi;
-use crate::rpf::observation::REGION_MARGIN_PX;
+use crate::rpf::observation::{MAX_LOOKBACK_DOUBLINGS, REGION_MARGIN_PX};
 use crate::rpf::{
     EdgeExtent, LookBack, Observation, RecentPixels, Rpf, RpfConfig, RpfResult, StereoDepth,
     StereoDepthConfig,
@@ -141,6 +142,11 @@ pub struct TrackerConfig {
     /// Length of one event window (the step period on events), µs; the observation looks back
     /// further when a window lights too few pixels.
     pub event_window_us: u64,
+    /// Shortest look-back of an event step's observation, µs: its edges are the pixels whose
+    /// latest event is this recent, the look-back doubling (up to [`EVENT_LOOKBACK_MAX_WINDOWS`]
+    /// windows) while fewer than [`MIN_EVENT_PIXELS`] light. Shorter than the window, a fast
+    /// object's outline smears over less of its turn.
+    pub event_look_back_us: u64,
     /// Compute the observation only where this step's renders can land (see the module docs); off
     /// = the whole image every step (the reference the region reproduces, bit for bit).
     pub observation_region: bool,
@@ -171,6 +177,7 @@ impl Default for TrackerConfig {
             lost_max_jump_m: 0.1,
             modules: Modules::FULL,
             event_window_us: 2000,
+            event_look_back_us: 500,
             observation_region: true,
             challenge_every_k: 1,
             challenge_margin_px: 0.3,
@@ -241,9 +248,9 @@ pub const INIT_MAX_COST_FRACTION: f64 = 0.5;
 pub const RAY_SEARCH_RESIDUAL_FRACTION: f64 = 0.5;
 /// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
 pub const MIN_EVENT_PIXELS: usize = 300;
-/// A window lighting fewer than [`MIN_EVENT_PIXELS`] is observed over up to `2^this` windows back
+/// A look-back lighting fewer than [`MIN_EVENT_PIXELS`] doubles up to this many event windows
 /// (slow motion: the object moved little meanwhile, and a full outline beats a fragment).
-pub const EVENT_LOOKBACK_DOUBLINGS: u32 = 3;
+pub const EVENT_LOOKBACK_MAX_WINDOWS: u64 = 8;
 /// Fewest observed edge pixels for the global initialisation to run. 100, not 200: a small, plain
 /// object on a smooth background shows under 200 frame edge pixels (the L-block's first frame at
 /// 0.45 m: 189), and the initialisation's own score rejects a centre without an object.
@@ -516,10 +523,14 @@ impl Tracker {
         let view = self.m3d.event_frame(Side::Left);
         // The left eye's event edges first; the distance transform follows once the region is known.
         let event_edges = if modules.events && !use_frame {
+            let first = self.config.event_look_back_us.max(1);
+            let longest = EVENT_LOOKBACK_MAX_WINDOWS * self.config.event_window_us;
             let look = LookBack {
-                window_us: self.config.event_window_us,
+                window_us: first,
                 min_pixels: MIN_EVENT_PIXELS,
-                max_doublings: EVENT_LOOKBACK_DOUBLINGS,
+                max_doublings: (0..MAX_LOOKBACK_DOUBLINGS as u32)
+                    .take_while(|&k| first << (k + 1) <= longest)
+                    .count() as u32,
             };
             let recent = view.recent.map(|pixels| RecentPixels {
                 pixels,

@@ -485,11 +485,15 @@ impl Observation {
                 write_lit(&mut self.edges[..n], &last_t_us[..n], lit_by(0))
             }
         };
-        // A sparse window counts the longer look-backs, shortest first, and rewrites the edges.
+        // A sparse window counts the longer look-backs (all in one pass), takes the shortest that
+        // lights enough and rewrites the edges.
         let mut k = 0;
-        while lit < look.min_pixels && k < levels {
-            k += 1;
-            lit = count_lit(&last_t_us[..n], lit_by(k));
+        if lit < look.min_pixels && levels > 0 {
+            let counts = count_lit_levels(&last_t_us[..n], t_us, look_back, levels);
+            while lit < look.min_pixels && k < levels {
+                k += 1;
+                lit = counts[k];
+            }
         }
         if k > 0 {
             write_lit(&mut self.edges[..n], &last_t_us[..n], lit_by(k));
@@ -1028,14 +1032,32 @@ fn write_lit(edges: &mut [u8], surface: &[u64], lit: Lit) -> usize {
 }
 
 /// The number of pixels of `surface` that `lit` lights.
-fn count_lit(surface: &[u64], lit: Lit) -> usize {
-    surface
-        .chunks(256)
-        .map(|tc| {
-            let c: u16 = tc.iter().map(|&t| u16::from(lit.test(t))).sum();
-            usize::from(c)
-        })
-        .sum()
+/// The pixels `look_back(k)` lights, for every k in `0..=levels` (≤ [`MAX_LOOKBACK_DOUBLINGS`]),
+/// in one pass: the look-backs are nested, so each lit pixel is counted at the shortest that
+/// lights it and the counts summed up.
+fn count_lit_levels(
+    surface: &[u64],
+    t_us: u64,
+    look_back: impl Fn(usize) -> u64,
+    levels: usize,
+) -> [usize; MAX_LOOKBACK_DOUBLINGS + 1] {
+    let levels = levels.min(MAX_LOOKBACK_DOUBLINGS);
+    let spans: [u64; MAX_LOOKBACK_DOUBLINGS + 1] =
+        core::array::from_fn(|k| Lit::new(t_us, look_back(k.min(levels))).span);
+    let widest = Lit::new(t_us, look_back(levels));
+    let mut counts = [0usize; MAX_LOOKBACK_DOUBLINGS + 1];
+    for &t in surface {
+        if widest.test(t) {
+            // Lit by look-back k exactly when its age is below k's span (`after < t ≤ t_us`).
+            let age = t_us - t;
+            let k = spans[..levels].iter().take_while(|&&s| age >= s).count();
+            counts[k] += 1;
+        }
+    }
+    for k in 1..=levels {
+        counts[k] += counts[k - 1];
+    }
+    counts
 }
 
 /// Scratch of [`edt_1d`]: the lower envelope's parabolas.
@@ -1158,6 +1180,31 @@ mod test {
                 full.sample_bilinear(12.3, 8.6),
                 lean.sample_bilinear(12.3, 8.6)
             );
+        }
+    }
+
+    #[test]
+    fn one_pass_counts_every_look_back_as_its_own_pass_would() {
+        let mut rng = crate::rng::Rng::new(5);
+        // Never (0), long ago, recent, exactly on a look-back's bound, and after `t_us`.
+        let t_us = 40_000u64;
+        let mut surface: alloc::vec::Vec<u64> = (0..5000)
+            .map(|_| match rng.below(6) {
+                0 => 0,
+                1 => t_us + u64::from(rng.below(100)),
+                2 => t_us - 500 * (1 << rng.below(7)),
+                _ => t_us - u64::from(rng.below(40_000)),
+            })
+            .collect();
+        surface.push(t_us);
+        for (first, levels) in [(500u64, 5usize), (2000, 3), (300, 0), (100, 8)] {
+            let look_back = |k: usize| first << k;
+            let counts = count_lit_levels(&surface, t_us, look_back, levels);
+            for (k, &count) in counts.iter().enumerate().take(levels + 1) {
+                let lit = Lit::new(t_us, look_back(k));
+                let want = surface.iter().filter(|&&t| lit.test(t)).count();
+                assert_eq!(count, want, "look-back {} µs", look_back(k));
+            }
         }
     }
 
