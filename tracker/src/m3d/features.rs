@@ -24,6 +24,8 @@ pub struct Detector {
     candidates: Vec<(f32, u32)>,
     cell_best: Vec<(f32, u32)>,
     grid: Vec<[u16; CELL_SLOTS]>,
+    /// One bit per pixel: scored already in this call (a window's sites repeat pixels).
+    scored: Vec<u64>,
     points: Vec<[f32; 2]>,
     cell: f32,
     gw: usize,
@@ -48,6 +50,7 @@ impl Detector {
             candidates: Vec::with_capacity(gw * gh),
             cell_best: vec![(0.0, 0); gw * gh],
             grid: vec![[EMPTY; CELL_SLOTS]; gw * gh],
+            scored: vec![0; n.div_ceil(64)],
             points: Vec::with_capacity(capacity),
             cell,
             gw,
@@ -108,11 +111,22 @@ impl Detector {
                     if x < border || y < border || x >= w - border || y >= h - border {
                         continue;
                     }
+                    // A repeat scores the same and cannot beat itself (the test is strict).
+                    let (word, bit) = (i as usize / 64, 1u64 << (i % 64));
+                    if self.scored[word] & bit != 0 {
+                        continue;
+                    }
+                    self.scored[word] |= bit;
                     let r = point_response(img, x, y);
                     let (gx, gy) = self.cell_of([x as f32, y as f32]);
                     let c = &mut self.cell_best[gy * self.gw + gx];
                     if r > c.0 {
                         *c = (r, i);
+                    }
+                }
+                for &i in sites {
+                    if let Some(word) = self.scored.get_mut(i as usize / 64) {
+                        *word = 0;
                     }
                 }
             }
