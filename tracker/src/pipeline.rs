@@ -264,8 +264,12 @@ pub const INIT_RETRY_STEPS: u32 = 4;
 /// eye's mean truncated edge distance at it, after the right eye's depth fix, is at most this,
 /// pixels. Measured on the first frames of 31 simulated sequences: right initial poses 0.5–1.6
 /// px, wrong ones (a wedge turned 120° at 5 cm too far, say) 3–4 px; of the thresholds 2.5, 2, 1.5
-/// and 1, 1 ended best (fewest wrong starts, at the cost of waiting for a later frame).
-pub const PROPOSAL_MAX_RIGHT_COST_PX: f64 = 1.0;
+/// and 1, 1 ended best (fewest wrong starts, at the cost of waiting for a later frame). Since
+/// initial poses are challenged before this check (turned ones are judged turned back), 1.5 ends
+/// best: on 47 A/B sequences six start 32–428 ms earlier (a/b objects' ADD(S) 88.2 → 89.0 %,
+/// Switch 143 → 139; scene c 55.7 → 55.5 %), and 2.0 admits wrong starts again (L-block and
+/// wedge seed 2: −18 and −25 points).
+pub const PROPOSAL_MAX_RIGHT_COST_PX: f64 = 1.5;
 
 /// Share of the translation velocity and rotation rate a held step (no refinement) keeps.
 pub const HOLD_MOTION_DECAY: f64 = 0.5;
