@@ -194,7 +194,8 @@ impl Amq {
     /// [`Amq::pivot`] of the stored rotations each carried forward to the current step at `rate`
     /// (camera frame, per step): the entry `j` places before the newest becomes `rate^(j+1) · M`.
     /// The blend then averages the history's noise without its lag behind a turning object (the
-    /// plain blend trails a constant turn by about 1.6 steps at α = 0.5, N = 4). Identity: Algorithm 1.
+    /// plain blend trails a constant turn by about 1.6 steps at α = 0.5, N = 4). With the identity
+    /// rate it is Algorithm 1.
     pub fn pivot_carried(
         &self,
         current: Option<&UnitQuaternion<f64>>,
@@ -246,10 +247,10 @@ impl Amq {
         })
     }
 
-    /// The mean rotation per step (camera frame) from the oldest stored rotation to the newest, for
-    /// a queue filled by consecutive steps; `None` with fewer than two. Each rotation is first taken
-    /// to its symmetric equivalent nearest its successor's, so a symmetric object turning less than
-    /// half its symmetry angle per step reads as the turn, not as a flip.
+    /// The mean rotation per step (camera frame) from the oldest stored rotation to the newest,
+    /// for a queue filled by consecutive steps; `None` with fewer than two. Each rotation is first
+    /// taken to its symmetric equivalent nearest its successor's, so a symmetric object turning
+    /// less than half its symmetry angle per step reads as the turn, not as a flip.
     pub fn mean_rate(&self) -> Option<UnitQuaternion<f64>> {
         let n = self.queue.len();
         let newest = *self.queue.back()?;

@@ -20,8 +20,9 @@
 //!    refinement moves the model more than [`REGION_MOTION_MARGIN_PX`] beyond its start (bit for
 //!    bit on the simulated scenes, `TrackerConfig::observation_region = false` is the reference),
 //!    at a fraction of the cost;
-//! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate prediction
-//!    (the history carried forward at its mean rate once it is one run of refined steps);
+//! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate
+//!    prediction (the history carried forward at its mean rate once it is one run of refined
+//!    steps);
 //! 4. **rpf**: refinement from the predicted pose, and when that leaves the observation
 //!    unexplained, depth hypotheses along the ray through `C`, rendered with `R̂`, scored, refined,
 //!    the better of the two judged by both eyes (the right eye's cost added to the left's score);
@@ -139,8 +140,8 @@ pub struct TrackerConfig {
     pub lost_max_jump_m: f64,
     /// Which modules run.
     pub modules: Modules,
-    /// Length of one event window (the step period on events), µs; the observation looks back
-    /// further when a window lights too few pixels.
+    /// Length of one event window (the step period on events), µs; the observation's look-back is
+    /// [`TrackerConfig::event_look_back_us`].
     pub event_window_us: u64,
     /// Shortest look-back of an event step's observation, µs: its edges are the pixels whose
     /// latest event is this recent, the look-back doubling (up to [`EVENT_LOOKBACK_MAX_WINDOWS`]
@@ -528,12 +529,12 @@ impl Tracker {
         // The left eye's event edges first; the distance transform follows once the region is known.
         let event_edges = if modules.events && !use_frame {
             let first = self.config.event_look_back_us.max(1);
-            let longest = EVENT_LOOKBACK_MAX_WINDOWS * self.config.event_window_us;
+            let longest = EVENT_LOOKBACK_MAX_WINDOWS.saturating_mul(self.config.event_window_us);
             let look = LookBack {
                 window_us: first,
                 min_pixels: MIN_EVENT_PIXELS,
                 max_doublings: (0..MAX_LOOKBACK_DOUBLINGS as u32)
-                    .take_while(|&k| first << (k + 1) <= longest)
+                    .take_while(|&k| first.saturating_mul(2 << k) <= longest)
                     .count() as u32,
             };
             let recent = view.recent.map(|pixels| RecentPixels {

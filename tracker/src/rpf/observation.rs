@@ -91,7 +91,7 @@ pub const MAX_LOOKBACK_DOUBLINGS: usize = 8;
 /// How far back [`Observation::set_from_time_surface`] may look for event pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LookBack {
-    /// The event window, µs: the first look-back.
+    /// The first look-back, µs.
     pub window_us: u64,
     /// Look further back (doubling) while fewer pixels than this are lit.
     pub min_pixels: usize,
@@ -1031,7 +1031,6 @@ fn write_lit(edges: &mut [u8], surface: &[u64], lit: Lit) -> usize {
         .sum()
 }
 
-/// The number of pixels of `surface` that `lit` lights.
 /// The pixels `look_back(k)` lights, for every k in `0..=levels` (≤ [`MAX_LOOKBACK_DOUBLINGS`]),
 /// in one pass: the look-backs are nested, so each lit pixel is counted at the shortest that
 /// lights it and the counts summed up.
