@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use posestreamer_drivers::tum::read_tum;
+use posestreamer_drivers::tum::{read_tum, TumPose};
 
 fn posestreamer(args: &[&str]) -> std::process::Output {
     let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
@@ -41,6 +41,36 @@ fn sim_then_track_blind(
     let out = posestreamer(&["track", s(&seq), "--out", s(&est)]);
     std::fs::rename(&hidden, &gt).unwrap();
     (dir, seq, est, out)
+}
+
+/// The first 0.1 s of the L-block in scene a with `seed`, tracked blind: (directory, first pose,
+/// the truth nearest it in time).
+fn lblock_first_pose(name: &str, seed: &str) -> (PathBuf, TumPose, TumPose) {
+    let lblock = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/firmware-config/objects/lblock.obj"
+    );
+    let (dir, seq, est, _) = sim_then_track_blind(
+        name,
+        &[
+            "--scene",
+            "a",
+            "--seconds",
+            "0.1",
+            "--seed",
+            seed,
+            "--object",
+            lblock,
+        ],
+    );
+    let est = read_tum(&est).unwrap();
+    let truth = read_tum(&seq.join("gt.tum")).unwrap();
+    let first = *est.first().expect("no pose at all in 0.1 s");
+    let q = *truth
+        .iter()
+        .min_by_key(|g| g.t_us.abs_diff(first.t_us))
+        .unwrap();
+    (dir, first, q)
 }
 
 /// A path as a command-line argument.
@@ -85,32 +115,9 @@ fn sim_then_track_then_eval() {
 /// `posestreamer_tracker::init::proposal`).
 #[test]
 fn a_still_object_is_found_on_the_first_rgb_pair() {
-    let lblock = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/firmware-config/objects/lblock.obj"
-    );
-    let (dir, seq, est, _) = sim_then_track_blind(
-        "still",
-        &[
-            "--scene",
-            "a",
-            "--seconds",
-            "0.1",
-            "--seed",
-            "3",
-            "--object",
-            lblock,
-        ],
-    );
-    let est = read_tum(&est).unwrap();
-    let truth = read_tum(&seq.join("gt.tum")).unwrap();
+    let (dir, first, q) = lblock_first_pose("still", "3");
     // The first frame is exposed until 4 ms; its pair arrives with the step at 6 ms.
-    let first = est.first().expect("no pose at all in 0.1 s");
     assert!(first.t_us <= 6500, "first pose at {} µs", first.t_us);
-    let q = truth
-        .iter()
-        .min_by_key(|g| g.t_us.abs_diff(first.t_us))
-        .unwrap();
     let e = (0..3)
         .map(|k| (first.position_m[k] - q.position_m[k]).powi(2))
         .sum::<f64>()
@@ -126,30 +133,7 @@ fn a_still_object_is_found_on_the_first_rgb_pair() {
 /// challenger cycle reached the turn). Every challenger is tried at the start, with both eyes.
 #[test]
 fn a_flipped_start_is_turned_back_at_initialisation() {
-    let lblock = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/firmware-config/objects/lblock.obj"
-    );
-    let (dir, seq, est, _) = sim_then_track_blind(
-        "flipped",
-        &[
-            "--scene",
-            "a",
-            "--seconds",
-            "0.1",
-            "--seed",
-            "2",
-            "--object",
-            lblock,
-        ],
-    );
-    let est = read_tum(&est).unwrap();
-    let truth = read_tum(&seq.join("gt.tum")).unwrap();
-    let first = est.first().expect("no pose at all in 0.1 s");
-    let q = truth
-        .iter()
-        .min_by_key(|g| g.t_us.abs_diff(first.t_us))
-        .unwrap();
+    let (dir, first, q) = lblock_first_pose("flipped", "2");
     let dot: f64 = (0..4)
         .map(|k| first.orientation_wxyz[k] * q.orientation_wxyz[k])
         .sum();

@@ -355,20 +355,22 @@ mod test {
         }
     }
 
-    #[test]
-    fn a_carried_history_does_not_trail_a_steady_turn() {
-        // An object turning 12° per step about z, the queue full of the last four steps and the
-        // prediction one step on: carried forward, every entry lands on the prediction.
-        let mut amq = Amq::new(4, 0.5, AmqBlend::Manifold, Symmetry::None).unwrap();
+    /// A full queue of an object turning `deg` per step about z (0°, deg, 2·deg, 3·deg) and its
+    /// mean rate.
+    fn turning(deg: f64, symmetry: Symmetry) -> (Amq, UnitQuaternion<f64>) {
+        let mut amq = Amq::new(4, 0.5, AmqBlend::Manifold, symmetry).unwrap();
         for k in 0..4 {
-            amq.push(rz(12.0 * f64::from(k)));
+            amq.push(rz(deg * f64::from(k)));
         }
         let rate = amq.mean_rate().unwrap();
-        assert!(
-            (rate.angle().to_degrees() - 12.0).abs() < 1e-9,
-            "{}",
-            rate.angle()
-        );
+        (amq, rate)
+    }
+
+    #[test]
+    fn a_carried_history_does_not_trail_a_steady_turn() {
+        // 12° per step, the prediction one step on: carried forward, every entry lands on it.
+        let (amq, rate) = turning(12.0, Symmetry::None);
+        assert!(rate.angle_to(&rz(12.0)) < 1e-9, "{}", rate.angle());
         let predicted = rz(48.0);
         let carried = amq.pivot_carried(Some(&predicted), &rate).unwrap();
         assert!(carried.angle_to(&predicted) < 1e-9);
@@ -382,11 +384,7 @@ mod test {
     fn the_mean_rate_follows_a_symmetric_object_past_its_symmetry_angle() {
         // 30° per step: oldest to newest is 90°, the cube's own symmetry. Compared directly, the
         // two are the same rotation up to symmetry (no turn); step by step, the turn is 30°.
-        let mut amq = Amq::new(4, 0.5, AmqBlend::Manifold, Symmetry::Cube).unwrap();
-        for k in 0..4 {
-            amq.push(rz(30.0 * f64::from(k)));
-        }
-        let rate = amq.mean_rate().unwrap();
+        let (_, rate) = turning(30.0, Symmetry::Cube);
         assert!(
             rate.angle_to(&rz(30.0)) < 1e-9,
             "{}°",
