@@ -162,6 +162,23 @@ pub struct TrackerConfig {
     pub stereo_proposals: bool,
 }
 
+impl TrackerConfig {
+    /// How an event step's observation looks back: [`TrackerConfig::event_look_back_us`] first,
+    /// doubling while fewer than [`MIN_EVENT_PIXELS`] light, never beyond
+    /// [`EVENT_LOOKBACK_MAX_WINDOWS`] event windows.
+    pub fn event_look_back(&self) -> LookBack {
+        let first = self.event_look_back_us.max(1);
+        let longest = EVENT_LOOKBACK_MAX_WINDOWS.saturating_mul(self.event_window_us);
+        LookBack {
+            window_us: first,
+            min_pixels: MIN_EVENT_PIXELS,
+            max_doublings: (0..MAX_LOOKBACK_DOUBLINGS as u32)
+                .take_while(|&k| first.saturating_mul(2 << k) <= longest)
+                .count() as u32,
+        }
+    }
+}
+
 impl Default for TrackerConfig {
     fn default() -> Self {
         Self {
@@ -528,15 +545,7 @@ impl Tracker {
         let view = self.m3d.event_frame(Side::Left);
         // The left eye's event edges first; the distance transform follows once the region is known.
         let event_edges = if modules.events && !use_frame {
-            let first = self.config.event_look_back_us.max(1);
-            let longest = EVENT_LOOKBACK_MAX_WINDOWS.saturating_mul(self.config.event_window_us);
-            let look = LookBack {
-                window_us: first,
-                min_pixels: MIN_EVENT_PIXELS,
-                max_doublings: (0..MAX_LOOKBACK_DOUBLINGS as u32)
-                    .take_while(|&k| first.saturating_mul(2 << k) <= longest)
-                    .count() as u32,
-            };
+            let look = self.config.event_look_back();
             let recent = view.recent.map(|pixels| RecentPixels {
                 pixels,
                 others_until_us: view.older_max_t_us,
@@ -1144,6 +1153,25 @@ fn hold(centre: Vector3<f64>, pivot: UnitQuaternion<f64>) -> RpfResult {
 mod test {
     use super::*;
     use crate::rpf::test::CALIB;
+
+    #[test]
+    fn event_look_backs_double_up_to_eight_windows() {
+        let at = |first_us: u64| {
+            let l = TrackerConfig {
+                event_look_back_us: first_us,
+                ..TrackerConfig::default()
+            }
+            .event_look_back();
+            (l.window_us, l.window_us << l.max_doublings)
+        };
+        // 2 ms windows: 500 µs doubles five times to 16 ms; a whole window, three times.
+        assert_eq!(at(500), (500, 16_000));
+        assert_eq!(at(2000), (2000, 16_000));
+        // Not a power-of-two fraction: the last doubling that stays within 16 ms.
+        assert_eq!(at(700), (700, 11_200));
+        // Longer than the longest: no doubling (and no overflow).
+        assert_eq!(at(u64::MAX), (u64::MAX, u64::MAX));
+    }
 
     /// A tracking tracker at `pose`, fed one refined result at `next`: is it still tracking?
     fn tracks_after(pose: Isometry3<f64>, next: Isometry3<f64>) -> bool {

@@ -202,6 +202,10 @@ impl Proposer {
                     continue;
                 }
                 let top = d_hi.min(x0);
+                if top < d_lo {
+                    // A depth range given upside down (a `TrackerConfig` built by hand).
+                    continue;
+                }
                 let costs = &mut self.costs[..=top - d_lo];
                 for (k, cost) in costs.iter_mut().enumerate() {
                     let d = d_lo + k;
@@ -269,6 +273,7 @@ fn block_row<'a>(img: &GrayView<'a>, y: usize, x: usize, len: usize) -> &'a [u8]
 #[cfg(test)]
 mod test {
     use super::*;
+    use crate::m3d::image::Pyramid;
     use crate::rng::Rng;
     use alloc::vec;
 
@@ -353,20 +358,11 @@ mod test {
         (centre, square)
     }
 
-    /// 2 × 2 means: the first pyramid level.
+    /// The first pyramid level, as the tracker matches it (M3D's frame pyramid).
     fn halve(img: &[u8]) -> Vec<u8> {
-        let (w, h) = (CALIB.width as usize, CALIB.height as usize);
-        let mut out = vec![0u8; (w / 2) * (h / 2)];
-        for y in 0..h / 2 {
-            for x in 0..w / 2 {
-                let s: u32 = [(0, 0), (1, 0), (0, 1), (1, 1)]
-                    .iter()
-                    .map(|(dx, dy)| u32::from(img[(2 * y + dy) * w + 2 * x + dx]))
-                    .sum();
-                out[y * (w / 2) + x] = ((s + 2) / 4) as u8;
-            }
-        }
-        out
+        let mut pyramid = Pyramid::new(CALIB.width as usize, CALIB.height as usize, 2);
+        assert!(pyramid.build(img));
+        pyramid.level(1).data.to_vec()
     }
 
     fn propose(left: &[u8], right: &[u8], scale: u32) -> Vec<Vector3<f64>> {
