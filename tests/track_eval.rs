@@ -5,7 +5,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use posestreamer_drivers::tum::{read_tum, TumPose};
+use posestreamer::metrics::{rotation_error_deg, translation_error_cm, TimedPose};
+use posestreamer_drivers::tum::read_tum;
+use posestreamer_tracker::symmetry::{Symmetry, SymmetryGroup};
 
 fn posestreamer(args: &[&str]) -> std::process::Output {
     let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
@@ -45,7 +47,7 @@ fn sim_then_track_blind(
 
 /// The first 0.1 s of the L-block in scene a with `seed`, tracked blind: (directory, first pose,
 /// the truth nearest it in time).
-fn lblock_first_pose(name: &str, seed: &str) -> (PathBuf, TumPose, TumPose) {
+fn lblock_first_pose(name: &str, seed: &str) -> (PathBuf, TimedPose, TimedPose) {
     let lblock = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/firmware-config/objects/lblock.obj"
@@ -65,12 +67,12 @@ fn lblock_first_pose(name: &str, seed: &str) -> (PathBuf, TumPose, TumPose) {
     );
     let est = read_tum(&est).unwrap();
     let truth = read_tum(&seq.join("gt.tum")).unwrap();
-    let first = *est.first().expect("no pose at all in 0.1 s");
-    let q = *truth
+    let first = est.first().expect("no pose at all in 0.1 s");
+    let q = truth
         .iter()
         .min_by_key(|g| g.t_us.abs_diff(first.t_us))
         .unwrap();
-    (dir, first, q)
+    (dir, TimedPose::from_tum(first), TimedPose::from_tum(q))
 }
 
 /// A path as a command-line argument.
@@ -118,13 +120,10 @@ fn a_still_object_is_found_on_the_first_rgb_pair() {
     let (dir, first, q) = lblock_first_pose("still", "3");
     // The first frame is exposed until 4 ms; its pair arrives with the step at 6 ms.
     assert!(first.t_us <= 6500, "first pose at {} µs", first.t_us);
-    let e = (0..3)
-        .map(|k| (first.position_m[k] - q.position_m[k]).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    // Measured 0.8 mm (before the proposals: no pose at all in the 0.1 s); ADD@0.1d of the
-    // L-block allows 10 mm.
-    assert!(e < 0.005, "first pose {e} m from the truth");
+    let e_cm = translation_error_cm(&first.pose, &q.pose);
+    // Measured 0.08 cm (before the proposals: no pose at all in the 0.1 s); ADD@0.1d of the
+    // L-block allows 1 cm.
+    assert!(e_cm < 0.5, "first pose {e_cm} cm from the truth");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -134,10 +133,11 @@ fn a_still_object_is_found_on_the_first_rgb_pair() {
 #[test]
 fn a_flipped_start_is_turned_back_at_initialisation() {
     let (dir, first, q) = lblock_first_pose("flipped", "2");
-    let dot: f64 = (0..4)
-        .map(|k| first.orientation_wxyz[k] * q.orientation_wxyz[k])
-        .sum();
-    let angle_deg = 2.0 * dot.abs().min(1.0).acos().to_degrees();
+    let angle_deg = rotation_error_deg(
+        &first.pose.rotation,
+        &q.pose.rotation,
+        &SymmetryGroup::new(Symmetry::None),
+    );
     // Measured 12.0° (the refinement brings it under 4° within 70 ms); before: 175.7°.
     assert!(
         angle_deg < 30.0,

@@ -655,10 +655,11 @@ impl Tracker {
                     }
                     // Turned back before the right eye judges a proposal: its check is of the
                     // object as it will be tracked.
-                    let pose = match self.challenge_start(&r.pose, have_right) {
-                        Some(turned) => turned,
-                        None if have_right => self.right_eye_depth(r.pose),
-                        None => r.pose,
+                    let pose = self.challenge_start(&r.pose, have_right).unwrap_or(r.pose);
+                    let pose = if have_right {
+                        self.right_eye_depth(pose)
+                    } else {
+                        pose
                     };
                     if proposed
                         && (!have_right || self.right_eye_cost(&pose) > PROPOSAL_MAX_RIGHT_COST_PX)
@@ -1022,8 +1023,8 @@ impl Tracker {
         Some(turned)
     }
 
-    /// The best of an initial `pose`'s challengers when one scores better than the pose itself
-    /// (its depth then from the right eye), else `None`: every turn is tried at once, with both
+    /// The best of an initial `pose`'s challengers when one scores better than the pose itself,
+    /// else `None`: every turn is tried at once, with both
     /// eyes, where the track tries one per step. A near-symmetric object's outline fits the object
     /// turned about a principal axis about as well from one eye, and a track that starts turned
     /// keeps its turn until the cycle reaches the turn that undoes it.
@@ -1052,12 +1053,7 @@ impl Tracker {
                 .challenge_stereo(&self.obs, right, &start, turn, to_beat);
             best = c.or(best);
         }
-        let b = best?;
-        Some(if have_right {
-            self.right_eye_depth(b.pose)
-        } else {
-            b.pose
-        })
+        best.map(|b| b.pose)
     }
 
     /// `pose` moved along its ray to the depth the right eye's observation singles out, if any.
