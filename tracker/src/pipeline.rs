@@ -266,6 +266,17 @@ pub const INIT_MAX_COST_FRACTION: f64 = 0.5;
 pub const RAY_SEARCH_RESIDUAL_FRACTION: f64 = 0.5;
 /// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
 pub const MIN_EVENT_PIXELS: usize = 300;
+/// Background activity (isolated event pixels per pixel and second, see
+/// [`Tracker::event_noise_hz`]) above which a sparse event window counts only its edge pixels
+/// that have a lit neighbour towards [`MIN_EVENT_PIXELS`]. With a noisy sensor the noise alone
+/// lights that many pixels within a few windows, however still the object (scene c's 1.1 Hz
+/// lights 300 pixels in 3 ms of 346 × 260), and a refinement on such a window drifts (bench scene
+/// c: the cube's depth 0.45 → 0.52 → 0.30 m in 0.2 s, then lost for 1.2 s) where holding the
+/// prediction until the next frame or a fuller window keeps it. The simulator's sensors measure
+/// 0.1 Hz (scenes a, b) and 1.1 Hz (scene c).
+pub const EVENT_NOISE_HIGH_HZ: f64 = 0.5;
+/// Weight of a new sparse window in the background activity's running mean.
+pub const EVENT_NOISE_SMOOTHING: f64 = 0.1;
 /// A look-back lighting fewer than [`MIN_EVENT_PIXELS`] doubles up to this many event windows
 /// (slow motion: the object moved little meanwhile, and a full outline beats a fragment).
 pub const EVENT_LOOKBACK_MAX_WINDOWS: u64 = 8;
@@ -343,6 +354,9 @@ pub struct Tracker {
     ray_near_m: f64,
     /// Steps to wait before the next initialisation attempt ([`INIT_RETRY_STEPS`]).
     init_wait: u32,
+    /// See [`Tracker::event_noise_hz`]: updated on the sparse windows (those that look back
+    /// further than the first look-back).
+    event_noise_hz: f64,
     /// The turns the tracked pose is challenged with.
     challengers: Challengers,
     /// Centre proposals from a still RGB pair, while searching.
@@ -412,6 +426,7 @@ impl Tracker {
             ray_beta_m: config.rpf.beta_scale * mesh.diameter_m(),
             ray_near_m: f64::from(crate::raster::DEFAULT_NEAR_M) + mesh.radius_m(),
             init_wait: 0,
+            event_noise_hz: 0.0,
             challengers: Challengers::new(mesh),
             lost_steps: 0,
             proposer: Proposer::new(ProposalConfig::default(), calib),
@@ -437,6 +452,13 @@ impl Tracker {
     /// How many times the tracker (re-)initialised.
     pub const fn reinit_count(&self) -> u32 {
         self.reinit_count
+    }
+
+    /// The left event camera's measured background activity, Hz: isolated event pixels outside the
+    /// object's region per pixel and second (a lower bound of the noise rate), running mean over
+    /// the sparse event windows (see [`EVENT_NOISE_HIGH_HZ`]); 0 until one was seen.
+    pub const fn event_noise_hz(&self) -> f64 {
+        self.event_noise_hz
     }
 
     /// The current RPF observation (edge map and distance transform), for overlays.
@@ -585,9 +607,18 @@ impl Tracker {
         let right_region = self.config.observation_region.then(|| {
             self.observation_region(centres.iter().map(|&c| self.stereo_region_source(c)))
         });
+        // A sparse window's isolated pixels: the sensor's noise, see `EVENT_NOISE_HIGH_HZ`.
+        let mut sparse_isolated = 0;
         if modules.events && !use_frame {
             have_obs = event_edges.is_some();
             self.obs.compute_distance(region);
+            if have_obs && look_back_us > self.config.event_look_back().window_us {
+                let isolated = self.obs.isolated_edges();
+                if let Some(hz) = isolated.rate_hz(look_back_us, (w * h) as usize) {
+                    self.event_noise_hz += EVENT_NOISE_SMOOTHING * (hz - self.event_noise_hz);
+                }
+                sparse_isolated = isolated.total();
+            }
             if modules.stereo_depth {
                 // The same look-back in both eyes: a moving object's edges then lag equally and
                 // the disparity stays that of one instant.
@@ -716,13 +747,19 @@ impl Tracker {
             let due = self.steps % u64::from(self.config.rpf_every_k.max(1)) == 0;
             let skip_rpf = degrade == Some(Stage::Rpf);
             // A sparse event window (slow motion) says little about the pose: hold the prediction
-            // until it fills or a frame arrives.
+            // until it fills or a frame arrives. From a noisy sensor, a sparse window's lone
+            // pixels are its noise and do not count.
             let needed = if obs_from_frame {
                 MIN_OBSERVED_EDGES
             } else {
                 MIN_EVENT_PIXELS
             };
-            let enough = have_obs && self.obs.edge_count() >= needed;
+            let noise = if self.event_noise_hz > EVENT_NOISE_HIGH_HZ {
+                sparse_isolated
+            } else {
+                0
+            };
+            let enough = have_obs && self.obs.edge_count().saturating_sub(noise) >= needed;
             sc.begin();
             if due && enough && !skip_rpf {
                 // First the cheap, precise step: refinement from the predicted pose. At 500 Hz the
@@ -1261,6 +1298,59 @@ mod test {
         let e = group.angle(&pose.rotation, &truth.rotation).to_degrees();
         let et = (pose.translation.vector - truth.translation.vector).norm();
         assert!(e < 2.0 && et < 0.01, "{e}° {et} m");
+    }
+
+    #[test]
+    fn a_noisy_sensor_holds_a_sparse_window_that_a_quiet_one_refines() {
+        let mesh = Mesh::cube(0.057);
+        let truth = crate::rpf::test::true_pose();
+        let w = CALIB.width as usize;
+        // 200 pixels of the object's outline, fewer than MIN_EVENT_PIXELS, and 250 lone pixels
+        // in the top rows, far from it (every 6th pixel of every 6th row).
+        let render = crate::rpf::test::render_whole_image(&mesh, &truth);
+        let outline = render
+            .edges()
+            .iter()
+            .enumerate()
+            .filter(|(_, &e)| e != 0)
+            .map(|(i, _)| i)
+            .take(200);
+        let noise = (0..250).map(|k| (2 + 6 * (k / 50)) * w + 3 + 6 * (k % 50));
+        // Fired at 1.2 ms: the step at 2 ms lights them at its second look-back (1 ms), a sparse
+        // window.
+        let events: Vec<Event> = outline
+            .chain(noise)
+            .map(|i| Event {
+                t_us: 1200,
+                x: (i % w) as u16,
+                y: (i / w) as u16,
+                polarity: posestreamer_hal::Polarity::On,
+            })
+            .collect();
+        let input = StepInput {
+            t_us: 2000,
+            events_left: &events,
+            events_right: &[],
+            frames: None,
+        };
+        let run = |noise_hz: f64| {
+            let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+            t.state = TrackState::Tracking;
+            t.pose = truth;
+            t.event_noise_hz = noise_hz;
+            let out = t.step(&input, &mut posestreamer_hal::ManualClock::new(0, 1));
+            (out.rpf.is_some(), t.event_noise_hz())
+        };
+        // A quiet sensor so far: the 250 lone pixels raise its estimate (to about 0.1 × 3 Hz,
+        // the mean's weight times this window's rate) but not past the limit; 450 lit pixels are
+        // enough to refine on.
+        let (refined, hz) = run(0.0);
+        assert!(refined);
+        assert!((0.2..EVENT_NOISE_HIGH_HZ).contains(&hz), "{hz} Hz");
+        // A noisy one: only the 200 pixels with a lit neighbour count, too few; the pose is held.
+        let (refined, hz) = run(1.0);
+        assert!(!refined);
+        assert!(hz > EVENT_NOISE_HIGH_HZ, "{hz} Hz");
     }
 
     #[test]

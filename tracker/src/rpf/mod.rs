@@ -44,7 +44,9 @@ use posestreamer_hal::StereoCalib;
 use crate::model::Mesh;
 use crate::raster::{Camera, Passes, Rasterizer, RenderTarget};
 use crate::rng::Rng;
-pub use observation::{EdgeExtent, LookBack, Observation, ObservationError, RecentPixels};
+pub use observation::{
+    EdgeExtent, IsolatedEdges, LookBack, Observation, ObservationError, RecentPixels,
+};
 pub use score::{ChamferScorer, RenderView, Scorer};
 pub use stereo_depth::{DepthFix, StereoDepth, StereoDepthConfig};
 

@@ -146,6 +146,34 @@ impl Lit {
     }
 }
 
+/// Isolated edge pixels of an observation ([`Observation::isolated_edges`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct IsolatedEdges {
+    /// Inside the distance transform's region (where the object's renders land).
+    pub inside: usize,
+    /// Outside it.
+    pub outside: usize,
+    /// Pixels of the image outside the region.
+    pub outside_area: usize,
+}
+
+impl IsolatedEdges {
+    /// Both counts together.
+    pub fn total(&self) -> usize {
+        self.inside + self.outside
+    }
+
+    /// Background activity of an event observation that looked back `look_back_us`: isolated
+    /// pixels outside the object's region per pixel and second, Hz. A lower bound of the noise
+    /// rate (noise pixels that happen to touch, or to repeat, are not counted). `None` when less
+    /// than a quarter of the image is outside the region, or for no look-back.
+    pub fn rate_hz(&self, look_back_us: u64, image_area: usize) -> Option<f64> {
+        (look_back_us > 0 && self.outside_area > 0 && self.outside_area * 4 >= image_area).then(
+            || self.outside as f64 / (self.outside_area as f64 * look_back_us as f64 * 1.0e-6),
+        )
+    }
+}
+
 /// Why an observation could not be set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ObservationError {
@@ -389,6 +417,38 @@ impl Observation {
             width: (r.x1 - r.x0) as u32,
             height: (r.y1 - r.y0) as u32,
         }
+    }
+
+    /// The edge pixels without an edge among their 8 neighbours, counted inside the region of
+    /// the last distance transform and outside it. Lines of events, or of a frame's edges, have
+    /// neighbours; an event camera's background activity (noise) lights isolated pixels. One pass
+    /// over the edge map; allocates nothing.
+    pub fn isolated_edges(&self) -> IsolatedEdges {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let r = self.nonzero_rect;
+        let lit = |x: usize, y: usize| self.edges[y * w + x] != 0;
+        let mut count = IsolatedEdges::default();
+        for y in r.y0..r.y1 {
+            let (ya, yb) = (y.saturating_sub(1), (y + 2).min(h));
+            for x in r.x0..r.x1 {
+                if !lit(x, y) {
+                    continue;
+                }
+                let (xa, xb) = (x.saturating_sub(1), (x + 2).min(w));
+                let alone =
+                    (ya..yb).all(|yy| (xa..xb).all(|xx| (xx, yy) == (x, y) || !lit(xx, yy)));
+                if alone {
+                    let d = &self.dt_region;
+                    if (d.x0..d.x1).contains(&x) && (d.y0..d.y1).contains(&y) {
+                        count.inside += 1;
+                    } else {
+                        count.outside += 1;
+                    }
+                }
+            }
+        }
+        count.outside_area = w * h - self.dt_region.area();
+        count
     }
 
     /// Pixels of the region the next `set_from_*` computes the distance transform in.
@@ -1133,6 +1193,87 @@ fn edt_1d<const ARG: bool>(f: &[f32], d: &mut [f32], arg: &mut [i32], hull: &mut
 mod test {
     use super::*;
     use posestreamer_hal::FrameMeta;
+
+    #[test]
+    fn isolated_edges_are_the_lit_pixels_without_a_lit_neighbour() {
+        let (w, h) = (32u32, 24u32);
+        let mut e = alloc::vec![0u8; (w * h) as usize];
+        let mut light = |x: u32, y: u32| e[(y * w + x) as usize] = 1;
+        for x in 10..15 {
+            light(x, 10); // a line: no pixel of it is alone
+        }
+        light(20, 5); // a diagonal pair: each has the other
+        light(21, 6);
+        light(12, 13); // alone inside the region (two rows below the line)
+        light(18, 14);
+        light(2, 20); // alone outside it, the image's corners included
+        light(0, 0);
+        light(31, 23);
+        let mut o = Observation::new(w, h);
+        o.set_region(Some(Roi {
+            x0: 8,
+            y0: 8,
+            width: 12,
+            height: 8,
+        }));
+        o.set_from_edges(&e, w, h).unwrap();
+        assert_eq!(
+            o.isolated_edges(),
+            IsolatedEdges {
+                inside: 2,
+                outside: 3,
+                outside_area: 32 * 24 - 12 * 8,
+            }
+        );
+        assert_eq!(o.isolated_edges().total(), 5);
+    }
+
+    #[test]
+    fn isolated_edges_measure_the_background_activity_of_a_noisy_time_surface() {
+        // Poisson noise at 1.1 Hz per pixel (the simulator's scene c), a 4 ms look-back.
+        let (w, h) = (640u32, 480u32);
+        let (rate_hz, t_us, look_back_us) = (1.1, 100_000u64, 4000u64);
+        let mut rng = crate::rng::Rng::new(7);
+        let surface: Vec<u64> = (0..w * h)
+            .map(|_| {
+                // The latest event before t_us: exponential waiting time back from t_us.
+                let age_s = -libm::log(rng.uniform_open()) / rate_hz;
+                t_us.saturating_sub((age_s * 1.0e6) as u64)
+            })
+            .collect();
+        let mut o = Observation::new(w, h);
+        let look = LookBack {
+            window_us: look_back_us,
+            min_pixels: 0,
+            max_doublings: 0,
+        };
+        let (_, lit) = o
+            .set_edges_from_time_surface(&surface, w, h, t_us, look, None)
+            .unwrap();
+        o.compute_distance(Some(Roi {
+            x0: 300,
+            y0: 200,
+            width: 60,
+            height: 60,
+        }));
+        // About 1 − e^(−1.1 · 0.004) = 0.44 % of the pixels are lit, nearly all of them alone.
+        let share = lit as f64 / f64::from(w * h);
+        assert!((0.0040..0.0048).contains(&share), "{share}");
+        let isolated = o.isolated_edges();
+        let measured = isolated.rate_hz(look_back_us, (w * h) as usize).unwrap();
+        // A lower bound: a noise pixel with a lit neighbour (8 × 0.44 %) is not counted.
+        assert!(
+            (0.92 * rate_hz..=rate_hz).contains(&measured),
+            "{measured} Hz"
+        );
+        // No estimate without image outside the region, or without a look-back.
+        let whole = IsolatedEdges {
+            outside_area: 0,
+            ..isolated
+        };
+        assert_eq!(whole.rate_hz(look_back_us, (w * h) as usize), None);
+        assert_eq!(isolated.rate_hz(0, (w * h) as usize), None);
+    }
 
     #[test]
     fn distance_transform_is_exact_euclidean() {
