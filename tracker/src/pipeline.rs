@@ -566,8 +566,8 @@ impl Tracker {
         let use_frame = input.frames.is_some();
         let view = self.m3d.event_frame(Side::Left);
         // The left eye's event edges first; the distance transform follows once the region is known.
+        let look = self.config.event_look_back();
         let event_edges = if modules.events && !use_frame {
-            let look = self.config.event_look_back();
             let recent = view.recent.map(|pixels| RecentPixels {
                 pixels,
                 others_until_us: view.older_max_t_us,
@@ -612,9 +612,9 @@ impl Tracker {
         if modules.events && !use_frame {
             have_obs = event_edges.is_some();
             self.obs.compute_distance(region);
-            if have_obs && look_back_us > self.config.event_look_back().window_us {
+            if have_obs && look_back_us > look.window_us {
                 let isolated = self.obs.isolated_edges();
-                if let Some(hz) = isolated.rate_hz(look_back_us, (w * h) as usize) {
+                if let Some(hz) = isolated.rate_hz(look_back_us) {
                     self.event_noise_hz += EVENT_NOISE_SMOOTHING * (hz - self.event_noise_hz);
                 }
                 sparse_isolated = isolated.total();
@@ -1061,10 +1061,10 @@ impl Tracker {
     }
 
     /// The best of an initial `pose`'s challengers when one scores better than the pose itself,
-    /// else `None`: every turn is tried at once, with both
-    /// eyes, where the track tries one per step. A near-symmetric object's outline fits the object
-    /// turned about a principal axis about as well from one eye, and a track that starts turned
-    /// keeps its turn until the cycle reaches the turn that undoes it.
+    /// else `None`: every turn is tried at once, with both eyes, where the track tries one per
+    /// step. A near-symmetric object's outline fits the object turned about a principal axis
+    /// about as well from one eye, and a track that starts turned keeps its turn until the cycle
+    /// reaches the turn that undoes it.
     fn challenge_start(
         &mut self,
         pose: &Isometry3<f64>,
@@ -1206,6 +1206,30 @@ mod test {
         assert_eq!(at(u64::MAX), (u64::MAX, u64::MAX));
     }
 
+    /// The row-major pixels of `mesh`'s edges at `pose` in the left camera.
+    fn edge_pixels(mesh: &Mesh, pose: &Isometry3<f64>) -> Vec<usize> {
+        crate::rpf::test::render_whole_image(mesh, pose)
+            .edges()
+            .iter()
+            .enumerate()
+            .filter(|(_, &e)| e != 0)
+            .map(|(i, _)| i)
+            .collect()
+    }
+
+    /// One event at each of the row-major `pixels` of a `CALIB`-sized image, all at `t_us`.
+    fn events_at(pixels: impl Iterator<Item = usize>, t_us: u64) -> Vec<Event> {
+        let w = CALIB.width as usize;
+        pixels
+            .map(|i| Event {
+                t_us,
+                x: (i % w) as u16,
+                y: (i / w) as u16,
+                polarity: posestreamer_hal::Polarity::On,
+            })
+            .collect()
+    }
+
     /// A tracking tracker at `pose`, fed one refined result at `next`: is it still tracking?
     fn tracks_after(pose: Isometry3<f64>, next: Isometry3<f64>) -> bool {
         let mesh = Mesh::cube(0.057);
@@ -1250,19 +1274,7 @@ mod test {
         let mesh = Mesh::cube(0.057);
         let truth = crate::rpf::test::true_pose();
         // One window of events on the object's edges: M3D needs more than one to give a centre.
-        let w = CALIB.width as usize;
-        let events: Vec<Event> = crate::rpf::test::render_whole_image(&mesh, &truth)
-            .edges()
-            .iter()
-            .enumerate()
-            .filter(|(_, &e)| e != 0)
-            .map(|(i, _)| Event {
-                t_us: 1000,
-                x: (i % w) as u16,
-                y: (i / w) as u16,
-                polarity: posestreamer_hal::Polarity::On,
-            })
-            .collect();
+        let events = events_at(edge_pixels(&mesh, &truth).into_iter(), 1000);
         assert!(
             events.len() > MIN_EVENT_PIXELS,
             "{} edge pixels",
@@ -1307,26 +1319,11 @@ mod test {
         let w = CALIB.width as usize;
         // 200 pixels of the object's outline, fewer than MIN_EVENT_PIXELS, and 250 lone pixels
         // in the top rows, far from it (every 6th pixel of every 6th row).
-        let render = crate::rpf::test::render_whole_image(&mesh, &truth);
-        let outline = render
-            .edges()
-            .iter()
-            .enumerate()
-            .filter(|(_, &e)| e != 0)
-            .map(|(i, _)| i)
-            .take(200);
+        let outline = edge_pixels(&mesh, &truth).into_iter().take(200);
         let noise = (0..250).map(|k| (2 + 6 * (k / 50)) * w + 3 + 6 * (k % 50));
         // Fired at 1.2 ms: the step at 2 ms lights them at its second look-back (1 ms), a sparse
         // window.
-        let events: Vec<Event> = outline
-            .chain(noise)
-            .map(|i| Event {
-                t_us: 1200,
-                x: (i % w) as u16,
-                y: (i / w) as u16,
-                polarity: posestreamer_hal::Polarity::On,
-            })
-            .collect();
+        let events = events_at(outline.chain(noise), 1200);
         let input = StepInput {
             t_us: 2000,
             events_left: &events,

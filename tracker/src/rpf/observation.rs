@@ -76,6 +76,10 @@ impl Rect {
         }
     }
 
+    fn contains(&self, x: usize, y: usize) -> bool {
+        (self.x0..self.x1).contains(&x) && (self.y0..self.y1).contains(&y)
+    }
+
     fn area(&self) -> usize {
         if self.is_empty() {
             0
@@ -155,6 +159,8 @@ pub struct IsolatedEdges {
     pub outside: usize,
     /// Pixels of the image outside the region.
     pub outside_area: usize,
+    /// Pixels of the image.
+    pub image_area: usize,
 }
 
 impl IsolatedEdges {
@@ -167,10 +173,11 @@ impl IsolatedEdges {
     /// pixels outside the object's region per pixel and second, Hz. A lower bound of the noise
     /// rate (noise pixels that happen to touch, or to repeat, are not counted). `None` when less
     /// than a quarter of the image is outside the region, or for no look-back.
-    pub fn rate_hz(&self, look_back_us: u64, image_area: usize) -> Option<f64> {
-        (look_back_us > 0 && self.outside_area > 0 && self.outside_area * 4 >= image_area).then(
-            || self.outside as f64 / (self.outside_area as f64 * look_back_us as f64 * 1.0e-6),
-        )
+    pub fn rate_hz(&self, look_back_us: u64) -> Option<f64> {
+        let enough_outside = self.outside_area > 0 && self.outside_area * 4 >= self.image_area;
+        (look_back_us > 0 && enough_outside).then(|| {
+            self.outside as f64 / (self.outside_area as f64 * look_back_us as f64 * 1.0e-6)
+        })
     }
 }
 
@@ -424,30 +431,38 @@ impl Observation {
     /// neighbours; an event camera's background activity (noise) lights isolated pixels. One pass
     /// over the edge map; allocates nothing.
     pub fn isolated_edges(&self) -> IsolatedEdges {
+        // A sparse window's map is nearly empty: runs of this many unlit pixels are skipped at once.
+        const RUN: usize = 16;
         let (w, h) = (self.width as usize, self.height as usize);
         let r = self.nonzero_rect;
-        let lit = |x: usize, y: usize| self.edges[y * w + x] != 0;
         let mut count = IsolatedEdges::default();
         for y in r.y0..r.y1 {
             let (ya, yb) = (y.saturating_sub(1), (y + 2).min(h));
-            for x in r.x0..r.x1 {
-                if !lit(x, y) {
+            let row = &self.edges[y * w + r.x0..y * w + r.x1];
+            for (c, run) in row.chunks(RUN).enumerate() {
+                if run.iter().fold(0, |any, &e| any | e) == 0 {
                     continue;
                 }
-                let (xa, xb) = (x.saturating_sub(1), (x + 2).min(w));
-                let alone =
-                    (ya..yb).all(|yy| (xa..xb).all(|xx| (xx, yy) == (x, y) || !lit(xx, yy)));
-                if alone {
-                    let d = &self.dt_region;
-                    if (d.x0..d.x1).contains(&x) && (d.y0..d.y1).contains(&y) {
-                        count.inside += 1;
-                    } else {
-                        count.outside += 1;
+                for (j, _) in run.iter().enumerate().filter(|(_, &e)| e != 0) {
+                    let x = r.x0 + c * RUN + j;
+                    let (xa, xb) = (x.saturating_sub(1), (x + 2).min(w));
+                    // Alone: the pixel itself is the only lit one of its 3 × 3 block.
+                    let lit: usize = (ya..yb)
+                        .map(|yy| self.edges[yy * w + xa..yy * w + xb].iter())
+                        .map(|block_row| block_row.filter(|&&e| e != 0).count())
+                        .sum();
+                    if lit == 1 {
+                        if self.dt_region.contains(x, y) {
+                            count.inside += 1;
+                        } else {
+                            count.outside += 1;
+                        }
                     }
                 }
             }
         }
-        count.outside_area = w * h - self.dt_region.area();
+        count.image_area = w * h;
+        count.outside_area = count.image_area - self.dt_region.area();
         count
     }
 
@@ -1223,6 +1238,7 @@ mod test {
                 inside: 2,
                 outside: 3,
                 outside_area: 32 * 24 - 12 * 8,
+                image_area: 32 * 24,
             }
         );
         assert_eq!(o.isolated_edges().total(), 5);
@@ -1260,19 +1276,22 @@ mod test {
         let share = lit as f64 / f64::from(w * h);
         assert!((0.0040..0.0048).contains(&share), "{share}");
         let isolated = o.isolated_edges();
-        let measured = isolated.rate_hz(look_back_us, (w * h) as usize).unwrap();
+        let measured = isolated.rate_hz(look_back_us).unwrap();
         // A lower bound: a noise pixel with a lit neighbour (8 × 0.44 %) is not counted.
         assert!(
             (0.92 * rate_hz..=rate_hz).contains(&measured),
             "{measured} Hz"
         );
-        // No estimate without image outside the region, or without a look-back.
-        let whole = IsolatedEdges {
-            outside_area: 0,
-            ..isolated
-        };
-        assert_eq!(whole.rate_hz(look_back_us, (w * h) as usize), None);
-        assert_eq!(isolated.rate_hz(0, (w * h) as usize), None);
+        // No estimate with less than a quarter of the image outside the region, or without a
+        // look-back.
+        for outside_area in [0, isolated.image_area / 4 - 1] {
+            let covered = IsolatedEdges {
+                outside_area,
+                ..isolated
+            };
+            assert_eq!(covered.rate_hz(look_back_us), None);
+        }
+        assert_eq!(isolated.rate_hz(0), None);
     }
 
     #[test]
