@@ -426,6 +426,7 @@ impl<S: Scorer> Initialiser<S> {
                     ..RefineParams::default()
                 },
                 None,
+                None,
             );
             let s = self.score_pose(obs, &refined.pose);
             match best {

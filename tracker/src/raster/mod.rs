@@ -148,6 +148,11 @@ pub struct RenderTarget {
     capacity: (u32, u32),
     /// Image pixels per buffer pixel along x and y (1 = full resolution).
     scale: u32,
+    /// `log2(scale)` when the scale is a power of two: the per-pixel lookups shift instead of
+    /// dividing (an integer division costs tens of cycles).
+    scale_shift: Option<u32>,
+    /// Buffer pixels per row of the current region (`roi.width / scale`, rounded up).
+    buffer_width: u32,
     inv_depth: Vec<f32>,
     face: Vec<u32>,
     edges: Vec<u8>,
@@ -168,6 +173,8 @@ impl RenderTarget {
         let n = max_width.div_ceil(scale) as usize * max_height.div_ceil(scale) as usize;
         Self {
             scale,
+            scale_shift: scale.is_power_of_two().then(|| scale.trailing_zeros()),
+            buffer_width: max_width.div_ceil(scale),
             roi: Roi {
                 x0: 0,
                 y0: 0,
@@ -206,6 +213,7 @@ impl RenderTarget {
             self.dirty = None;
         }
         self.roi = roi;
+        self.buffer_width = roi.width.div_ceil(self.scale);
         Ok(())
     }
 
@@ -237,9 +245,19 @@ impl RenderTarget {
         if !self.roi.contains(x, y) {
             return None;
         }
-        let s = self.scale;
-        let bw = self.roi.width.div_ceil(s);
-        Some((((y - self.roi.y0) as u32 / s) * bw + (x - self.roi.x0) as u32 / s) as usize)
+        let (bx, by) = (
+            self.to_buffer((x - self.roi.x0) as u32),
+            self.to_buffer((y - self.roi.y0) as u32),
+        );
+        Some((by * self.buffer_width + bx) as usize)
+    }
+
+    /// Region pixels to buffer pixels along one axis.
+    fn to_buffer(&self, v: u32) -> u32 {
+        match self.scale_shift {
+            Some(k) => v >> k,
+            None => v / self.scale,
+        }
     }
 
     /// Clears depth, face ids and edges of the region (only the part the last render touched).

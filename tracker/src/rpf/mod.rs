@@ -231,6 +231,9 @@ pub struct Rpf<S: Scorer = ChamferScorer> {
     right_raster: Rasterizer,
     right_target: RenderTarget,
     baseline: Vector3<f64>,
+    /// The refinements' candidate renders (see [`refine::Spare`]), made as `raster` and `target`.
+    spare_raster: Rasterizer,
+    spare_target: RenderTarget,
 }
 
 impl Rpf<ChamferScorer> {
@@ -252,6 +255,8 @@ impl<S: Scorer> Rpf<S> {
         config.roi_px = config.roi_px.max(1);
         let mut raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
         raster.sample_spacing_px = config.sample_spacing_px;
+        let mut spare_raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
+        spare_raster.sample_spacing_px = config.sample_spacing_px;
         // Built, not cloned: a clone would drop the sample buffers' reserved capacity.
         let mut right_raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
         right_raster.sample_spacing_px = config.stereo_sample_spacing_px;
@@ -273,6 +278,8 @@ impl<S: Scorer> Rpf<S> {
                 config.stereo_mask_scale.max(1),
             ),
             baseline: Vector3::new(calib.baseline_m, 0.0, 0.0),
+            spare_raster,
+            spare_target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
         }
     }
 
@@ -429,6 +436,10 @@ impl<S: Scorer> Rpf<S> {
                 passes: Passes::SCORE,
             },
             right,
+            Some(refine::Spare {
+                raster: &mut self.spare_raster,
+                target: &mut self.spare_target,
+            }),
         )
     }
 

@@ -1021,6 +1021,19 @@ impl Observation {
         Some(self.dt[y as usize * self.width as usize + x as usize])
     }
 
+    /// The edge map of row `y` from column `x0` to `x1` (exclusive), clamped to the image: 1 at
+    /// an edge pixel, else 0. For scans of a region, which would bounds-test every pixel through
+    /// [`Observation::is_edge`].
+    pub fn edge_row(&self, y: i32, x0: i32, x1: i32) -> &[u8] {
+        let (w, h) = (self.width as i32, self.height as i32);
+        let (x0, x1) = (x0.clamp(0, w), x1.clamp(0, w));
+        if y < 0 || y >= h || x0 >= x1 {
+            return &[];
+        }
+        let row = y as usize * w as usize;
+        &self.edges[row + x0 as usize..row + x1 as usize]
+    }
+
     /// True when pixel `(x, y)` is an edge (false outside the image).
     pub fn is_edge(&self, x: i32, y: i32) -> bool {
         x >= 0

@@ -85,6 +85,7 @@ impl Default for RefineParams {
     }
 }
 
+#[derive(Clone, Copy)]
 struct System {
     h: Matrix6<f64>,
     b: Vector6<f64>,
@@ -136,8 +137,22 @@ fn accumulate(
         f64::from(jp.z),
     );
     let wf = f64::from(w) * scale;
-    *h += (j * j.transpose()) * wf;
+    // The upper triangle only (`mirror_upper` completes it): the outer product is symmetric.
+    for c in 0..6 {
+        for r in 0..=c {
+            h[(r, c)] += (j[r] * j[c]) * wf;
+        }
+    }
     *b += j * (wf * f64::from(d));
+}
+
+/// Copies the upper triangle of `h` into the lower one (see [`accumulate`]).
+fn mirror_upper(h: &mut Matrix6<f64>) {
+    for c in 0..6 {
+        for r in c + 1..6 {
+            h[(r, c)] = h[(c, r)];
+        }
+    }
 }
 
 /// Renders at `pose` and builds the normal equations.
@@ -153,8 +168,25 @@ fn linearise(
     params: &RefineParams,
     subpixel: bool,
 ) -> System {
-    let truncation_px = params.truncation_px;
     raster.render(mesh, pose, camera, target, params.passes);
+    normal_equations(
+        raster, target, camera, obs, obs_points, pose, params, subpixel,
+    )
+}
+
+/// The normal equations at `pose` from the render that `raster` and `target` hold of it.
+#[allow(clippy::too_many_arguments)]
+fn normal_equations(
+    raster: &Rasterizer,
+    target: &RenderTarget,
+    camera: &Camera,
+    obs: &Observation,
+    obs_points: &[[i32; 2]],
+    pose: &Isometry3<f64>,
+    params: &RefineParams,
+    subpixel: bool,
+) -> System {
+    let truncation_px = params.truncation_px;
     let r = pose.rotation.to_rotation_matrix().matrix().cast::<f32>();
     let t = pose.translation.vector.cast::<f32>();
     let mut h = Matrix6::<f64>::zeros();
@@ -260,6 +292,7 @@ fn linearise(
             accumulate(&mut h, &mut b, camera, q, q + t, g, d, inv_m);
         }
     }
+    mirror_upper(&mut h);
     System {
         h,
         b,
@@ -291,6 +324,29 @@ pub struct RightView<'a> {
     pub roi_px: u32,
 }
 
+/// The two eyes' normal equations at one pose: the left eye's and, with a [`RightView`], the right
+/// eye's (already weighted), kept apart so that the left eye's can be rebuilt alone.
+struct StereoSystem {
+    left: System,
+    right: Option<System>,
+}
+
+impl StereoSystem {
+    /// The joint system: the right eye's residuals added to the left eye's.
+    fn joint(&self) -> System {
+        let l = &self.left;
+        match &self.right {
+            None => *l,
+            Some(r) => System {
+                h: l.h + r.h,
+                b: l.b + r.b,
+                cost: l.cost + r.cost,
+                ..*l
+            },
+        }
+    }
+}
+
 /// [`linearise`] in the left eye, plus the right eye's model → observation residuals when given.
 #[allow(clippy::too_many_arguments)]
 fn linearise_stereo(
@@ -304,10 +360,11 @@ fn linearise_stereo(
     params: &RefineParams,
     subpixel: bool,
     right: &mut Option<RightView<'_>>,
-) -> System {
-    let mut sys = linearise(
+) -> StereoSystem {
+    let left = linearise(
         raster, target, mesh, camera, obs, obs_points, pose, params, subpixel,
     );
+    let mut sys = StereoSystem { left, right: None };
     if let Some(rv) = right.as_mut() {
         let t_r = pose.translation.vector - rv.baseline;
         if t_r.z > 0.0
@@ -328,9 +385,12 @@ fn linearise_stereo(
                 params,
                 false,
             );
-            sys.h += r.h * rv.weight;
-            sys.b += r.b * rv.weight;
-            sys.cost += r.cost * rv.weight;
+            sys.right = Some(System {
+                h: r.h * rv.weight,
+                b: r.b * rv.weight,
+                cost: r.cost * rv.weight,
+                ..r
+            });
         }
     }
     sys
@@ -343,10 +403,22 @@ fn apply(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(pose.translation.vector + v), rot)
 }
 
+/// A second rasterizer and render target for a refinement's candidates, made as the first ones
+/// (same mesh, sample budget and spacing; same scale and capacity). A rejected candidate then
+/// leaves the render of the current pose in place: the switch to sub-pixel edges and the
+/// caller's score of the result need no second render of it (an accepted one is swapped in).
+pub struct Spare<'a> {
+    /// Rasterizer for the candidates' renders.
+    pub raster: &'a mut Rasterizer,
+    /// Target for the candidates' renders (its region is set to the first target's).
+    pub target: &'a mut RenderTarget,
+}
+
 /// Refines `pose` (object → camera) for at most `params.iterations` Levenberg–Marquardt steps.
 /// `obs_points` are observed edge pixels of the target's region (image pixels, see
 /// [`super::score::collect_edge_points`]); `right` adds the right camera's residuals (see
-/// [`RightView`]; `None`: the left eye only).
+/// [`RightView`]; `None`: the left eye only); `spare` renders the candidates (see [`Spare`];
+/// `None`: into `raster` and `target`). The result is the same either way.
 #[allow(clippy::too_many_arguments)]
 pub fn refine(
     raster: &mut Rasterizer,
@@ -358,16 +430,24 @@ pub fn refine(
     pose: Isometry3<f64>,
     params: &RefineParams,
     mut right: Option<RightView<'_>>,
+    mut spare: Option<Spare<'_>>,
 ) -> Refined {
+    if spare
+        .as_mut()
+        .is_some_and(|sp| sp.target.set_roi(target.roi()).is_err())
+    {
+        spare = None;
+    }
     let iterations = params.iterations;
     let mut pose = pose;
     // Everything but the pose and the stage is the same for every render of this refinement.
-    let mut lin = |p: &Isometry3<f64>, subpixel: bool| {
-        linearise_stereo(
-            raster, target, mesh, camera, obs, obs_points, p, params, subpixel, &mut right,
-        )
-    };
-    let mut cur = lin(&pose, false);
+    let mut lin =
+        |raster: &mut Rasterizer, target: &mut RenderTarget, p: &Isometry3<f64>, subpixel: bool| {
+            linearise_stereo(
+                raster, target, mesh, camera, obs, obs_points, p, params, subpixel, &mut right,
+            )
+        };
+    let mut cur = lin(raster, target, &pose, false);
     let mut lambda = LM_LAMBDA_INITIAL;
     let mut done = 0;
     let mut rendered = true;
@@ -380,31 +460,48 @@ pub fn refine(
     };
     for it in 0..iterations {
         if it == switch_at {
-            cur = lin(&pose, true);
-            rendered = true;
+            if rendered {
+                // The rasterizers still hold `pose`: only the left eye's residuals change (the
+                // right eye's are never sub-pixel), and they are rebuilt without rendering.
+                cur.left =
+                    normal_equations(raster, target, camera, obs, obs_points, &pose, params, true);
+            } else {
+                cur = lin(raster, target, &pose, true);
+                rendered = true;
+            }
             lambda = LM_LAMBDA_INITIAL;
         }
-        if cur.n < 6 {
+        let sys = cur.joint();
+        if sys.n < 6 {
             break;
         }
         done += 1;
-        let mut a = cur.h;
-        let ridge = 1e-12 * (cur.h.trace() + 1.0);
+        let mut a = sys.h;
+        let ridge = 1e-12 * (sys.h.trace() + 1.0);
         for k in 0..6 {
-            a[(k, k)] += lambda * cur.h[(k, k)] + ridge;
+            a[(k, k)] += lambda * sys.h[(k, k)] + ridge;
         }
         let Some(chol) = a.cholesky() else {
             lambda *= 10.0;
             continue;
         };
-        let delta = -chol.solve(&cur.b);
+        let delta = -chol.solve(&sys.b);
         if !delta.iter().all(|x| x.is_finite()) {
             break;
         }
         let cand_pose = apply(&pose, &delta);
-        let cand = lin(&cand_pose, it >= switch_at);
-        rendered = cand.cost < cur.cost;
-        if rendered {
+        let stage = it >= switch_at;
+        let cand = match spare.as_mut() {
+            Some(sp) => lin(sp.raster, sp.target, &cand_pose, stage),
+            None => lin(raster, target, &cand_pose, stage),
+        };
+        let kept = cand.joint().cost < sys.cost;
+        rendered = kept || spare.is_some();
+        if kept {
+            if let Some(sp) = spare.as_mut() {
+                core::mem::swap(raster, sp.raster);
+                core::mem::swap(target, sp.target);
+            }
             pose = cand_pose;
             cur = cand;
             lambda = (lambda * 0.25).max(1e-7);
@@ -415,6 +512,7 @@ pub fn refine(
             break;
         }
     }
+    let cur = cur.joint();
     Refined {
         pose,
         cost: cur.cost,

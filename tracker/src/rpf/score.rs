@@ -120,27 +120,41 @@ pub fn collect_edge_points(obs: &Observation, roi: Roi, out: &mut Vec<[i32; 2]>)
     let y_lo = roi.y0.max(0);
     let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
     let y_hi = (roi.y0 + roi.height as i32).min(obs.height() as i32);
-    let mut count = 0usize;
-    for y in y_lo..y_hi {
-        for x in x_lo..x_hi {
-            count += usize::from(obs.is_edge(x, y));
-        }
-    }
     if cap == 0 {
         return;
     }
-    let stride = count.div_ceil(cap).max(1);
+    let stride = edge_count(obs, x_lo, x_hi, y_lo, y_hi).div_ceil(cap).max(1);
     let mut k = 0usize;
     for y in y_lo..y_hi {
-        for x in x_lo..x_hi {
-            if obs.is_edge(x, y) {
-                if k % stride == 0 && out.len() < cap {
-                    out.push([x, y]);
-                }
-                k += 1;
+        for x in edges_of_row(obs, y, x_lo, x_hi) {
+            if k % stride == 0 && out.len() < cap {
+                out.push([x, y]);
             }
+            k += 1;
         }
     }
+}
+
+/// Edge pixels of the rows `y_lo..y_hi`, columns `x_lo..x_hi` of `obs`.
+fn edge_count(obs: &Observation, x_lo: i32, x_hi: i32, y_lo: i32, y_hi: i32) -> usize {
+    (y_lo..y_hi)
+        .map(|y| {
+            obs.edge_row(y, x_lo, x_hi)
+                .iter()
+                .map(|&e| usize::from(e != 0))
+                .sum::<usize>()
+        })
+        .sum()
+}
+
+/// The columns of the edge pixels of row `y` between columns `x_lo` and `x_hi` (exclusive).
+fn edges_of_row(obs: &Observation, y: i32, x_lo: i32, x_hi: i32) -> impl Iterator<Item = i32> + '_ {
+    let x0 = x_lo.max(0);
+    obs.edge_row(y, x_lo, x_hi)
+        .iter()
+        .enumerate()
+        .filter(|(_, &e)| e != 0)
+        .map(move |(i, _)| x0 + i as i32)
 }
 
 /// Analytic render-and-compare score, in pixels (negated, so higher is better):
@@ -260,29 +274,23 @@ impl ChamferScorer {
         let y_lo = roi.y0.max(0);
         let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
         let y_hi = (roi.y0 + roi.height as i32).min(obs.height() as i32);
-        let mut count = 0usize;
-        for y in y_lo..y_hi {
-            for x in x_lo..x_hi {
-                count += usize::from(obs.is_edge(x, y));
-            }
-        }
-        let stride = count.div_ceil(MAX_REGION_POINTS).max(1);
+        let stride = edge_count(obs, x_lo, x_hi, y_lo, y_hi)
+            .div_ceil(MAX_REGION_POINTS)
+            .max(1);
         let t = self.region_tolerance_px;
         let mut k = 0usize;
         for y in y_lo..y_hi {
-            for x in x_lo..x_hi {
-                if obs.is_edge(x, y) {
-                    if k % stride == 0 && self.points.len() < MAX_REGION_POINTS {
-                        self.points.push([
-                            index(x, y),
-                            index(x - t, y),
-                            index(x + t, y),
-                            index(x, y - t),
-                            index(x, y + t),
-                        ]);
-                    }
-                    k += 1;
+            for x in edges_of_row(obs, y, x_lo, x_hi) {
+                if k % stride == 0 && self.points.len() < MAX_REGION_POINTS {
+                    self.points.push([
+                        index(x, y),
+                        index(x - t, y),
+                        index(x + t, y),
+                        index(x, y - t),
+                        index(x, y + t),
+                    ]);
                 }
+                k += 1;
             }
         }
     }

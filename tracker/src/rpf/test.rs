@@ -109,12 +109,14 @@ fn same_seed_same_result() {
 
 #[test]
 fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
-    // From a few perturbed starts and iteration caps, both outcomes (last candidate kept or
-    // rejected) occur; whenever `rendered` is claimed, scoring the held render equals rendering the
-    // refined pose again.
+    // From a few perturbed starts and iteration caps, in both eyes: without a spare target both
+    // outcomes (last candidate kept or rejected) occur; whenever `rendered` is claimed, scoring
+    // the held render equals rendering the refined pose again. With a spare, the refinement is the
+    // same bit for bit and always holds its render.
     let mesh = Mesh::cube(0.057);
     let truth = true_pose();
     let obs = synthetic_observation(&mesh, &truth);
+    let right_obs = right_eye_observation(&mesh, &truth);
     let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
     let c = truth.translation.vector;
     let roi = rpf.camera.region_around(&c, rpf.config.roi_px);
@@ -132,15 +134,63 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
             Translation3::from(c + Vector3::new(0.002, -0.001, 0.004) * f64::from(k % 3)),
             UnitQuaternion::from_euler_angles(d, -d, 0.5 * d) * truth.rotation,
         );
-        let refined = rpf.refine(&obs, None, start, 1 + k % 4, k % 2 == 0);
-        let reused = rpf.score_refined(&obs, &refined);
-        let fresh = rpf.score_pose(&obs, &refined.pose);
-        if refined.rendered {
+        let params = refine::RefineParams {
+            iterations: 1 + k % 4,
+            subpixel_stage: k % 2 == 0,
+            ..refine::RefineParams::default()
+        };
+        let run = |rpf: &mut Rpf<ChamferScorer>, with_spare: bool| {
+            let right = refine::RightView {
+                raster: &mut rpf.right_raster,
+                target: &mut rpf.right_target,
+                obs: &right_obs,
+                baseline: rpf.baseline,
+                weight: 1.0,
+                roi_px: rpf.config.roi_px,
+            };
+            let spare = with_spare.then_some(refine::Spare {
+                raster: &mut rpf.spare_raster,
+                target: &mut rpf.spare_target,
+            });
+            let r = refine::refine(
+                &mut rpf.raster,
+                &mut rpf.target,
+                &rpf.mesh,
+                &rpf.camera,
+                &obs,
+                &rpf.obs_points,
+                start,
+                &params,
+                Some(right),
+                spare,
+            );
+            let reused = rpf.score_refined(&obs, &r);
+            let fresh = rpf.score_pose(&obs, &r.pose);
+            if r.rendered {
+                assert_eq!(
+                    reused.to_bits(),
+                    fresh.to_bits(),
+                    "start {k}, spare {with_spare}"
+                );
+            }
+            r
+        };
+        let plain = run(&mut rpf, false);
+        if plain.rendered {
             held += 1;
-            assert_eq!(reused.to_bits(), fresh.to_bits(), "start {k}");
         } else {
             not_held += 1;
         }
+        let spared = run(&mut rpf, true);
+        assert!(spared.rendered, "start {k}");
+        assert_eq!(
+            refine::Refined {
+                rendered: plain.rendered,
+                ..spared
+            },
+            plain,
+            "start {k}"
+        );
     }
     assert!(held > 0 && not_held > 0, "held {held}, not held {not_held}");
 }
