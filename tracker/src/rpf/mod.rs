@@ -253,10 +253,15 @@ impl<S: Scorer> Rpf<S> {
         let mut config = config;
         config.hypotheses = config.hypotheses.clamp(1, MAX_HYPOTHESES);
         config.roi_px = config.roi_px.max(1);
-        let mut raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
-        raster.sample_spacing_px = config.sample_spacing_px;
-        let mut spare_raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
-        spare_raster.sample_spacing_px = config.sample_spacing_px;
+        // The left eye's rasterizer and target, twice: one holds the current pose's render, the
+        // other a refinement's candidate (see `refine::Spare`).
+        let left_raster = || {
+            let mut r = Rasterizer::new(mesh, config.max_edge_samples.max(1));
+            r.sample_spacing_px = config.sample_spacing_px;
+            r
+        };
+        let left_target =
+            || RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale);
         // Built, not cloned: a clone would drop the sample buffers' reserved capacity.
         let mut right_raster = Rasterizer::new(mesh, config.max_edge_samples.max(1));
         right_raster.sample_spacing_px = config.stereo_sample_spacing_px;
@@ -264,8 +269,8 @@ impl<S: Scorer> Rpf<S> {
             config,
             camera: Camera::from_calib(&calib),
             mesh: mesh.clone(),
-            raster,
-            target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
+            raster: left_raster(),
+            target: left_target(),
             scorer,
             rng: Rng::new(config.seed),
             offsets: alloc::vec![0.0; config.hypotheses],
@@ -278,8 +283,8 @@ impl<S: Scorer> Rpf<S> {
                 config.stereo_mask_scale.max(1),
             ),
             baseline: Vector3::new(calib.baseline_m, 0.0, 0.0),
-            spare_raster,
-            spare_target: RenderTarget::with_scale(config.roi_px, config.roi_px, config.mask_scale),
+            spare_raster: left_raster(),
+            spare_target: left_target(),
         }
     }
 

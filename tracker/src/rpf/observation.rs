@@ -1021,8 +1021,8 @@ impl Observation {
         Some(self.dt[y as usize * self.width as usize + x as usize])
     }
 
-    /// The edge map of row `y` from column `x0` to `x1` (exclusive), clamped to the image: 1 at
-    /// an edge pixel, else 0. For scans of a region, which would bounds-test every pixel through
+    /// The edge map of row `y` from column `x0` to `x1` (exclusive), clamped to the image: non-zero
+    /// at an edge pixel. For scans of a region, which would bounds-test every pixel through
     /// [`Observation::is_edge`].
     pub fn edge_row(&self, y: i32, x0: i32, x1: i32) -> &[u8] {
         let (w, h) = (self.width as i32, self.height as i32);
