@@ -707,12 +707,18 @@ impl Observation {
         let l = &self.sq;
         let mut sum = 0.0f64;
         let mut n = 0usize;
+        let (x0, x1) = (r.x0.max(1), r.x1.min(w.saturating_sub(1)));
         for y in r.y0.max(1)..r.y1.min(h.saturating_sub(1)) {
-            for x in r.x0.max(1)..r.x1.min(w.saturating_sub(1)) {
-                let i = y * w + x;
-                let corners = l[i - w - 1] + l[i - w + 1] + l[i + w - 1] + l[i + w + 1];
-                let sides = l[i - w] + l[i - 1] + l[i + 1] + l[i + w];
-                sum += f64::from((corners - 2.0 * sides + 4.0 * l[i]).abs());
+            if x0 >= x1 {
+                break;
+            }
+            // Windows of the rows above, at and below (as in the gradient pass): no bounds tests.
+            let row = |yy: usize| &l[yy * w + x0 - 1..yy * w + x1 + 1];
+            let (up, mid, down) = (row(y - 1), row(y), row(y + 1));
+            for ((u, c), d) in up.windows(3).zip(mid.windows(3)).zip(down.windows(3)) {
+                let corners = u[0] + u[2] + d[0] + d[2];
+                let sides = u[1] + c[0] + c[2] + d[1];
+                sum += f64::from((corners - 2.0 * sides + 4.0 * c[1]).abs());
                 n += 1;
             }
         }
@@ -808,11 +814,18 @@ impl Observation {
         let t = self.frame_edge_threshold;
         let mut count = 0usize;
         for y in edge_rect.y0..edge_rect.y1 {
-            for x in edge_rect.x0..edge_rect.x1 {
+            let row = y * wu + edge_rect.x0..y * wu + edge_rect.x1;
+            // Most pixels are below the threshold: they are cleared a row at a time and only the
+            // others are visited.
+            self.edges[row.clone()].fill(0);
+            self.subpixel[row.clone()].fill([0.0; 2]);
+            for (x, &m) in (edge_rect.x0..).zip(&self.mag[row]) {
+                if m < t {
+                    continue;
+                }
                 let i = y * wu + x;
-                let m = self.mag[i];
                 let mut edge = false;
-                if m >= t && x > 0 && y > 0 && x + 1 < wu && y + 1 < hu {
+                if x > 0 && y > 0 && x + 1 < wu && y + 1 < hu {
                     let (a, b) = match self.dir[i] {
                         0 => (self.mag[i - 1], self.mag[i + 1]),
                         2 => (self.mag[i - wu], self.mag[i + wu]),
@@ -837,9 +850,6 @@ impl Observation {
                         };
                         self.subpixel[i] = [delta * dir[0], delta * dir[1]];
                     }
-                }
-                if !edge {
-                    self.subpixel[i] = [0.0; 2];
                 }
                 self.edges[i] = u8::from(edge);
                 count += usize::from(edge);
