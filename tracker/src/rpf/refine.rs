@@ -155,25 +155,6 @@ fn mirror_upper(h: &mut Matrix6<f64>) {
     }
 }
 
-/// Renders at `pose` and builds the normal equations.
-#[allow(clippy::too_many_arguments)]
-fn linearise(
-    raster: &mut Rasterizer,
-    target: &mut RenderTarget,
-    mesh: &Mesh,
-    camera: &Camera,
-    obs: &Observation,
-    obs_points: &[[i32; 2]],
-    pose: &Isometry3<f64>,
-    params: &RefineParams,
-    subpixel: bool,
-) -> System {
-    raster.render(mesh, pose, camera, target, params.passes);
-    normal_equations(
-        raster, target, camera, obs, obs_points, pose, params, subpixel,
-    )
-}
-
 /// The normal equations at `pose` from the render that `raster` and `target` hold of it.
 #[allow(clippy::too_many_arguments)]
 fn normal_equations(
@@ -347,7 +328,8 @@ impl StereoSystem {
     }
 }
 
-/// [`linearise`] in the left eye, plus the right eye's model → observation residuals when given.
+/// Renders at `pose` and builds the normal equations: the left eye's, and the right eye's model →
+/// observation residuals when given.
 #[allow(clippy::too_many_arguments)]
 fn linearise_stereo(
     raster: &mut Rasterizer,
@@ -361,8 +343,9 @@ fn linearise_stereo(
     subpixel: bool,
     right: &mut Option<RightView<'_>>,
 ) -> StereoSystem {
-    let left = linearise(
-        raster, target, mesh, camera, obs, obs_points, pose, params, subpixel,
+    raster.render(mesh, pose, camera, target, params.passes);
+    let left = normal_equations(
+        raster, target, camera, obs, obs_points, pose, params, subpixel,
     );
     let mut sys = StereoSystem { left, right: None };
     if let Some(rv) = right.as_mut() {
@@ -374,10 +357,11 @@ fn linearise_stereo(
                 .is_ok()
         {
             let pose_r = Isometry3::from_parts(Translation3::from(t_r), pose.rotation);
-            let r = linearise(
+            rv.raster
+                .render(mesh, &pose_r, camera, rv.target, params.passes);
+            let r = normal_equations(
                 rv.raster,
                 rv.target,
-                mesh,
                 camera,
                 rv.obs,
                 &[],
