@@ -138,12 +138,7 @@ pub fn collect_edge_points(obs: &Observation, roi: Roi, out: &mut Vec<[i32; 2]>)
 /// Edge pixels of the rows `y_lo..y_hi`, columns `x_lo..x_hi` of `obs`.
 fn edge_count(obs: &Observation, x_lo: i32, x_hi: i32, y_lo: i32, y_hi: i32) -> usize {
     (y_lo..y_hi)
-        .map(|y| {
-            obs.edge_row(y, x_lo, x_hi)
-                .iter()
-                .map(|&e| usize::from(e != 0))
-                .sum::<usize>()
-        })
+        .map(|y| edges_of_row(obs, y, x_lo, x_hi).count())
         .sum()
 }
 
