@@ -1056,59 +1056,68 @@ impl Observation {
 
 /// `out` = the 3 × 3 median of `luma` over `rect` (row-major `w × h`); pixels on the image
 /// border, which lack a full neighbourhood, are copied.
+///
+/// Each column of three is sorted once and shared by the three windows it belongs to; a window's
+/// median is then the median of its columns' largest minimum, median middle and smallest maximum
+/// (an exact identity for nine values). Every step is a select, not a branch: noisy luma made a
+/// compare-and-swap network mispredict about half its exchanges.
 fn median_3x3(luma: &[f32], out: &mut [f32], rect: Rect, w: usize, h: usize) {
     for y in rect.y0..rect.y1 {
-        for x in rect.x0..rect.x1 {
-            let i = y * w + x;
-            out[i] = if x == 0 || y == 0 || x + 1 >= w || y + 1 >= h {
-                luma[i]
-            } else {
-                median9([
-                    luma[i - w - 1],
-                    luma[i - w],
-                    luma[i - w + 1],
-                    luma[i - 1],
-                    luma[i],
-                    luma[i + 1],
-                    luma[i + w - 1],
-                    luma[i + w],
-                    luma[i + w + 1],
-                ])
-            };
+        let row = y * w;
+        if y == 0 || y + 1 >= h {
+            out[row + rect.x0..row + rect.x1].copy_from_slice(&luma[row + rect.x0..row + rect.x1]);
+            continue;
+        }
+        let (x0, x1) = (rect.x0.max(1), rect.x1.min(w - 1));
+        for x in [rect.x0, rect.x1 - 1] {
+            if x < x0 || x >= x1 {
+                out[row + x] = luma[row + x];
+            }
+        }
+        if x0 >= x1 {
+            continue;
+        }
+        let column = |x: usize| sort3(luma[row - w + x], luma[row + x], luma[row + w + x]);
+        let (mut left, mut centre) = (column(x0 - 1), column(x0));
+        for (x, o) in (x0..x1).zip(&mut out[row + x0..row + x1]) {
+            let right = column(x + 1);
+            let largest_min = max(max(left[0], centre[0]), right[0]);
+            let middle = median3(left[1], centre[1], right[1]);
+            let smallest_max = min(min(left[2], centre[2]), right[2]);
+            *o = median3(largest_min, middle, smallest_max);
+            (left, centre) = (centre, right);
         }
     }
 }
 
-/// The median of nine values by a fixed network of 19 compare-exchanges (no branches on data
-/// beyond the exchanges, no sort).
-fn median9(mut v: [f32; 9]) -> f32 {
-    const NET: [(usize, usize); 19] = [
-        (1, 2),
-        (4, 5),
-        (7, 8),
-        (0, 1),
-        (3, 4),
-        (6, 7),
-        (1, 2),
-        (4, 5),
-        (7, 8),
-        (0, 3),
-        (5, 8),
-        (4, 7),
-        (3, 6),
-        (1, 4),
-        (2, 5),
-        (4, 7),
-        (4, 2),
-        (6, 4),
-        (4, 2),
-    ];
-    for (a, b) in NET {
-        if v[a] > v[b] {
-            v.swap(a, b);
-        }
+/// The smaller of two values, as a select.
+fn min(a: f32, b: f32) -> f32 {
+    if b < a {
+        b
+    } else {
+        a
     }
-    v[4]
+}
+
+/// The larger of two values, as a select.
+fn max(a: f32, b: f32) -> f32 {
+    if b < a {
+        a
+    } else {
+        b
+    }
+}
+
+/// The median of three values.
+fn median3(a: f32, b: f32, c: f32) -> f32 {
+    max(min(a, b), min(max(a, b), c))
+}
+
+/// Three values in ascending order.
+fn sort3(a: f32, b: f32, c: f32) -> [f32; 3] {
+    let (a, b) = (min(a, b), max(a, b));
+    let (b, c) = (min(b, c), max(b, c));
+    [min(a, b), max(a, b), c]
 }
 
 /// Sets `edges` to the pixels of `surface` that `lit` lights, returns their number. Narrow
@@ -1609,14 +1618,57 @@ mod test {
     }
 
     #[test]
-    fn median9_is_the_middle_of_the_sorted_nine() {
+    fn median_3x3_is_the_middle_of_each_sorted_window() {
+        let (w, h) = (13usize, 9usize);
         let mut rng = crate::rng::Rng::new(11);
-        for _ in 0..2000 {
-            // Few distinct values, so that ties are exercised too.
-            let v: [f32; 9] = core::array::from_fn(|_| rng.below(6) as f32);
-            let mut sorted = v;
-            sorted.sort_by(f32::total_cmp);
-            assert_eq!(median9(v), sorted[4], "{v:?}");
+        // Few distinct values, so that ties are exercised too.
+        let luma: Vec<f32> = (0..w * h).map(|_| rng.below(6) as f32).collect();
+        let rects = [
+            Rect {
+                x0: 0,
+                y0: 0,
+                x1: w,
+                y1: h,
+            },
+            Rect {
+                x0: 3,
+                y0: 2,
+                x1: 7,
+                y1: 5,
+            },
+            Rect {
+                x0: 12,
+                y0: 8,
+                x1: 13,
+                y1: 9,
+            },
+            Rect {
+                x0: 0,
+                y0: 4,
+                x1: 1,
+                y1: 5,
+            },
+        ];
+        for rect in rects {
+            let mut out = vec![-1.0f32; w * h];
+            median_3x3(&luma, &mut out, rect, w, h);
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    let expected = if !rect.contains(x, y) {
+                        -1.0
+                    } else if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+                        luma[i]
+                    } else {
+                        let mut v: Vec<f32> = (0..9)
+                            .map(|k| luma[i + (k / 3) * w + k % 3 - w - 1])
+                            .collect();
+                        v.sort_by(f32::total_cmp);
+                        v[4]
+                    };
+                    assert_eq!(out[i], expected, "({x}, {y}) of {rect:?}");
+                }
+            }
         }
     }
 
