@@ -104,3 +104,41 @@ fn events_centre_error_small() {
     assert!(missing * 10 < n, "{missing} windows without a centre");
     assert!(med < 0.01 && p95 < 0.03, "median {med} p95 {p95}");
 }
+
+/// LK continues RGB tracks only from one pair to the next: after a pair that went by without
+/// `step_frames`, the next pair re-detects instead of matching against the older one.
+#[test]
+fn a_skipped_pair_restarts_the_rgb_tracks() {
+    let scene = Scene::new(3, 6.0);
+    let c = scene.calib;
+    let (w, h) = (c.width as usize, c.height as usize);
+    let mut m3d = M3d::new(M3dConfig::default(), c).unwrap();
+    let (mut l, mut r, mut s) = (vec![0u8; w * h], vec![0u8; w * h], vec![0f32; w * h]);
+    let mut step = |m3d: &mut M3d, k: u64| {
+        let t_us = k * 10_000;
+        scene.render_u8(t_us as f64 * 1e-6, &mut l, &mut r, &mut s);
+        let meta = FrameMeta {
+            width: c.width,
+            height: c.height,
+            stride: w,
+            format: PixelFormat::Gray8,
+            t_us,
+            exposure_us: 0,
+        };
+        m3d.step_frames(
+            &ImageFrame::new(meta, &l).unwrap(),
+            &ImageFrame::new(meta, &r).unwrap(),
+        )
+    };
+    for k in 0..3 {
+        step(&mut m3d, k);
+    }
+    let continued = step(&mut m3d, 3);
+    assert!(continued.tracked > 0, "{continued:?}");
+    m3d.skip_frames();
+    let restarted = step(&mut m3d, 5);
+    assert_eq!(restarted.tracked, 0, "{restarted:?}");
+    assert!(restarted.detected > 0, "{restarted:?}");
+    let next = step(&mut m3d, 6);
+    assert!(next.tracked > 0, "{next:?}");
+}

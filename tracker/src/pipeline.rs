@@ -9,10 +9,10 @@
 //!    [`EVENT_LOOKBACK_MAX_WINDOWS`]); a step with a stereo RGB pair observes the frames' edges
 //!    instead (median-filtered first when noisy, see [`crate::rpf::Observation::set_from_frame`]);
 //! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
-//!    pair is due, M3D also runs on it only where the event M3D gave no centre, while searching, or
-//!    without events (the event centre wins when both exist, it is newer; while tracking, M3D's
-//!    centre only seeds the ray search, and running the frame M3D on every frame made each frame
-//!    step's M3D about three times an event step's: the latency tail);
+//!    pair is due, M3D also runs on it while searching or without events (the event centre wins
+//!    when both exist, it is newer). While tracking, M3D's centre only seeds the ray search, which
+//!    a frame step never runs, so a frame step leaves the frame M3D alone: run there, it made the
+//!    step's M3D up to ten times an event step's (the latency tail) and changed no pose;
 //!    the observation (edges and distance transform) is then computed only in the region where this
 //!    step's renders can land (the model's projected bounding cube around the predicted centre, or
 //!    around the initialisation's centre, grown by the truncation and margins; the ray search
@@ -492,7 +492,7 @@ impl Tracker {
         }
         let mut frames_loaded = false;
         if let Some((left, right)) = &input.frames {
-            if !modules.events || searching || (modules.m3d && out_m3d.centre_cam_m.is_none()) {
+            if !modules.events || searching {
                 sc.begin();
                 let f = self.m3d.step_frames(left, right);
                 sc.end(Stage::M3d);
@@ -500,6 +500,8 @@ impl Tracker {
                 if out_m3d.centre_cam_m.is_none() {
                     out_m3d = f;
                 }
+            } else {
+                self.m3d.skip_frames();
             }
         }
         let centre = out_m3d.centre_cam_m;

@@ -635,13 +635,26 @@ impl M3d {
 
     /// Forgets every track of both modalities (the next step starts afresh).
     pub fn reset(&mut self) {
-        for t in [&mut self.events, &mut self.frames] {
-            t.feats.clear();
-            t.have_prev = false;
-            t.last_disp = None;
-            t.outline = None;
-            t.last_t_us = None;
-        }
+        self.events.forget();
+        self.frames.forget();
+    }
+
+    /// Tells M3D that a stereo pair went by without [`M3d::step_frames`]: the RGB tracks, which
+    /// LK continues from one pair to the next, are forgotten, so the next pair starts afresh
+    /// instead of matching against an older pair.
+    pub fn skip_frames(&mut self) {
+        self.frames.forget();
+    }
+}
+
+impl Track {
+    /// Drops the features and the history (the next step detects afresh).
+    fn forget(&mut self) {
+        self.feats.clear();
+        self.have_prev = false;
+        self.last_disp = None;
+        self.outline = None;
+        self.last_t_us = None;
     }
 }
 
