@@ -583,8 +583,9 @@ impl Tracker {
         let look_back_us = event_edges.map_or(0, |(look_back_us, _)| look_back_us);
         // The refinement from the prediction reads around the predicted centre; the ray search
         // (rare: only when that refinement fails) extends the region when it runs. Frame edges are
-        // only detected in the region, so it then also covers the render square, whose edges the
-        // region term reads (event edges cover the whole image).
+        // only detected where asked, so they are also detected over the render square, whose
+        // edges the region term reads (event edges cover the whole image); the distance transform
+        // covers the model's projection only, as for events.
         // Renders start at every initialisation candidate while searching, else at the prediction.
         let (centres, roi_px) = if searching {
             (&init_candidates[..], self.config.init.roi_px)
@@ -594,16 +595,18 @@ impl Tracker {
                 self.config.rpf.roi_px,
             )
         };
-        let roi_px = if use_frame || !modules.events {
-            roi_px
-        } else {
-            0
+        let region_with = |roi_px: u32| {
+            self.config.observation_region.then(|| {
+                self.observation_region(centres.iter().map(|&c| RegionSource::at(c, roi_px)))
+            })
         };
-        let sources = centres.iter().map(|&c| RegionSource::at(c, roi_px));
-        let region = self
-            .config
-            .observation_region
-            .then(|| self.observation_region(sources));
+        let region = region_with(0);
+        // `None` (no region): the whole image is the region already.
+        let render_squares = if use_frame {
+            region_with(roi_px).unwrap_or_default()
+        } else {
+            Roi::default()
+        };
         // The right eye's observation, for the depth search: around the same centres seen from the
         // right camera, over the search's depth range.
         let right_region = self.config.observation_region.then(|| {
@@ -642,7 +645,10 @@ impl Tracker {
         }
         if let Some((left, right)) = &input.frames {
             self.obs.set_region(region);
-            have_obs = self.obs.set_from_frame(left).is_ok();
+            have_obs = self
+                .obs
+                .set_from_frame_with_edges_in(left, render_squares)
+                .is_ok();
             obs_from_frame = have_obs;
             if modules.stereo_depth {
                 self.obs_right.set_region(right_region);

@@ -76,6 +76,22 @@ impl Rect {
         }
     }
 
+    /// The smallest rectangle covering both (an empty one adds nothing).
+    fn union(&self, other: Self) -> Self {
+        if self.is_empty() {
+            return other;
+        }
+        if other.is_empty() {
+            return *self;
+        }
+        Self {
+            x0: self.x0.min(other.x0),
+            y0: self.y0.min(other.y0),
+            x1: self.x1.max(other.x1),
+            y1: self.y1.max(other.y1),
+        }
+    }
+
     fn contains(&self, x: usize, y: usize) -> bool {
         (self.x0..self.x1).contains(&x) && (self.y0..self.y1).contains(&y)
     }
@@ -339,8 +355,8 @@ impl Observation {
         &self.dt
     }
 
-    /// Number of edge pixels: of the whole image for event counts and given edges, of the region
-    /// (grown by one pixel) for frames, whose edges are only detected there.
+    /// Number of edge pixels: of the whole image for event counts and given edges, of where they
+    /// were detected (the region and any extra rectangle, grown by one pixel) for frames.
     pub fn edge_count(&self) -> usize {
         self.edge_count
     }
@@ -348,8 +364,13 @@ impl Observation {
     /// Sets the region the next `set_from_*` computes the distance transform in (image pixels,
     /// clamped to the image; an empty rectangle computes none); `None` = the whole image.
     pub fn set_region(&mut self, roi: Option<Roi>) {
+        self.region = self.clamped(roi);
+    }
+
+    /// `roi` clamped to the image (`None` = the whole image).
+    fn clamped(&self, roi: Option<Roi>) -> Rect {
         let (w, h) = (i64::from(self.width), i64::from(self.height));
-        self.region = match roi {
+        match roi {
             None => Rect {
                 x0: 0,
                 y0: 0,
@@ -372,7 +393,7 @@ impl Observation {
                     }
                 }
             }
-        };
+        }
     }
 
     /// Grows the current observation's region to also cover `roi` (clamped to where its edges were
@@ -398,16 +419,7 @@ impl Observation {
             self.region = current;
             return false;
         }
-        self.region = if current.is_empty() {
-            add
-        } else {
-            Rect {
-                x0: current.x0.min(add.x0),
-                y0: current.y0.min(add.y0),
-                x1: current.x1.max(add.x1),
-                y1: current.y1.max(add.y1),
-            }
-        };
+        self.region = current.union(add);
         self.update_distance();
         true
     }
@@ -700,10 +712,9 @@ impl Observation {
         self.frame_noise
     }
 
-    /// [`Observation::frame_noise_sigma`] of the luma in `sq`.
-    fn estimate_frame_noise(&self) -> f32 {
+    /// [`Observation::frame_noise_sigma`] of the luma in `sq` over `r`.
+    fn estimate_frame_noise(&self, r: Rect) -> f32 {
         let (w, h) = (self.width as usize, self.height as usize);
-        let r = self.region;
         let l = &self.sq;
         let mut sum = 0.0f64;
         let mut n = 0usize;
@@ -735,11 +746,24 @@ impl Observation {
     /// `frame_denoise_above_sigma` is median-filtered (3 × 3) first: the median removes salt and
     /// pepper and thins Gaussian noise while keeping step edges where they are.
     pub fn set_from_frame(&mut self, frame: &ImageFrame<'_>) -> Result<(), ObservationError> {
+        self.set_from_frame_with_edges_in(frame, Roi::default())
+    }
+
+    /// [`Observation::set_from_frame`], with edges detected over `edges` too (clamped to the
+    /// image; the noise σ and the edge count are then those of the region and `edges` together):
+    /// for a consumer that reads edges farther out than distances. The distance transform covers
+    /// the region only, from the region's edges, so it costs no more than the region's.
+    pub fn set_from_frame_with_edges_in(
+        &mut self,
+        frame: &ImageFrame<'_>,
+        edges: Roi,
+    ) -> Result<(), ObservationError> {
         let (w, h) = (frame.width(), frame.height());
         self.check(w as usize * h as usize, w, h)?;
         let (wu, hu) = (w as usize, h as usize);
         self.clear_edges();
-        let edge_rect = self.region.grown(1, wu, hu);
+        let detect = self.region.union(self.clamped(Some(edges)));
+        let edge_rect = detect.grown(1, wu, hu);
         self.edges_rect = edge_rect;
         self.nonzero_rect = self.edges_rect;
         self.centred_edges = false;
@@ -749,9 +773,9 @@ impl Observation {
             self.update_distance();
             return Ok(());
         }
-        let mag_rect = self.region.grown(FRAME_HALO_PX - 1, wu, hu);
-        let filtered_rect = self.region.grown(FRAME_HALO_PX, wu, hu);
-        let luma_rect = self.region.grown(FRAME_HALO_PX + 1, wu, hu);
+        let mag_rect = detect.grown(FRAME_HALO_PX - 1, wu, hu);
+        let filtered_rect = detect.grown(FRAME_HALO_PX, wu, hu);
+        let luma_rect = detect.grown(FRAME_HALO_PX + 1, wu, hu);
         // Luma into `sq` (reused as scratch before the distance transform).
         let format = frame.meta().format;
         for y in luma_rect.y0..luma_rect.y1 {
@@ -772,7 +796,7 @@ impl Observation {
                 }
             }
         }
-        self.frame_noise = self.estimate_frame_noise();
+        self.frame_noise = self.estimate_frame_noise(detect);
         let denoise = self.frame_noise > self.frame_denoise_above_sigma;
         if denoise {
             median_3x3(&self.sq, &mut self.smooth, filtered_rect, wu, hu);
@@ -1615,6 +1639,51 @@ mod test {
             assert!(n > 50, "{n} edges");
             assert!(!part.is_edge(50, 5) && part.distance_at(50, 5) == Some(DT_NO_EDGE_PX));
         }
+    }
+
+    /// Edges detected beyond the region are the whole image's there, and leave the region's
+    /// distances as the region's own edges make them.
+    #[test]
+    fn frame_edges_beyond_the_region_leave_its_distances_alone() {
+        let (w, h) = (64u32, 48u32);
+        let mut rng = crate::rng::Rng::new(4);
+        let px: Vec<u8> = (0..w * h).map(|_| (rng.uniform() * 255.0) as u8).collect();
+        let frame = ImageFrame::new(grey_meta(w, h), &px).unwrap();
+        let mut full = Observation::new(w, h);
+        full.set_from_frame(&frame).unwrap();
+        let region = Some(Roi {
+            x0: 20,
+            y0: 15,
+            width: 16,
+            height: 12,
+        });
+        let edges = Roi {
+            x0: 8,
+            y0: 4,
+            width: 40,
+            height: 36,
+        };
+        let mut alone = Observation::new(w, h);
+        alone.set_region(region);
+        alone.set_from_frame(&frame).unwrap();
+        let mut wide = Observation::new(w, h);
+        wide.set_region(region);
+        wide.set_from_frame_with_edges_in(&frame, edges).unwrap();
+        let mut both = Observation::new(w, h);
+        both.set_region(Some(edges));
+        both.set_from_frame(&frame).unwrap();
+        assert_eq!(wide.frame_noise_sigma(), both.frame_noise_sigma());
+        assert_eq!(wide.edge_count(), both.edge_count());
+        assert_eq!(wide.distance(), alone.distance());
+        assert_eq!(wide.region(), alone.region());
+        let mut n = 0;
+        for y in 4..40 {
+            for x in 8..48 {
+                assert_eq!(wide.is_edge(x, y), full.is_edge(x, y), "{x},{y}");
+                n += usize::from(full.is_edge(x, y));
+            }
+        }
+        assert!(n > 100 && alone.edge_count() < n, "{n} edges");
     }
 
     #[test]
