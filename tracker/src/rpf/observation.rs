@@ -251,7 +251,6 @@ pub struct Observation {
     near_row: Vec<i32>,
     line_arg: Vec<i32>,
     mag: Vec<f32>,
-    dir: Vec<u8>,
     sq: Vec<f32>,
     /// Median-filtered luma of a noisy frame (scratch).
     smooth: Vec<f32>,
@@ -298,7 +297,6 @@ impl Observation {
             near_row: alloc::vec![0; n],
             line_arg: alloc::vec![0; m],
             mag: alloc::vec![0.0; n],
-            dir: alloc::vec![0; n],
             sq: alloc::vec![0.0; n],
             smooth: alloc::vec![0.0; n],
             frame_noise: 0.0,
@@ -801,38 +799,25 @@ impl Observation {
         if denoise {
             median_3x3(&self.sq, &mut self.smooth, filtered_rect, wu, hu);
         }
-        // Gradient of the interior pixels of the halo (the image border keeps magnitude 0).
+        // Gradient magnitude of the interior pixels of the halo (the image border keeps 0).
         let l = if denoise { &self.smooth } else { &self.sq };
         let (x0, x1) = (mag_rect.x0.max(1), mag_rect.x1.min(wu.saturating_sub(1)));
         for y in mag_rect.y0.max(1)..mag_rect.y1.min(hu.saturating_sub(1)) {
             if x0 >= x1 {
                 break;
             }
-            // Rows above, at and below, from x0 − 1 to x1 (inclusive): window k is centred on
-            // x0 + k. Slices and windows instead of indices let the loop run without bounds checks.
-            let row = |yy: usize| &l[yy * wu + x0 - 1..yy * wu + x1 + 1];
-            let (up, mid, down) = (row(y - 1), row(y), row(y + 1));
-            let out = y * wu + x0..y * wu + x1;
-            let windows = up.windows(3).zip(mid.windows(3)).zip(down.windows(3));
-            for ((m, d), ((u, c), w)) in self.mag[out.clone()]
-                .iter_mut()
-                .zip(&mut self.dir[out])
-                .zip(windows)
-            {
-                let gx = (u[2] + 2.0 * c[2] + w[2]) - (u[0] + 2.0 * c[0] + w[0]);
-                let gy = (w[0] + 2.0 * w[1] + w[2]) - (u[0] + 2.0 * u[1] + u[2]);
+            // Rows above, at and below, from x0 − 1 to x1 (inclusive): shifted slices instead of
+            // indices let the loop run without bounds checks, and vectorise.
+            let out = &mut self.mag[y * wu + x0..y * wu + x1];
+            let n = out.len();
+            let row = |yy: usize, dx: usize| &l[yy * wu + x0 - 1 + dx..][..n];
+            let (ul, uc, ur) = (row(y - 1, 0), row(y - 1, 1), row(y - 1, 2));
+            let (cl, cr) = (row(y, 0), row(y, 2));
+            let (dl, dc, dr) = (row(y + 1, 0), row(y + 1, 1), row(y + 1, 2));
+            for (k, m) in out.iter_mut().enumerate() {
+                let gx = (ur[k] + 2.0 * cr[k] + dr[k]) - (ul[k] + 2.0 * cl[k] + dl[k]);
+                let gy = (dl[k] + 2.0 * dc[k] + dr[k]) - (ul[k] + 2.0 * uc[k] + ur[k]);
                 *m = gx.abs() + gy.abs();
-                // Direction quantised to 0°, 45°, 90°, 135° (tan 22.5° ≈ 0.4142).
-                let (ax, ay) = (gx.abs(), gy.abs());
-                *d = if ay <= 0.4142 * ax {
-                    0
-                } else if ax <= 0.4142 * ay {
-                    2
-                } else if (gx > 0.0) == (gy > 0.0) {
-                    1
-                } else {
-                    3
-                };
             }
         }
         let t = self.frame_edge_threshold;
@@ -840,7 +825,7 @@ impl Observation {
         for y in edge_rect.y0..edge_rect.y1 {
             let row = y * wu + edge_rect.x0..y * wu + edge_rect.x1;
             // Most pixels are below the threshold: they are cleared a row at a time and only the
-            // others are visited.
+            // others are visited (and their gradient direction computed again, the same floats).
             self.edges[row.clone()].fill(0);
             self.subpixel[row.clone()].fill([0.0; 2]);
             for (x, &m) in (edge_rect.x0..).zip(&self.mag[row]) {
@@ -850,12 +835,24 @@ impl Observation {
                 let i = y * wu + x;
                 let mut edge = false;
                 if x > 0 && y > 0 && x + 1 < wu && y + 1 < hu {
-                    let (a, b) = match self.dir[i] {
-                        0 => (self.mag[i - 1], self.mag[i + 1]),
-                        2 => (self.mag[i - wu], self.mag[i + wu]),
-                        1 => (self.mag[i - wu - 1], self.mag[i + wu + 1]),
-                        _ => (self.mag[i - wu + 1], self.mag[i + wu - 1]),
+                    let at = |k: usize| l[k];
+                    let gx = (at(i - wu + 1) + 2.0 * at(i + 1) + at(i + wu + 1))
+                        - (at(i - wu - 1) + 2.0 * at(i - 1) + at(i + wu - 1));
+                    let gy = (at(i + wu - 1) + 2.0 * at(i + wu) + at(i + wu + 1))
+                        - (at(i - wu - 1) + 2.0 * at(i - wu) + at(i - wu + 1));
+                    // Direction quantised to 0°, 45°, 90°, 135° (tan 22.5° ≈ 0.4142): the
+                    // neighbours across the edge, and the unit step towards the second.
+                    let (ax, ay) = (gx.abs(), gy.abs());
+                    let (across, dir) = if ay <= 0.4142 * ax {
+                        (1, [1.0, 0.0])
+                    } else if ax <= 0.4142 * ay {
+                        (wu, [0.0, 1.0])
+                    } else if (gx > 0.0) == (gy > 0.0) {
+                        (wu + 1, [1.0, 1.0])
+                    } else {
+                        (wu - 1, [-1.0, 1.0])
                     };
+                    let (a, b) = (self.mag[i - across], self.mag[i + across]);
                     // Ties broken towards the lower index so a two-pixel plateau keeps one pixel.
                     edge = m > a && m >= b;
                     if edge {
@@ -865,12 +862,6 @@ impl Observation {
                             (0.5 * (a - b) / den).clamp(-0.5, 0.5)
                         } else {
                             0.0
-                        };
-                        let dir: [f32; 2] = match self.dir[i] {
-                            0 => [1.0, 0.0],
-                            2 => [0.0, 1.0],
-                            1 => [1.0, 1.0],
-                            _ => [-1.0, 1.0],
                         };
                         self.subpixel[i] = [delta * dir[0], delta * dir[1]];
                     }
