@@ -1,11 +1,14 @@
-//! One RPF step (64 hypotheses, 96x96 region), observation updates, and initialisation of the cube
+//! One RPF step (64 hypotheses, 96x96 region), observation updates (event counts, RGB frames), and initialisation of the cube
 //! at 346x260, on synthetic observations rendered by the rasterizer.
 #![allow(clippy::unwrap_used, missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::UnitQuaternion;
+use posestreamer_hal::{FrameMeta, ImageFrame, PixelFormat};
 use posestreamer_tracker::init::{InitConfig, Initialiser};
 use posestreamer_tracker::model::Mesh;
+use posestreamer_tracker::raster::Roi;
+use posestreamer_tracker::rng::Rng;
 use posestreamer_tracker::rpf::{Observation, Rpf, RpfConfig};
 use std::hint::black_box;
 
@@ -46,8 +49,50 @@ fn benches(c: &mut Criterion) {
                 .unwrap();
         });
     });
-    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
+    // A frame step's observation: RGB edges and the distance transform over a 130 px square
+    // around the object (about a tracking step's region), from a clean frame and from one with
+    // scene c's noise (σ 7.65 grey levels, 0.8 % impulses), which the median filter must clean.
     let c0 = truth.translation.vector;
+    let (u, v) = (
+        CALIB.fx * c0.x / c0.z + CALIB.cx,
+        CALIB.fy * c0.y / c0.z + CALIB.cy,
+    );
+    let region = Roi::centred(u, v, 130);
+    for (name, sigma, impulses) in [("clean", 0.0, 0.0), ("noisy", 7.65, 0.008)] {
+        let mut rng = Rng::new(7);
+        let px: Vec<u8> = edges
+            .iter()
+            .flat_map(|&e| {
+                let grey = if rng.uniform() < impulses {
+                    if rng.uniform() < 0.5 {
+                        0.0
+                    } else {
+                        255.0
+                    }
+                } else {
+                    let base = if e != 0 { 190.0 } else { 60.0 };
+                    (base + sigma * rng.gaussian()).round().clamp(0.0, 255.0)
+                };
+                [grey as u8; 3]
+            })
+            .collect();
+        let meta = FrameMeta {
+            width: CALIB.width,
+            height: CALIB.height,
+            stride: 3 * CALIB.width as usize,
+            format: PixelFormat::Rgb8,
+            t_us: 0,
+            exposure_us: 0,
+        };
+        let frame = ImageFrame::new(meta, &px).unwrap();
+        let mut frame_obs = Observation::new(CALIB.width, CALIB.height);
+        frame_obs.set_region(Some(region));
+        g.bench_function(
+            format!("observation from an RGB frame 346x260, 130 px region, {name}"),
+            |b| b.iter(|| frame_obs.set_from_frame(black_box(&frame)).unwrap()),
+        );
+    }
+    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
     let moved = c0 * ((c0.norm() + 0.03) / c0.norm());
     let pivot =
         UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), 0.05) * truth.rotation;
