@@ -6,7 +6,7 @@ mod m3d_support;
 
 use m3d_support::{event_windows, Scene};
 use posestreamer_hal::camera::{FrameMeta, ImageFrame, PixelFormat};
-use posestreamer_tracker::m3d::{M3d, M3dConfig};
+use posestreamer_tracker::m3d::{M3d, M3dConfig, M3dOutput};
 
 fn stats(mut e: Vec<f64>) -> (f64, f64, usize) {
     e.sort_by(f64::total_cmp);
@@ -14,29 +14,35 @@ fn stats(mut e: Vec<f64>) -> (f64, f64, usize) {
     (e[n / 2], e[(n * 95 / 100).min(n - 1)], n)
 }
 
+/// Renders `scene` at `t_us` into a grey stereo pair and runs one M3D frame step on it.
+fn step_frames_at(m3d: &mut M3d, scene: &Scene, t_us: u64) -> M3dOutput {
+    let c = scene.calib;
+    let n = c.width as usize * c.height as usize;
+    let (mut l, mut r, mut s) = (vec![0u8; n], vec![0u8; n], vec![0f32; n]);
+    scene.render_u8(t_us as f64 * 1e-6, &mut l, &mut r, &mut s);
+    let meta = FrameMeta {
+        width: c.width,
+        height: c.height,
+        stride: c.width as usize,
+        format: PixelFormat::Gray8,
+        t_us,
+        exposure_us: 0,
+    };
+    m3d.step_frames(
+        &ImageFrame::new(meta, &l).unwrap(),
+        &ImageFrame::new(meta, &r).unwrap(),
+    )
+}
+
 #[test]
 fn frames_centre_error_small() {
     let scene = Scene::new(3, 6.0);
     let c = scene.calib;
-    let (w, h) = (c.width as usize, c.height as usize);
     let mut m3d = M3d::new(M3dConfig::default(), c).unwrap();
-    let (mut l, mut r, mut s) = (vec![0u8; w * h], vec![0u8; w * h], vec![0f32; w * h]);
     let mut errs = Vec::new();
     for k in 0..60u64 {
         let t_us = k * 10_000;
-        scene.render_u8(t_us as f64 * 1e-6, &mut l, &mut r, &mut s);
-        let meta = FrameMeta {
-            width: c.width,
-            height: c.height,
-            stride: w,
-            format: PixelFormat::Gray8,
-            t_us,
-            exposure_us: 0,
-        };
-        let out = m3d.step_frames(
-            &ImageFrame::new(meta, &l).unwrap(),
-            &ImageFrame::new(meta, &r).unwrap(),
-        );
+        let out = step_frames_at(&mut m3d, &scene, t_us);
         if k >= 3 {
             let g = scene.centre_at(t_us as f64 * 1e-6);
             if std::env::var_os("M3D_DEBUG").is_some() {
@@ -110,26 +116,8 @@ fn events_centre_error_small() {
 #[test]
 fn a_skipped_pair_restarts_the_rgb_tracks() {
     let scene = Scene::new(3, 6.0);
-    let c = scene.calib;
-    let (w, h) = (c.width as usize, c.height as usize);
-    let mut m3d = M3d::new(M3dConfig::default(), c).unwrap();
-    let (mut l, mut r, mut s) = (vec![0u8; w * h], vec![0u8; w * h], vec![0f32; w * h]);
-    let mut step = |m3d: &mut M3d, k: u64| {
-        let t_us = k * 10_000;
-        scene.render_u8(t_us as f64 * 1e-6, &mut l, &mut r, &mut s);
-        let meta = FrameMeta {
-            width: c.width,
-            height: c.height,
-            stride: w,
-            format: PixelFormat::Gray8,
-            t_us,
-            exposure_us: 0,
-        };
-        m3d.step_frames(
-            &ImageFrame::new(meta, &l).unwrap(),
-            &ImageFrame::new(meta, &r).unwrap(),
-        )
-    };
+    let mut m3d = M3d::new(M3dConfig::default(), scene.calib).unwrap();
+    let step = |m3d: &mut M3d, k: u64| step_frames_at(m3d, &scene, k * 10_000);
     for k in 0..3 {
         step(&mut m3d, k);
     }

@@ -116,19 +116,26 @@ pub const MAX_REGION_POINTS: usize = 512;
 pub fn collect_edge_points(obs: &Observation, roi: Roi, out: &mut Vec<[i32; 2]>) {
     out.clear();
     let cap = out.capacity();
+    for_sampled_edges(obs, roi, cap, |x, y| out.push([x, y]));
+}
+
+/// Calls `f` with the observed edge pixels of `roi` (image pixels, row by row), every `stride`-th
+/// one with the stride that keeps at most `cap` of them.
+fn for_sampled_edges(obs: &Observation, roi: Roi, cap: usize, mut f: impl FnMut(i32, i32)) {
+    if cap == 0 {
+        return;
+    }
     let x_lo = roi.x0.max(0);
     let y_lo = roi.y0.max(0);
     let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
     let y_hi = (roi.y0 + roi.height as i32).min(obs.height() as i32);
-    if cap == 0 {
-        return;
-    }
     let stride = edge_count(obs, x_lo, x_hi, y_lo, y_hi).div_ceil(cap).max(1);
-    let mut k = 0usize;
+    let (mut k, mut kept) = (0usize, 0usize);
     for y in y_lo..y_hi {
         for x in edges_of_row(obs, y, x_lo, x_hi) {
-            if k % stride == 0 && out.len() < cap {
-                out.push([x, y]);
+            if k % stride == 0 && kept < cap {
+                f(x, y);
+                kept += 1;
             }
             k += 1;
         }
@@ -265,29 +272,17 @@ impl ChamferScorer {
                 usize::MAX
             }
         };
-        let x_lo = roi.x0.max(0);
-        let y_lo = roi.y0.max(0);
-        let x_hi = (roi.x0 + roi.width as i32).min(obs.width() as i32);
-        let y_hi = (roi.y0 + roi.height as i32).min(obs.height() as i32);
-        let stride = edge_count(obs, x_lo, x_hi, y_lo, y_hi)
-            .div_ceil(MAX_REGION_POINTS)
-            .max(1);
         let t = self.region_tolerance_px;
-        let mut k = 0usize;
-        for y in y_lo..y_hi {
-            for x in edges_of_row(obs, y, x_lo, x_hi) {
-                if k % stride == 0 && self.points.len() < MAX_REGION_POINTS {
-                    self.points.push([
-                        index(x, y),
-                        index(x - t, y),
-                        index(x + t, y),
-                        index(x, y - t),
-                        index(x, y + t),
-                    ]);
-                }
-                k += 1;
-            }
-        }
+        let points = &mut self.points;
+        for_sampled_edges(obs, roi, MAX_REGION_POINTS, |x, y| {
+            points.push([
+                index(x, y),
+                index(x - t, y),
+                index(x + t, y),
+                index(x, y - t),
+                index(x, y + t),
+            ]);
+        });
     }
 }
 
