@@ -130,3 +130,42 @@ fn a_skipped_pair_restarts_the_rgb_tracks() {
     let next = step(&mut m3d, 6);
     assert!(next.tracked > 0, "{next:?}");
 }
+
+/// `step_events_for_centre` rests the features while the outline filter is locked, and its
+/// centre is then bit for bit the one full steps give; an empty window (the filter fuses nothing)
+/// wakes the features on the next window.
+#[test]
+fn a_locked_outline_gives_the_centre_without_features() {
+    let scene = Scene::new(5, 6.0);
+    let windows = event_windows(&scene, 0, 2000, 120);
+    let mut full = M3d::new(M3dConfig::default(), scene.calib).unwrap();
+    let mut centre_only = M3d::new(M3dConfig::default(), scene.calib).unwrap();
+    let (mut rested, mut centres) = (0, 0);
+    for (k, (t_us, el, er)) in windows.iter().enumerate() {
+        let a = full.step_events(el, er, *t_us);
+        let b = centre_only.step_events_for_centre(el, er, *t_us);
+        assert_eq!(a.centre_cam_m, b.centre_cam_m, "window {k}");
+        centres += usize::from(b.centre_cam_m.is_some());
+        rested += usize::from(b.tracked == 0 && b.detected == 0 && b.centre_cam_m.is_some());
+    }
+    assert!(centres >= 100, "{centres} centres of 120 windows");
+    assert!(rested >= 100, "features rested on {rested} of 120 windows");
+    let (full_lk, rest_lk) = (full.take_lk_stats(), centre_only.take_lk_stats());
+    assert!(
+        rest_lk.points * 10 < full_lk.points,
+        "LK points {} resting against {} full",
+        rest_lk.points,
+        full_lk.points
+    );
+
+    // No events for a window: nothing fused, so the next window detects features again.
+    let t_gap = windows.last().unwrap().0 + 2000;
+    let gap = centre_only.step_events_for_centre(&[], &[], t_gap);
+    assert!(
+        gap.centre_cam_m.is_some(),
+        "the filter holds its centre: {gap:?}"
+    );
+    let (_, el, er) = &event_windows(&scene, t_gap, 2000, 1)[0];
+    let woken = centre_only.step_events_for_centre(el, er, t_gap + 2000);
+    assert!(woken.detected > 0, "{woken:?}");
+}

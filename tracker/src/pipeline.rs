@@ -8,7 +8,9 @@
 //!    [`TrackerConfig::event_look_back_us`], further back when that lights too few, see
 //!    [`EVENT_LOOKBACK_MAX_WINDOWS`]); a step with a stereo RGB pair observes the frames' edges
 //!    instead (median-filtered first when noisy, see [`crate::rpf::Observation::set_from_frame`]);
-//! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C`; when a stereo RGB
+//! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C` (while tracking,
+//!    only until M3D's outline filter locks: the locked filter gives the centre on its own, see
+//!    [`M3d::step_events_for_centre`]); when a stereo RGB
 //!    pair is due, M3D also runs on it while searching or without events (the event centre wins
 //!    when both exist, it is newer). While tracking, M3D's centre only seeds the ray search, which
 //!    a frame step never runs, so a frame step leaves the frame M3D alone: run there, it made the
@@ -485,9 +487,16 @@ impl Tracker {
         // events stage is the observation (edges + distance transform) RPF scores against.
         if modules.events {
             sc.begin();
-            out_m3d = self
-                .m3d
-                .step_events(input.events_left, input.events_right, input.t_us);
+            let (l, r) = (input.events_left, input.events_right);
+            // While tracking, the centre only seeds a ray search, and a locked outline gives it
+            // without the features. While searching, the features always run: a lost outline is
+            // seeded again from their cluster at once, not a window later (resting them there
+            // too measured 2 points lower on 54 scene c sequences, tracking or not).
+            out_m3d = if searching {
+                self.m3d.step_events(l, r, input.t_us)
+            } else {
+                self.m3d.step_events_for_centre(l, r, input.t_us)
+            };
             sc.end(Stage::M3d);
         }
         let mut frames_loaded = false;

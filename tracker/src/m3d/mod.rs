@@ -441,6 +441,8 @@ struct OutlineFilter {
     boxes: [[f32; 4]; 2],
     /// Measurements dropped in a row by the gate.
     misses: u32,
+    /// The last window's measurement was fused (the filter is locked on the outline).
+    fused_last: bool,
 }
 
 /// One window's outline measurement (see `Engine::outline_measure`).
@@ -581,10 +583,41 @@ impl M3d {
     /// One event window per camera, ending at `t_us` (µs): accumulate, track, cluster, triangulate.
     /// Events beyond the sensor are skipped; beyond `event_window_max_events` they are subsampled.
     pub fn step_events(&mut self, left: &[Event], right: &[Event], t_us: u64) -> M3dOutput {
+        self.step_events_with(left, right, t_us, false)
+    }
+
+    /// As [`M3d::step_events`] for a caller that needs only the centre: while the outline filter
+    /// is locked (it fused the last window's outline, see [`M3dConfig::centre_from_events`]), the
+    /// window's outline alone updates it and the features rest. A locked filter's centre does not
+    /// depend on them (they only seed an outline), so that centre is the one `step_events` gives
+    /// from the same filter, for a fraction of the work (tracking, clustering and re-detecting up
+    /// to [`M3dConfig::max_features`] points). The features are detected afresh on the window
+    /// after the filter fails to fuse one, and seed the next outline a window later than
+    /// continuous tracks would; the output's feature fields are empty while they rest.
+    pub fn step_events_for_centre(
+        &mut self,
+        left: &[Event],
+        right: &[Event],
+        t_us: u64,
+    ) -> M3dOutput {
+        self.step_events_with(left, right, t_us, true)
+    }
+
+    fn step_events_with(
+        &mut self,
+        left: &[Event],
+        right: &[Event],
+        t_us: u64,
+        centre_only: bool,
+    ) -> M3dOutput {
         let cap = self.engine.cfg.event_window_max_events;
         self.ev_left.accumulate(left, cap, t_us);
         self.ev_right.accumulate(right, cap, t_us);
         let t = &mut self.events;
+        let sites = [self.ev_left.sites(), self.ev_right.sites()];
+        if centre_only && self.engine.outline_locked(t, t_us) {
+            return self.engine.step_outline(t, sites, t_us);
+        }
         let nxt = t.cur ^ 1;
         let ok = t.left[nxt].build_sparse(self.ev_left.image(), self.ev_left.image_spans())
             && t.right[nxt].build_sparse(self.ev_right.image(), self.ev_right.image_spans());
@@ -595,8 +628,7 @@ impl M3d {
                 ..M3dOutput::default()
             };
         }
-        let sites = Some([self.ev_left.sites(), self.ev_right.sites()]);
-        self.engine.step(t, t_us, sites)
+        self.engine.step(t, t_us, Some(sites))
     }
 
     /// One stereo pair of RGB or grey frames (the calibration's size); timed by the left frame.
@@ -659,6 +691,34 @@ impl Track {
 }
 
 impl Engine {
+    /// Whether `t`'s outline filter is locked at the window ending `t_us`: it fused the last
+    /// window's outline and [`Engine::silhouette_centre`] will not drop it for age.
+    fn outline_locked(&self, t: &Track, t_us: u64) -> bool {
+        self.cfg.centre_from_events
+            && t.outline
+                .as_ref()
+                .is_some_and(|f| f.fused_last && t_us.saturating_sub(f.t_us) <= OUTLINE_HOLD_US)
+    }
+
+    /// One event step of a locked outline filter (see [`M3d::step_events_for_centre`]): the
+    /// window's outline updates the centre; the features are dropped, to be detected afresh once
+    /// the filter loses the outline.
+    fn step_outline(&mut self, t: &mut Track, sites: [&[u32]; 2], t_us: u64) -> M3dOutput {
+        let mut out = M3dOutput {
+            t_us,
+            ..M3dOutput::default()
+        };
+        t.feats.clear();
+        t.members.clear();
+        self.silhouette_centre(t, sites, t_us, &mut out);
+        // As in `triangulate`: the filter's disparity is the prior for when features are matched
+        // again.
+        if let Some(f) = &t.outline {
+            t.last_disp = Some(f.axes[2].x as f32);
+        }
+        out
+    }
+
     /// Runs one step on `t`, whose `left[cur ^ 1]` / `right[cur ^ 1]` hold the new pyramids.
     /// `sites` (event pixels of the left and right window) restrict re-detection to where events
     /// fired and give the silhouettes for the centre.
@@ -955,7 +1015,8 @@ impl Engine {
         let window_us = t.last_t_us.map_or(0, |p| t_us.saturating_sub(p));
         t.last_t_us = Some(t_us);
         let t_meas = t_us - window_us / 2;
-        if let Some(f) = &t.outline {
+        if let Some(f) = &mut t.outline {
+            f.fused_last = false;
             if t_us.saturating_sub(f.t_us) > OUTLINE_HOLD_US || f.misses >= OUTLINE_MAX_MISSES {
                 t.outline = None;
             }
@@ -979,6 +1040,7 @@ impl Engine {
                         f.t_us = t_meas;
                         f.boxes = boxes;
                         f.misses = 0;
+                        f.fused_last = true;
                     } else {
                         f.misses += 1;
                     }
@@ -995,6 +1057,7 @@ impl Engine {
                         t_us: t_meas,
                         boxes,
                         misses: 0,
+                        fused_last: true,
                     });
                 }
             }
