@@ -10,11 +10,11 @@
 //!    instead (median-filtered first when noisy, see [`crate::rpf::Observation::set_from_frame`]);
 //! 2. **m3d**: features are tracked, clustered and triangulated into the centre `C` (while tracking,
 //!    only until M3D's outline filter locks: the locked filter gives the centre on its own, see
-//!    [`M3d::step_events_for_centre`]); when a stereo RGB
-//!    pair is due, M3D also runs on it while searching or without events (the event centre wins
-//!    when both exist, it is newer). While tracking, M3D's centre only seeds the ray search, which
-//!    a frame step never runs, so a frame step leaves the frame M3D alone: run there, it made the
-//!    step's M3D up to ten times an event step's (the latency tail) and changed no pose;
+//!    [`M3d::step_events_for_centre`]); when a stereo RGB pair is due, M3D also runs on it while
+//!    searching or without events (the event centre wins when both exist, it is newer). While
+//!    tracking, M3D's centre only seeds the ray search, which a frame step never runs, so a frame
+//!    step leaves the frame M3D alone: run there, it made the step's M3D up to ten times an event
+//!    step's (the latency tail) and changed no pose;
 //!    the observation (edges and distance transform) is then computed only in the region where this
 //!    step's renders can land (the model's projected bounding cube around the predicted centre, or
 //!    around the initialisation's centre, grown by the truncation and margins; the ray search
@@ -490,8 +490,8 @@ impl Tracker {
             let (l, r) = (input.events_left, input.events_right);
             // While tracking, the centre only seeds a ray search, and a locked outline gives it
             // without the features. While searching, the features always run: a lost outline is
-            // seeded again from their cluster at once, not a window later (resting them there
-            // too measured 2 points lower on 54 scene c sequences, tracking or not).
+            // seeded again from their cluster at once, not a window later (resting them while
+            // searching as well measured 2.4 points lower over 54 scene c sequences).
             out_m3d = if searching {
                 self.m3d.step_events(l, r, input.t_us)
             } else {
