@@ -1,5 +1,6 @@
 //! One whole M3D step on a 346×260 stereo event window (synthetic moving square, 2 ms windows),
-//! and the O(n²) clustering of Eq. (1) at its 512-point capacity.
+//! full and centre-only (the tracker's step while tracking), and the O(n²) clustering of Eq. (1)
+//! at its 512-point capacity.
 #![allow(clippy::unwrap_used, missing_docs)]
 
 #[path = "../../tests/m3d_support/mod.rs"]
@@ -7,9 +8,11 @@ mod m3d_support;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use m3d_support::{event_windows, Scene};
+use posestreamer_hal::event::Event;
 use posestreamer_tracker::m3d::cluster::{ClusterParams, Clusterer};
-use posestreamer_tracker::m3d::{M3d, M3dConfig};
+use posestreamer_tracker::m3d::{M3d, M3dConfig, M3dOutput};
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 
 /// CPU time of this thread, ns (Linux schedstat; 0 elsewhere): a load-independent figure beside
 /// criterion's wall-clock one on a shared machine.
@@ -19,6 +22,9 @@ fn cpu_ns() -> u64 {
         .and_then(|s| s.split_whitespace().next()?.parse().ok())
         .unwrap_or(0)
 }
+
+/// One M3D event step: left and right window, end time (µs).
+type Step = fn(&mut M3d, &[Event], &[Event], u64) -> M3dOutput;
 
 fn bench(cr: &mut Criterion) {
     let scene = Scene::new(5, 6.0);
@@ -43,21 +49,43 @@ fn bench(cr: &mut Criterion) {
         st.templates as f64 / steps,
         st.iterations as f64 / steps
     );
-    let mut m3d = M3d::new(M3dConfig::default(), scene.calib).unwrap();
-    for (t, l, r) in &windows[..20] {
-        m3d.step_events(l, r, *t);
-    }
-    let mut k = 20;
     let mean_events: usize =
         windows.iter().map(|w| w.1.len() + w.2.len()).sum::<usize>() / windows.len();
     println!("mean events per stereo window: {mean_events}");
-    cr.bench_function("m3d_step_events_346x260_stereo", |bch| {
-        bch.iter(|| {
-            let (t, l, r) = &windows[k];
-            k = if k + 1 == windows.len() { 20 } else { k + 1 };
-            black_box(m3d.step_events(l, r, *t))
+    // The full step, and the tracker's step while tracking (the features rest while the outline
+    // filter is locked), on the same windows.
+    let steps: [(&str, Step); 2] = [
+        ("m3d_step_events_346x260_stereo", M3d::step_events),
+        (
+            "m3d_step_events_for_centre_346x260_stereo",
+            M3d::step_events_for_centre,
+        ),
+    ];
+    // Time only runs forward: each run of windows 20.. starts from a new M3D warmed up on the
+    // first 20 (untimed), instead of stepping back to an earlier window, which its filters would
+    // take for a stale one.
+    for (name, step) in steps {
+        cr.bench_function(name, |bch| {
+            bch.iter_custom(|iters| {
+                let mut timed = Duration::ZERO;
+                let mut done = 0;
+                while done < iters {
+                    let mut m3d = M3d::new(M3dConfig::default(), scene.calib).unwrap();
+                    for (t, l, r) in &windows[..20] {
+                        step(&mut m3d, l, r, *t);
+                    }
+                    let n = (iters - done).min(windows.len() as u64 - 20) as usize;
+                    let t0 = Instant::now();
+                    for (t, l, r) in &windows[20..20 + n] {
+                        black_box(step(&mut m3d, l, r, *t));
+                    }
+                    timed += t0.elapsed();
+                    done += n as u64;
+                }
+                timed
+            });
         });
-    });
+    }
 
     let mut c = Clusterer::new(512);
     let mut pos = Vec::new();
