@@ -445,6 +445,14 @@ struct OutlineFilter {
     fused_last: bool,
 }
 
+impl OutlineFilter {
+    /// Whether [`Engine::silhouette_centre`] drops the filter at the window ending `t_us`: no
+    /// measurement fused for [`OUTLINE_HOLD_US`], or [`OUTLINE_MAX_MISSES`] rejected in a row.
+    fn is_stale(&self, t_us: u64) -> bool {
+        t_us.saturating_sub(self.t_us) > OUTLINE_HOLD_US || self.misses >= OUTLINE_MAX_MISSES
+    }
+}
+
 /// One window's outline measurement (see `Engine::outline_measure`).
 #[derive(Clone, Copy, Debug)]
 struct OutlineMeasurement {
@@ -692,12 +700,12 @@ impl Track {
 
 impl Engine {
     /// Whether `t`'s outline filter is locked at the window ending `t_us`: it fused the last
-    /// window's outline and [`Engine::silhouette_centre`] will not drop it for age.
+    /// window's outline and [`Engine::silhouette_centre`] will not drop it.
     fn outline_locked(&self, t: &Track, t_us: u64) -> bool {
         self.cfg.centre_from_events
             && t.outline
                 .as_ref()
-                .is_some_and(|f| f.fused_last && t_us.saturating_sub(f.t_us) <= OUTLINE_HOLD_US)
+                .is_some_and(|f| f.fused_last && !f.is_stale(t_us))
     }
 
     /// One event step of a locked outline filter (see [`M3d::step_events_for_centre`]): the
@@ -1017,7 +1025,7 @@ impl Engine {
         let t_meas = t_us - window_us / 2;
         if let Some(f) = &mut t.outline {
             f.fused_last = false;
-            if t_us.saturating_sub(f.t_us) > OUTLINE_HOLD_US || f.misses >= OUTLINE_MAX_MISSES {
+            if f.is_stale(t_us) {
                 t.outline = None;
             }
         }
