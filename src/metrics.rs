@@ -528,8 +528,9 @@ pub enum ScoreMode {
 pub struct EvalReport {
     /// How the instants were chosen.
     pub mode: ScoreMode,
-    /// The object's symmetry (`"cube"` or `"none"`).
-    pub symmetry: &'static str,
+    /// The object's symmetry (written `"cube"` or `"none"`).
+    #[serde(serialize_with = "serialize_symmetry")]
+    pub symmetry: Symmetry,
     /// Model diameter, metres.
     pub diameter_m: f64,
     /// Number of model points.
@@ -652,24 +653,78 @@ fn score<'a>(
         }
         frames.push(f);
     }
-    let d = model.diameter_m();
-    let symmetric = input.symmetry != Symmetry::None;
-    let bin = |pred: &dyn Fn(&FrameScore) -> bool| {
-        BinMetrics::from_frames(frames.iter().filter(|f| pred(f)), d, symmetric)
-    };
-    Ok(EvalReport {
+    Ok(EvalReport::from_frames(
         mode,
-        symmetry: symmetry_name(input.symmetry),
-        diameter_m: d,
-        model_points: model.points().len(),
+        input.symmetry,
+        model.diameter_m(),
+        model.points().len(),
         outside_truth,
-        regular: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Regular),
-        medium: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Medium),
-        faster: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Faster),
-        extreme: bin(&|f| f.speed_px_s >= EXTREME_MIN_PX_S),
-        overall: bin(&|_| true),
         frames,
-    })
+    ))
+}
+
+impl EvalReport {
+    /// The report of already scored instants: every bin summarised from `frames`.
+    pub fn from_frames(
+        mode: ScoreMode,
+        symmetry: Symmetry,
+        diameter_m: f64,
+        model_points: usize,
+        outside_truth: usize,
+        frames: Vec<FrameScore>,
+    ) -> Self {
+        let symmetric = symmetry != Symmetry::None;
+        let bin = |pred: &dyn Fn(&FrameScore) -> bool| {
+            BinMetrics::from_frames(frames.iter().filter(|f| pred(f)), diameter_m, symmetric)
+        };
+        Self {
+            mode,
+            symmetry,
+            diameter_m,
+            model_points,
+            outside_truth,
+            regular: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Regular),
+            medium: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Medium),
+            faster: bin(&|f| SpeedBin::of(f.speed_px_s) == SpeedBin::Faster),
+            extreme: bin(&|f| f.speed_px_s >= EXTREME_MIN_PX_S),
+            overall: bin(&|_| true),
+            frames,
+        }
+    }
+
+    /// One report over the instants of several runs of the same object (e.g. one scene's seeds):
+    /// percentages, means and deviations over all their instants together, switches summed (a
+    /// switch is a pair of consecutive instants of one run, never across runs). `None` when
+    /// `reports` is empty or they differ in object, symmetry or scoring mode.
+    pub fn pooled<'a>(reports: impl IntoIterator<Item = &'a Self>) -> Option<Self> {
+        let mut reports = reports.into_iter();
+        let first = reports.next()?;
+        let mut frames = first.frames.clone();
+        let mut outside_truth = first.outside_truth;
+        for r in reports {
+            if r.mode != first.mode
+                || r.symmetry != first.symmetry
+                || r.diameter_m != first.diameter_m
+                || r.model_points != first.model_points
+            {
+                return None;
+            }
+            frames.extend_from_slice(&r.frames);
+            outside_truth += r.outside_truth;
+        }
+        Some(Self::from_frames(
+            first.mode,
+            first.symmetry,
+            first.diameter_m,
+            first.model_points,
+            outside_truth,
+            frames,
+        ))
+    }
+}
+
+fn serialize_symmetry<S: serde::Serializer>(s: &Symmetry, ser: S) -> Result<S::Ok, S::Error> {
+    ser.serialize_str(symmetry_name(*s))
 }
 
 /// `"cube"` or `"none"`.

@@ -388,3 +388,50 @@ fn bad_models_are_rejected() {
         Err(MetricsError::NonFiniteVertex { index: 0, .. })
     ));
 }
+
+#[test]
+fn pooled_reports_weigh_every_instant_once_and_never_pair_across_runs() {
+    let m = cube();
+    let gt = static_truth(10, UnitQuaternion::identity());
+    let score = |est: &[TimedPose], n: u64, symmetry| {
+        let input = EvalInput {
+            model: &m,
+            gt: &gt,
+            est,
+            calib: &calib(),
+            symmetry,
+        };
+        score_at_frames(&input, &frames(n)).unwrap()
+    };
+    let at = |k: u64, x: f64, r: UnitQuaternion<f64>| TimedPose {
+        t_us: k * 33_000,
+        pose: pose([x, 0.0, 1.0], r),
+    };
+    let id = UnitQuaternion::identity();
+    // Run 1: 4 instants, all 1 cm off (ADD passes). Run 2: 8 instants, 3 cm off (fails), and
+    // turned by 90° about x from its first instant on: no switch inside it, but its first
+    // instant follows run 1's last, which a pairing across runs would count as one.
+    let one: Vec<_> = (0..4).map(|k| at(k, 0.01, id)).collect();
+    let quarter = rot([1.0, 0.0, 0.0], 90.0);
+    let two: Vec<_> = (0..8).map(|k| at(k, 0.03, quarter)).collect();
+    let (r1, r2) = (
+        score(&one, 4, Symmetry::None),
+        score(&two, 8, Symmetry::None),
+    );
+    assert_eq!((r1.overall.switch, r2.overall.switch), (0, 0));
+    let p = EvalReport::pooled([&r1, &r2]).unwrap();
+    assert_eq!(p.overall.count, 12);
+    assert_eq!(p.overall.switch, 0);
+    // 4 of 12 pass: not the mean of the runs' 100 % and 0 %.
+    assert!((p.overall.add_pct - 100.0 / 3.0).abs() < 1e-9, "{}", p.overall.add_pct);
+    // e_p: four at 1 cm, eight at 3 cm.
+    assert!((p.overall.ep_cm_mean - 28.0 / 12.0).abs() < 1e-9);
+    assert!((p.overall.er_deg_mean - 60.0).abs() < 1e-6);
+    assert_eq!(p.regular.count, 12);
+    // Pooling one report gives it back; reports of different symmetries do not pool.
+    let alone = EvalReport::pooled([&r2]).unwrap();
+    assert_eq!(alone.overall, r2.overall);
+    let cube_scored = score(&one, 4, Symmetry::Cube);
+    assert!(EvalReport::pooled([&r1, &cube_scored]).is_none());
+    assert!(EvalReport::pooled(std::iter::empty()).is_none());
+}

@@ -17,6 +17,7 @@ use crate::metrics::{BinMetrics, EvalReport};
 use crate::profile::Profile;
 use crate::report::{self, plot, table};
 use crate::setup::tracker_config;
+use posestreamer_drivers::mesh::MeshData;
 
 /// Arguments of `bench`.
 #[derive(Debug, Args)]
@@ -27,9 +28,13 @@ pub struct BenchArgs {
     /// Seconds simulated per sequence (default 4, quick 1).
     #[arg(long)]
     pub seconds: Option<f64>,
-    /// Simulator seed.
+    /// First simulator seed: each scene runs on seeds `seed`, `seed + 1`, ... (`--seeds` of them).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Sequences per scene, each with its own seed (default 5, quick 1). The tables pool a scene's
+    /// instants, so that a bin's percentage rests on more than one trajectory.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=20))]
+    pub seeds: Option<u32>,
     /// Output folder for bench.md, bench.json and the plots.
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
@@ -55,9 +60,6 @@ pub struct Headline {
     pub switch: usize,
 }
 
-/// A benchmark sequence to generate: name, scene, optional object file stem and its symmetry.
-type SequenceSpec = (String, SceneKind, Option<(String, Symmetry)>);
-
 const OURS: [u8; 3] = [214, 39, 40];
 const BASE: [u8; 3] = [31, 119, 180];
 
@@ -66,71 +68,66 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     let profile = Profile::load_or_default(args.config.as_deref())?;
     let ours_cfg = tracker_config(&profile);
     let seconds = args.seconds.unwrap_or(if args.quick { 1.0 } else { 4.0 });
+    let seed_count = args.seeds.unwrap_or(if args.quick { 1 } else { 5 });
+    let seeds = args.seed..args.seed + u64::from(seed_count);
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
 
-    let mut specs: Vec<SequenceSpec> = vec![("a".into(), SceneKind::A, None)];
-    if !args.quick {
-        specs.push(("b".into(), SceneKind::B, None));
-        specs.push(("c".into(), SceneKind::C, None));
-        for obj in ["lblock", "wedge"] {
-            specs.push((
-                format!("a/{obj}"),
-                SceneKind::A,
-                Some((obj.to_string(), Symmetry::None)),
-            ));
-        }
-    }
-    let mut seqs = Vec::new();
-    for (name, scene, object) in specs {
-        let object = match object {
-            Some((file, sym)) => {
-                let path = objects_dir().join(format!("{file}.obj"));
-                let mesh = posestreamer_drivers::mesh::load_mesh(&path)
-                    .map_err(|e| format!("{}: {e}", path.display()))?;
-                Some((mesh, sym))
-            }
-            None => None,
-        };
-        let bar = progress_bar(seconds, &format!("simulating {name}"));
-        let seq = generate(&name, scene, args.seed, seconds, object, |t| {
-            bar.set_position(t / 1000);
-        })?;
-        bar.finish_and_clear();
-        eprintln!(
-            "sequence {name}: {:.1} s generated in {:.1} s, {} + {} events, {} frames, bins R/M/F/X {:?}",
-            seconds,
-            seq.generation_s,
-            seq.recording.events[0].len(),
-            seq.recording.events[1].len(),
-            seq.recording.frames.len(),
-            seq.bin_counts
-        );
-        seqs.push(seq);
-    }
-
+    let specs = scene_specs(args.quick)?;
     let baseline_cfg = TrackerConfig {
         modules: Modules::BASELINE,
         ..ours_cfg
     };
-    let mut table2_rows = Vec::new();
-    let mut ours_runs: Vec<(String, RunResult)> = Vec::new();
-    let mut base_runs: Vec<(String, RunResult)> = Vec::new();
-    for seq in &seqs {
-        let base = run_logged(seq, baseline_cfg, "Baseline")?;
-        let ours = run_logged_timed(seq, ours_cfg, "PoseStreamer", args.timing_runs)?;
-        table2_rows.push(table::Table2Row::from_report(
-            &seq.name,
-            "Baseline",
-            &base.report,
-        ));
-        table2_rows.push(table::Table2Row::from_report(
-            &seq.name,
-            "PoseStreamer",
-            &ours.report,
-        ));
-        base_runs.push((seq.name.clone(), base));
-        ours_runs.push((seq.name.clone(), ours));
+    let mut ablations = if args.quick {
+        Ablations::default()
+    } else {
+        Ablations::new(ours_cfg)
+    };
+    let mut scenes: Vec<SceneRuns> = specs
+        .iter()
+        .map(|s| SceneRuns {
+            name: s.name.clone(),
+            sequences: Vec::new(),
+            baseline: Vec::new(),
+            ours: Vec::new(),
+        })
+        .collect();
+    // Seed by seed, so that only one sequence's sensor data is held at a time (scene b's is
+    // about 0.3 GB): each sequence is generated, run in every configuration that reads it, dropped.
+    for seed in seeds.clone() {
+        for (spec, scene) in specs.iter().zip(&mut scenes) {
+            let label = format!("{} seed {seed}", spec.name);
+            let bar = progress_bar(seconds, &format!("simulating {label}"));
+            let seq = generate(
+                &label,
+                spec.scene,
+                seed,
+                seconds,
+                spec.object.clone(),
+                |t| {
+                    bar.set_position(t / 1000);
+                },
+            )?;
+            bar.finish_and_clear();
+            let info = SequenceInfo::of(&seq, seed);
+            eprintln!(
+                "sequence {label}: {seconds:.1} s generated in {:.1} s, {} events, {} frames, bins R/M/F/X {:?}",
+                info.generation_s, info.events, info.frames, info.bins
+            );
+            scene.sequences.push(info);
+            scene
+                .baseline
+                .push(run_logged(&seq, baseline_cfg, "Baseline")?);
+            scene.ours.push(run_logged_timed(
+                &seq,
+                ours_cfg,
+                "PoseStreamer",
+                args.timing_runs,
+            )?);
+            for ab in ablations.reading(&spec.name) {
+                ab.runs.push(run_logged(&seq, ab.config, &ab.label)?);
+            }
+        }
     }
 
     let mut md = String::new();
@@ -140,135 +137,107 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     );
     let _ = writeln!(
         md,
-        "{} s per sequence, seed {}, profile `{}`; scored at every RGB frame time (DESIGN.md §5). \
-         Cube scenes use ADD-S, the non-symmetric objects ADD.\n",
-        seconds, args.seed, profile.board.name
+        "{} s per sequence, {} per scene (seeds {}–{}), profile `{}`; scored at every RGB frame \
+         time (DESIGN.md §5), a scene's seeds pooled. Cube scenes use ADD-S, the non-symmetric \
+         objects ADD.\n",
+        seconds,
+        seed_count,
+        seeds.start,
+        seeds.end - 1,
+        profile.board.name
     );
-    let _ = writeln!(md, "## Sequences\n\n| Sequence | events L+R | frames | Regular | Medium | Faster | Extreme | generation s |\n|---|---|---|---|---|---|---|---|");
-    for s in &seqs {
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.1} |",
-            s.name,
-            s.recording.events[0].len() + s.recording.events[1].len(),
-            s.recording.frames.len(),
-            s.bin_counts[0],
-            s.bin_counts[1],
-            s.bin_counts[2],
-            s.bin_counts[3],
-            s.generation_s
-        );
+    let _ = writeln!(md, "## Sequences\n\n| Sequence | Seed | events L+R | frames | Regular | Medium | Faster | Extreme | generation s |\n|---|---|---|---|---|---|---|---|---|");
+    for scene in &scenes {
+        for s in &scene.sequences {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+                scene.name,
+                s.seed,
+                s.events,
+                s.frames,
+                s.bins[0],
+                s.bins[1],
+                s.bins[2],
+                s.bins[3],
+                s.generation_s
+            );
+        }
+    }
+    let mut table2_rows = Vec::new();
+    let mut pooled_ours = Vec::new();
+    let mut pooled_base = Vec::new();
+    for scene in &scenes {
+        let base = Pooled::of(&scene.baseline)?;
+        let ours = Pooled::of(&scene.ours)?;
+        table2_rows.push(table::Table2Row::from_report(
+            &scene.name,
+            "Baseline",
+            &base.report,
+        ));
+        table2_rows.push(table::Table2Row::from_report(
+            &scene.name,
+            "PoseStreamer",
+            &ours.report,
+        ));
+        pooled_base.push(base);
+        pooled_ours.push(ours);
     }
     let _ = writeln!(
         md,
         "\n## Table II: ADD(S)@0.1d %, e_p (σ) cm, e_r (σ) deg per speed bin\n"
     );
     md.push_str(&table::table2(&table2_rows));
+    if seed_count > 1 {
+        let _ = writeln!(
+            md,
+            "\nPoseStreamer's ADD(S)@0.1d over all instants of each sequence, seed by seed (the \
+             spread the pooled rows average over):\n"
+        );
+        md.push_str(&per_seed_table(&scenes, seeds.clone()));
+    }
 
     let mut json_ablations = serde_json::Map::new();
     if !args.quick {
-        let a = &seqs[0];
-        // AMQ length N = 0..4.
         let mut rows = Vec::new();
-        for n in 0..=4 {
-            let r = run_logged(
-                a,
-                TrackerConfig {
-                    amq_len: n,
-                    ..ours_cfg
-                },
-                &format!("AMQ N={n}"),
-            )?;
-            let o = &r.report.overall;
+        for (n, ab) in ablations.amq.iter().enumerate() {
+            let p = Pooled::of(&ab.runs)?;
+            let o = &p.report.overall;
             rows.push(table::AmqAblationRow {
                 n,
                 add_or_s_pct: o.add_or_s_pct,
                 er_deg_mean: o.er_deg_mean,
                 er_deg_std: o.er_deg_std,
                 switch: o.switch as f64,
-                fps: r.steps_per_s(),
+                fps: p.steps_per_s,
             });
         }
         let _ = writeln!(md, "\n## AMQ length ablation (scene a)\n");
         md.push_str(&table::amq_ablation(&rows));
         json_ablations.insert("amq".into(), json!(rows.iter().map(|r| json!({"n": r.n, "add_s_pct": r.add_or_s_pct, "er_deg": r.er_deg_mean, "switch": r.switch, "fps": r.fps})).collect::<Vec<_>>()));
 
-        // Cumulative: Baseline, +M3D, +AMQ, +RPF.
-        let steps = [
-            ("Baseline", Modules::BASELINE),
-            (
-                "+ M3D",
-                Modules {
-                    events: true,
-                    m3d: true,
-                    amq: false,
-                    rpf: false,
-                    stereo_depth: false,
-                },
-            ),
-            (
-                "+ AMQ",
-                Modules {
-                    events: true,
-                    m3d: true,
-                    amq: true,
-                    rpf: false,
-                    stereo_depth: false,
-                },
-            ),
-            (
-                "+ RPF",
-                Modules {
-                    stereo_depth: false,
-                    ..Modules::FULL
-                },
-            ),
-            ("+ stereo depth and refinement (ours)", Modules::FULL),
-        ];
         let mut rows = Vec::new();
-        for (name, modules) in steps {
-            let r = run_logged(
-                a,
-                TrackerConfig {
-                    modules,
-                    ..ours_cfg
-                },
-                name,
-            )?;
-            let o = &r.report.overall;
+        for ab in &ablations.cumulative {
+            let p = Pooled::of(&ab.runs)?;
+            let o = &p.report.overall;
             rows.push(table::CumulativeRow {
-                setting: name.into(),
+                setting: ab.label.clone(),
                 add_pct: o.add_pct,
                 add_or_s_pct: o.add_or_s_pct,
                 proj5_pct: o.proj5_pct,
                 switch: o.switch as f64,
-                fps: r.steps_per_s(),
+                fps: p.steps_per_s,
             });
         }
         let _ = writeln!(md, "\n## Cumulative ablation (scene a)\n");
         md.push_str(&table::cumulative_ablation(&rows));
         json_ablations.insert("cumulative".into(), json!(rows.iter().map(|r| json!({"setting": r.setting, "add_pct": r.add_pct, "add_s_pct": r.add_or_s_pct, "proj5_pct": r.proj5_pct, "switch": r.switch, "fps": r.fps})).collect::<Vec<_>>()));
 
-        // RPF sampling distributions, on scene c: the ray hypotheses only run where the refinement
-        // from the prediction fails, which on scenes a and b it never does (0 searches in 2000 steps
-        // of each), and the occluders of scene c make it fail (219 searches, 60 won).
-        let c = seqs
-            .iter()
-            .find(|s| s.name == "c")
-            .ok_or_else(|| "bench: scene c was not generated".to_string())?;
         let mut rows = Vec::new();
-        for (name, d) in [
-            ("uniform", Distribution::Uniform),
-            ("gaussian", Distribution::Gaussian),
-            ("laplace", Distribution::Laplace),
-            ("beta", Distribution::Beta),
-        ] {
-            let mut cfg = ours_cfg;
-            cfg.rpf.distribution = d;
-            let r = run_logged(c, cfg, name)?;
-            let o = &r.report.overall;
+        for ab in &ablations.rpf_distribution {
+            let o = Pooled::of(&ab.runs)?.report.overall;
             rows.push(table::RpfDistributionRow {
-                distribution: name.into(),
+                distribution: ab.label.clone(),
                 add_pct: o.add_pct,
                 add_or_s_pct: o.add_or_s_pct,
                 ep_cm_mean: o.ep_cm_mean,
@@ -284,7 +253,8 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     }
 
     // Runtime over every PoseStreamer run.
-    let runtime = runtime_summary(ours_runs.iter().map(|(_, r)| r));
+    let all_ours = || scenes.iter().flat_map(|s| &s.ours);
+    let runtime = runtime_summary(all_ours());
     let _ = writeln!(md, "\n## Runtime (one core, PoseStreamer, all sequences)\n");
     if args.timing_runs > 1 {
         let _ = writeln!(
@@ -294,13 +264,19 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         );
     }
     md.push_str(&table::runtime(&runtime));
-    let per_sequence: Vec<_> = ours_runs
+    let per_scene: Vec<_> = scenes
         .iter()
-        .map(|(name, r)| {
-            let step: Vec<f64> = r.step_us.iter().map(|&v| f64::from(v)).collect();
+        .zip(&pooled_ours)
+        .map(|(scene, pooled)| {
+            let step: Vec<f64> = scene
+                .ours
+                .iter()
+                .flat_map(|r| &r.step_us)
+                .map(|&v| f64::from(v))
+                .collect();
             table::SequenceTiming {
-                sequence: name.clone(),
-                steps_per_s: r.steps_per_s(),
+                sequence: scene.name.clone(),
+                steps_per_s: pooled.steps_per_s,
                 p50_us: table::percentile(&step, 50.0),
                 p99_us: table::percentile(&step, 99.0),
             }
@@ -308,20 +284,25 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         .collect();
     let _ = writeln!(
         md,
-        "\nPer sequence (one workload each): steps/s over all its steps, p50 / p99 of its tracking steps:\n"
+        "\nPer scene (one workload each, all its seeds): steps/s over all its steps, p50 / p99 of its tracking steps:\n"
     );
-    md.push_str(&table::sequence_timing(&per_sequence));
-    let over = overrun_share(ours_runs.iter().map(|(_, r)| r), &ours_cfg.budgets);
+    md.push_str(&table::sequence_timing(&per_scene));
+    let over = overrun_share(all_ours(), &ours_cfg.budgets);
     let _ = writeln!(md, "\n{}", over.line(&ours_cfg.budgets));
 
-    let headline = headline(&ours_runs, &base_runs, runtime.steps_per_s);
+    let headline = Headline {
+        ours_add_s_pct: pooled_add_s(pooled_ours.iter().map(|p| &p.report), |r| &r.overall),
+        baseline_add_s_pct: pooled_add_s(pooled_base.iter().map(|p| &p.report), |r| &r.overall),
+        steps_per_s: runtime.steps_per_s,
+        switch: pooled_ours.iter().map(|p| p.report.overall.switch).sum(),
+    };
     let _ = writeln!(
         md,
         "\nHeadline: ADD(S)@0.1d PoseStreamer {:.1} % vs Baseline {:.1} %, Switch {}, {:.0} steps/s.",
         headline.ours_add_s_pct, headline.baseline_add_s_pct, headline.switch, headline.steps_per_s
     );
 
-    write_plots(&args.out, &seqs, &ours_runs, &base_runs)?;
+    write_plots(&args.out, &scenes, &pooled_ours, &pooled_base)?;
     let _ = writeln!(
         md,
         "\n![error over time](error_over_time_a.png)\n\n![ADD(S) per bin](add_s_per_bin.png)"
@@ -330,16 +311,24 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     let json = json!({
         "seconds": seconds,
         "seed": args.seed,
+        "seeds": seed_count,
         "quick": args.quick,
         "headline": headline,
-        "sequences": seqs.iter().map(|s| json!({"name": s.name, "bins": s.bin_counts, "generation_s": s.generation_s})).collect::<Vec<_>>(),
-        "table2": ours_runs.iter().zip(&base_runs).map(|((n, o), (_, b))| json!({"sequence": n, "ours": report_json(&o.report), "baseline": report_json(&b.report), "ours_steps_per_s": o.steps_per_s(), "ours_reinits": o.reinits})).collect::<Vec<_>>(),
+        "sequences": scenes.iter().flat_map(|sc| sc.sequences.iter().map(|s| json!({"name": sc.name, "seed": s.seed, "bins": s.bins, "generation_s": s.generation_s}))).collect::<Vec<_>>(),
+        "table2": scenes.iter().zip(pooled_ours.iter().zip(&pooled_base)).map(|(sc, (o, b))| json!({
+            "sequence": sc.name,
+            "ours": report_json(&o.report),
+            "baseline": report_json(&b.report),
+            "ours_steps_per_s": o.steps_per_s,
+            "ours_reinits": sc.ours.iter().map(|r| r.reinits).sum::<u32>(),
+            "ours_add_s_pct_per_seed": sc.ours.iter().map(|r| r.report.overall.add_or_s_pct).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
         "ablations": json_ablations,
         "runtime": {
             "steps_per_s": runtime.steps_per_s,
             "init_ms": runtime.init_ms,
             "stages": runtime.stages.iter().map(|s| json!({"stage": s.stage, "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})).collect::<Vec<_>>(),
-            "per_sequence": per_sequence.iter().map(|s| json!({"sequence": s.sequence, "steps_per_s": s.steps_per_s, "p50_us": s.p50_us, "p99_us": s.p99_us})).collect::<Vec<_>>(),
+            "per_sequence": per_scene.iter().map(|s| json!({"sequence": s.sequence, "steps_per_s": s.steps_per_s, "p50_us": s.p50_us, "p99_us": s.p99_us})).collect::<Vec<_>>(),
             "timing_runs": args.timing_runs,
             "budgets_us": {"stages": ours_cfg.budgets.stage_us, "step": ours_cfg.budgets.step_us},
             "overrun_steps": over.any,
@@ -356,6 +345,202 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     print!("{md}");
     eprintln!("wrote {} and {}", md_path.display(), json_path.display());
     Ok(())
+}
+
+/// A benchmark scene: its name, the simulated scene and the object (`None`: the cube).
+struct SceneSpec {
+    name: String,
+    scene: SceneKind,
+    object: Option<(MeshData, Symmetry)>,
+}
+
+/// Scene a with the cube; unless `quick`, also b, c and scene a with the non-cube objects.
+fn scene_specs(quick: bool) -> Result<Vec<SceneSpec>, CmdError> {
+    let cube = |name: &str, scene| SceneSpec {
+        name: name.into(),
+        scene,
+        object: None,
+    };
+    let mut specs = vec![cube("a", SceneKind::A)];
+    if !quick {
+        specs.push(cube("b", SceneKind::B));
+        specs.push(cube("c", SceneKind::C));
+        for obj in ["lblock", "wedge"] {
+            let path = objects_dir().join(format!("{obj}.obj"));
+            let mesh = posestreamer_drivers::mesh::load_mesh(&path)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            specs.push(SceneSpec {
+                name: format!("a/{obj}"),
+                scene: SceneKind::A,
+                object: Some((mesh, Symmetry::None)),
+            });
+        }
+    }
+    Ok(specs)
+}
+
+/// What the tables say of one generated sequence.
+struct SequenceInfo {
+    seed: u64,
+    /// Events of both eyes.
+    events: usize,
+    frames: usize,
+    /// Truth instants per speed bin (Regular, Medium, Faster, Extreme).
+    bins: [u64; 4],
+    generation_s: f64,
+}
+
+impl SequenceInfo {
+    fn of(seq: &BenchSequence, seed: u64) -> Self {
+        Self {
+            seed,
+            events: seq.recording.events[0].len() + seq.recording.events[1].len(),
+            frames: seq.recording.frames.len(),
+            bins: seq.bin_counts,
+            generation_s: seq.generation_s,
+        }
+    }
+}
+
+/// One scene's sequences and its Baseline and PoseStreamer runs, seed by seed.
+struct SceneRuns {
+    name: String,
+    sequences: Vec<SequenceInfo>,
+    baseline: Vec<RunResult>,
+    ours: Vec<RunResult>,
+}
+
+/// One row of an ablation table: a configuration and its runs on every sequence of its scene.
+struct AblationRun {
+    label: String,
+    config: TrackerConfig,
+    runs: Vec<RunResult>,
+}
+
+impl AblationRun {
+    fn new(label: &str, config: TrackerConfig) -> Self {
+        Self {
+            label: label.into(),
+            config,
+            runs: Vec::new(),
+        }
+    }
+}
+
+/// The ablation tables' configurations (empty for the quick bench).
+#[derive(Default)]
+struct Ablations {
+    /// AMQ length N = 0..=4, on scene a.
+    amq: Vec<AblationRun>,
+    /// Baseline, + M3D, + AMQ, + RPF, + our stereo module, on scene a.
+    cumulative: Vec<AblationRun>,
+    /// RPF's sampling distributions, on scene c: the ray hypotheses only run where the refinement
+    /// from the prediction fails, which on scenes a and b it never does (0 searches in 2000 steps
+    /// of each), and the occluders of scene c make it fail.
+    rpf_distribution: Vec<AblationRun>,
+}
+
+impl Ablations {
+    fn new(ours: TrackerConfig) -> Self {
+        let amq = (0..=4)
+            .map(|n| AblationRun::new(&format!("AMQ N={n}"), TrackerConfig { amq_len: n, ..ours }))
+            .collect();
+        let events_m3d = Modules {
+            events: true,
+            m3d: true,
+            amq: false,
+            rpf: false,
+            stereo_depth: false,
+        };
+        let cumulative = [
+            ("Baseline", Modules::BASELINE),
+            ("+ M3D", events_m3d),
+            (
+                "+ AMQ",
+                Modules {
+                    amq: true,
+                    ..events_m3d
+                },
+            ),
+            (
+                "+ RPF",
+                Modules {
+                    stereo_depth: false,
+                    ..Modules::FULL
+                },
+            ),
+            ("+ stereo depth and refinement (ours)", Modules::FULL),
+        ]
+        .into_iter()
+        .map(|(label, modules)| AblationRun::new(label, TrackerConfig { modules, ..ours }))
+        .collect();
+        let rpf_distribution = [
+            ("uniform", Distribution::Uniform),
+            ("gaussian", Distribution::Gaussian),
+            ("laplace", Distribution::Laplace),
+            ("beta", Distribution::Beta),
+        ]
+        .into_iter()
+        .map(|(label, d)| {
+            let mut cfg = ours;
+            cfg.rpf.distribution = d;
+            AblationRun::new(label, cfg)
+        })
+        .collect();
+        Self {
+            amq,
+            cumulative,
+            rpf_distribution,
+        }
+    }
+
+    /// The configurations that run on scene `scene`'s sequences.
+    fn reading(&mut self, scene: &str) -> impl Iterator<Item = &mut AblationRun> {
+        let (a, c) = (scene == "a", scene == "c");
+        let on_a = self.amq.iter_mut().chain(self.cumulative.iter_mut());
+        on_a.filter(move |_| a)
+            .chain(self.rpf_distribution.iter_mut().filter(move |_| c))
+    }
+}
+
+/// A configuration's runs over one scene's sequences as one run: their instants pooled, their
+/// steps over their time.
+struct Pooled {
+    report: EvalReport,
+    steps_per_s: f64,
+}
+
+impl Pooled {
+    fn of(runs: &[RunResult]) -> Result<Self, CmdError> {
+        let report = EvalReport::pooled(runs.iter().map(|r| &r.report))
+            .ok_or("bench: no runs to pool, or runs of different objects")?;
+        let steps: u64 = runs.iter().map(|r| r.steps).sum();
+        let secs: f64 = runs.iter().map(|r| r.track_s).sum();
+        Ok(Self {
+            report,
+            steps_per_s: if secs > 0.0 { steps as f64 / secs } else { 0.0 },
+        })
+    }
+}
+
+/// PoseStreamer's overall ADD(S) per scene (rows) and seed (columns).
+fn per_seed_table(scenes: &[SceneRuns], seeds: std::ops::Range<u64>) -> String {
+    let mut s = String::from("| Scene |");
+    for seed in seeds.clone() {
+        let _ = write!(s, " seed {seed} |");
+    }
+    s.push_str("\n|---|");
+    for _ in seeds {
+        s.push_str("---|");
+    }
+    for scene in scenes {
+        let _ = write!(s, "\n| {} |", scene.name);
+        for r in &scene.ours {
+            let _ = write!(s, " {:.1} |", r.report.overall.add_or_s_pct);
+        }
+    }
+    s.push('\n');
+    s
 }
 
 fn report_json(r: &EvalReport) -> serde_json::Value {
@@ -387,25 +572,15 @@ fn run_logged_timed(
     Ok(r)
 }
 
-fn headline(
-    ours: &[(String, RunResult)],
-    base: &[(String, RunResult)],
-    steps_per_s: f64,
-) -> Headline {
-    let pooled = |runs: &[(String, RunResult)]| pooled_add_s(runs, |r| &r.overall);
-    Headline {
-        ours_add_s_pct: pooled(ours),
-        baseline_add_s_pct: pooled(base),
-        steps_per_s,
-        switch: ours.iter().map(|(_, r)| r.report.overall.switch).sum(),
-    }
-}
-
-/// ADD(S)@0.1d pooled over runs (weighted by scored instants) in the bin `bin` picks; 0 when empty.
-fn pooled_add_s(runs: &[(String, RunResult)], bin: impl Fn(&EvalReport) -> &BinMetrics) -> f64 {
+/// ADD(S)@0.1d pooled over reports (weighted by scored instants) in the bin `bin` picks; 0 when
+/// empty.
+fn pooled_add_s<'a>(
+    reports: impl Iterator<Item = &'a EvalReport>,
+    bin: impl Fn(&EvalReport) -> &BinMetrics,
+) -> f64 {
     let (mut hit, mut n) = (0.0, 0usize);
-    for (_, r) in runs {
-        let b = bin(&r.report);
+    for r in reports {
+        let b = bin(r);
         if b.count > 0 && b.add_or_s_pct.is_finite() {
             hit += b.add_or_s_pct * b.count as f64;
             n += b.count;
@@ -513,16 +688,28 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
     }
 }
 
+/// Error over time of each scene's first sequence, and ADD(S) per speed bin over all of them.
 fn write_plots(
     out: &Path,
-    seqs: &[BenchSequence],
-    ours: &[(String, RunResult)],
-    base: &[(String, RunResult)],
+    scenes: &[SceneRuns],
+    ours: &[Pooled],
+    base: &[Pooled],
 ) -> Result<(), CmdError> {
-    for ((seq, (_, o)), (_, b)) in seqs.iter().zip(ours).zip(base) {
+    for scene in scenes {
+        let (Some(o), Some(b), Some(info)) = (
+            scene.ours.first(),
+            scene.baseline.first(),
+            scene.sequences.first(),
+        ) else {
+            continue;
+        };
         let metric = |f: &crate::metrics::FrameScore| f.add_s_m * 1000.0;
         let p = plot::LinePlot {
-            title: format!("SCENE {}: ADD-S OVER TIME", seq.name.to_uppercase()),
+            title: format!(
+                "SCENE {} SEED {}: ADD-S OVER TIME",
+                scene.name.to_uppercase(),
+                info.seed
+            ),
             x_label: "TIME S".into(),
             y_label: "ADD-S MM".into(),
             series: vec![
@@ -532,18 +719,21 @@ fn write_plots(
         };
         let file = out.join(format!(
             "error_over_time_{}.png",
-            seq.name.replace('/', "_")
+            scene.name.replace('/', "_")
         ));
         let pix = plot::render_line_plot(&p, 800, 400).map_err(|e| format!("{e:?}"))?;
         plot::save_png(&pix, &file).map_err(|e| format!("{}: {e:?}", file.display()))?;
     }
-    let pooled = |runs: &[(String, RunResult)], name: &str, color| {
+    let pooled = |runs: &[Pooled], name: &str, color| {
         let bins: [fn(&EvalReport) -> &BinMetrics; 4] =
             [|r| &r.regular, |r| &r.medium, |r| &r.faster, |r| &r.extreme];
         plot::BarSeries {
             name: name.to_string(),
             color,
-            values: bins.iter().map(|bin| pooled_add_s(runs, bin)).collect(),
+            values: bins
+                .iter()
+                .map(|bin| pooled_add_s(runs.iter().map(|p| &p.report), bin))
+                .collect(),
         }
     };
     let bars = plot::BarPlot {
