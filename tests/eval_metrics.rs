@@ -423,7 +423,11 @@ fn pooled_reports_weigh_every_instant_once_and_never_pair_across_runs() {
     assert_eq!(p.overall.count, 12);
     assert_eq!(p.overall.switch, 0);
     // 4 of 12 pass: not the mean of the runs' 100 % and 0 %.
-    assert!((p.overall.add_pct - 100.0 / 3.0).abs() < 1e-9, "{}", p.overall.add_pct);
+    assert!(
+        (p.overall.add_pct - 100.0 / 3.0).abs() < 1e-9,
+        "{}",
+        p.overall.add_pct
+    );
     // e_p: four at 1 cm, eight at 3 cm.
     assert!((p.overall.ep_cm_mean - 28.0 / 12.0).abs() < 1e-9);
     assert!((p.overall.er_deg_mean - 60.0).abs() < 1e-6);

@@ -388,10 +388,15 @@ impl Tracker {
         )
         .map_err(TrackerError::Amq)?;
         let rpf = Rpf::new(config.rpf, calib, mesh);
+        // The refinement from a prediction starts at the prediction itself: no ray hypotheses and
+        // no coordinate descent of the rotation on the score. That descent's ±8° steps jumped to
+        // wrong local optima of the cube's near-symmetric outline (half of scenes a and b's
+        // switches) and cost 18 renders per step; the ray search keeps it.
         let refine_only = Rpf::new(
             RpfConfig {
                 hypotheses: 1,
                 include_prior: true,
+                rotation_search_levels: 0,
                 ..config.rpf
             },
             calib,
