@@ -16,8 +16,8 @@
 //!    step leaves the frame M3D alone: run there, it made the step's M3D up to ten times an event
 //!    step's (the latency tail) and changed no pose;
 //!    the observation (edges and distance transform) is then computed only in the region where this
-//!    step's renders can land (the model's projected bounding cube around the predicted centre, or
-//!    around the initialisation's centre, grown by the truncation and margins; the ray search
+//!    step's renders can land (the projection of the model's bounding sphere about the predicted
+//!    centre, or about the initialisation's centre, grown by the truncation and margins; the ray search
 //!    extends it when it runs): the poses are those of a whole-image observation as long as no
 //!    refinement moves the model more than [`REGION_MOTION_MARGIN_PX`] beyond its start (bit for
 //!    bit on the simulated scenes, `TrackerConfig::observation_region = false` is the reference),
@@ -910,7 +910,7 @@ impl Tracker {
     }
 
     /// The observation region of this step: the union, over the given centres, of where the
-    /// model's edge samples can land (the projected bounding cube of the model's sphere about the
+    /// model's edge samples can land (the projection of the model's bounding sphere about the
     /// centre, at the nearest and farthest depth hypothesis along the centre's ray) and of the
     /// `roi_px` render square (where the region term reads edges; 0 = none), grown by the largest
     /// truncation, [`REGION_MARGIN_PX`] and [`REGION_MOTION_MARGIN_PX`], so that every
@@ -962,24 +962,21 @@ impl Tracker {
             let mut behind = false;
             for s in [src.depth_lo, src.depth_hi] {
                 let p = c * s;
-                for k in 0..8 {
-                    let sx = if k & 1 == 0 { -r } else { r };
-                    let sy = if k & 2 == 0 { -r } else { r };
-                    let sz = if k & 4 == 0 { -r } else { r };
-                    let z = p.z + sz;
-                    if z <= 1.0e-3 {
-                        behind = true;
-                        continue;
-                    }
-                    let u = fx * (p.x + sx) / z + cx;
-                    let v = fy * (p.y + sy) / z + cy;
-                    b = [
-                        b[0].min(u),
-                        b[1].min(v),
-                        b[2].max(u + 1.0),
-                        b[3].max(v + 1.0),
-                    ];
+                // The model lies in the sphere of radius r about the centre: its projection lies
+                // between the planes through the camera tangent to that sphere (tighter than the
+                // corners of the sphere's bounding cube, which reach 1.2 × as far at 0.45 m).
+                if p.z - r <= 1.0e-3 {
+                    behind = true;
+                    continue;
                 }
+                let (u_lo, u_hi) = tangent_slopes(p.x, p.z, r);
+                let (v_lo, v_hi) = tangent_slopes(p.y, p.z, r);
+                b = [
+                    b[0].min(fx * u_lo + cx),
+                    b[1].min(fy * v_lo + cy),
+                    b[2].max(fx * u_hi + cx + 1.0),
+                    b[3].max(fy * v_hi + cy + 1.0),
+                ];
             }
             if behind {
                 // The model reaches the camera plane: it can project anywhere.
@@ -1189,6 +1186,15 @@ impl Tracker {
     }
 }
 
+/// The least and greatest slope `x / z` over a disc of radius `r` about `(x, z)` (metres, the
+/// disc in front of the camera: `z > r`): the slopes of the two lines through the origin tangent
+/// to it, the roots of `(x − m z)² = r² (1 + m²)`.
+fn tangent_slopes(x: f64, z: f64, r: f64) -> (f64, f64) {
+    let den = z * z - r * r;
+    let spread = r * libm::sqrt((x * x + den).max(0.0));
+    ((x * z - spread) / den, (x * z + spread) / den)
+}
+
 /// The pose held when RPF does not run: the pivot at the centre.
 fn hold(centre: Vector3<f64>, pivot: UnitQuaternion<f64>) -> RpfResult {
     RpfResult {
@@ -1208,6 +1214,25 @@ fn hold(centre: Vector3<f64>, pivot: UnitQuaternion<f64>) -> RpfResult {
 mod test {
     use super::*;
     use crate::rpf::test::CALIB;
+
+    #[test]
+    fn tangent_slopes_bound_the_disc_and_touch_it() {
+        for (x, z, r) in [(0.0, 0.45, 0.0866), (0.2, 0.45, 0.0866), (-0.3, 0.2, 0.15)] {
+            let (lo, hi) = tangent_slopes(x, z, r);
+            let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
+            for k in 0..100_000 {
+                let a = f64::from(k) * core::f64::consts::TAU / 100_000.0;
+                let m = (x + r * libm::cos(a)) / (z + r * libm::sin(a));
+                min = min.min(m);
+                max = max.max(m);
+            }
+            assert!(
+                lo <= min + 1e-12 && max <= hi + 1e-12,
+                "{lo} {min} {max} {hi}"
+            );
+            assert!(min - lo < 1e-6 && hi - max < 1e-6, "{lo} {min} {max} {hi}");
+        }
+    }
 
     #[test]
     fn event_look_backs_double_up_to_eight_windows() {
