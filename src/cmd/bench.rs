@@ -4,6 +4,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
+use posestreamer_drivers::mesh::MeshData;
 use posestreamer_sim::SceneKind;
 use posestreamer_tracker::budget::{Budgets, STAGE_COUNT};
 use posestreamer_tracker::pipeline::{Modules, TrackerConfig};
@@ -17,7 +18,6 @@ use crate::metrics::{BinMetrics, EvalReport};
 use crate::profile::Profile;
 use crate::report::{self, plot, table};
 use crate::setup::tracker_config;
-use posestreamer_drivers::mesh::MeshData;
 
 /// Arguments of `bench`.
 #[derive(Debug, Args)]
@@ -495,11 +495,12 @@ impl Ablations {
     }
 
     /// The configurations that run on scene `scene`'s sequences.
-    fn reading(&mut self, scene: &str) -> impl Iterator<Item = &mut AblationRun> {
-        let (a, c) = (scene == "a", scene == "c");
-        let on_a = self.amq.iter_mut().chain(self.cumulative.iter_mut());
-        on_a.filter(move |_| a)
-            .chain(self.rpf_distribution.iter_mut().filter(move |_| c))
+    fn reading(&mut self, scene: &str) -> Vec<&mut AblationRun> {
+        match scene {
+            "a" => self.amq.iter_mut().chain(&mut self.cumulative).collect(),
+            "c" => self.rpf_distribution.iter_mut().collect(),
+            _ => Vec::new(),
+        }
     }
 }
 
