@@ -66,6 +66,24 @@ fn frames(n: u64) -> Vec<u64> {
     (0..n).map(|k| k * 33_000).collect()
 }
 
+/// `est` scored against `gt` at `frame_times` with the 640 × 480 test camera.
+fn scored(
+    m: &Model,
+    gt: &[TimedPose],
+    est: &[TimedPose],
+    frame_times: &[u64],
+    symmetry: Symmetry,
+) -> EvalReport {
+    let input = EvalInput {
+        model: m,
+        gt,
+        est,
+        calib: &calib(),
+        symmetry,
+    };
+    score_at_frames(&input, frame_times).unwrap()
+}
+
 #[test]
 fn diameter_and_model_points() {
     let m = cube();
@@ -134,14 +152,7 @@ fn report_e_p_mean_and_sigma_and_add_threshold() {
             ),
         })
         .collect();
-    let input = EvalInput {
-        model: &m,
-        gt: &gt,
-        est: &est,
-        calib: &calib(),
-        symmetry: Symmetry::None,
-    };
-    let r = score_at_frames(&input, &frames(10)).unwrap();
+    let r = scored(&m, &gt, &est, &frames(10), Symmetry::None);
     let o = r.overall;
     assert_eq!(o.count, 10);
     assert_eq!(o.missing, 0);
@@ -178,16 +189,7 @@ fn flip_counts_one_switch_and_symmetric_flip_none() {
             })
             .collect()
     };
-    let run = |est: &[TimedPose], symmetry| {
-        let input = EvalInput {
-            model: &m,
-            gt: &gt,
-            est,
-            calib: &calib(),
-            symmetry,
-        };
-        score_at_frames(&input, &frames(10)).unwrap().overall
-    };
+    let run = |est: &[TimedPose], symmetry| scored(&m, &gt, est, &frames(10), symmetry).overall;
     let quarter = flipped(rot([1.0, 0.0, 0.0], 90.0));
     assert_eq!(run(&quarter, Symmetry::None).switch, 1);
     // For the cube a quarter turn is the same pose: no flip, no rotation error, ADD-S passes.
@@ -232,14 +234,7 @@ fn true_motion_explains_a_rotation_no_switch() {
         })
         .collect();
     for (est, expected) in [(&follow, 0), (&still, 9)] {
-        let input = EvalInput {
-            model: &m,
-            gt: &gt,
-            est,
-            calib: &calib(),
-            symmetry: Symmetry::None,
-        };
-        let r = score_at_frames(&input, &frames(10)).unwrap();
+        let r = scored(&m, &gt, est, &frames(10), Symmetry::None);
         assert_eq!(r.overall.switch, expected);
     }
 }
@@ -265,14 +260,7 @@ fn speed_bins_from_lateral_motion() {
                 ),
             })
             .collect();
-        let input = EvalInput {
-            model: &m,
-            gt: &gt,
-            est: &gt,
-            calib: &calib(),
-            symmetry: Symmetry::Cube,
-        };
-        let r = score_at_frames(&input, &frames(10)).unwrap();
+        let r = scored(&m, &gt, &gt, &frames(10), Symmetry::Cube);
         let v = r.frames[3].speed_px_s;
         // Small-motion approximation of the projection: within 1 %.
         assert!((v / (500.0 * speed * mean_inv_z) - 1.0).abs() < 0.01, "{v}");
@@ -315,14 +303,7 @@ fn estimate_matching_uses_the_latest_within_one_millisecond() {
             pose: bad,
         },
     ];
-    let input = EvalInput {
-        model: &m,
-        gt: &gt,
-        est: &est,
-        calib: &calib(),
-        symmetry: Symmetry::Cube,
-    };
-    let r = score_at_frames(&input, &[0, 33_000]).unwrap();
+    let r = scored(&m, &gt, &est, &[0, 33_000], Symmetry::Cube);
     // Frame 0: no estimate yet (missing, counts as failure). Frame 33 ms: the good one.
     assert_eq!(r.overall.count, 2);
     assert_eq!(r.overall.missing, 1);
@@ -330,7 +311,7 @@ fn estimate_matching_uses_the_latest_within_one_millisecond() {
     assert!((r.overall.add_s_pct - 50.0).abs() < 1e-9);
     assert!(r.overall.ep_cm_mean.abs() < 1e-9);
     // Frames past the truth are counted as outside.
-    let r = score_at_frames(&input, &[0, 33_000, 500_000]).unwrap();
+    let r = scored(&m, &gt, &est, &[0, 33_000, 500_000], Symmetry::Cube);
     assert_eq!(r.outside_truth, 1);
 }
 
@@ -393,16 +374,7 @@ fn bad_models_are_rejected() {
 fn pooled_reports_weigh_every_instant_once_and_never_pair_across_runs() {
     let m = cube();
     let gt = static_truth(10, UnitQuaternion::identity());
-    let score = |est: &[TimedPose], n: u64, symmetry| {
-        let input = EvalInput {
-            model: &m,
-            gt: &gt,
-            est,
-            calib: &calib(),
-            symmetry,
-        };
-        score_at_frames(&input, &frames(n)).unwrap()
-    };
+    let score = |est: &[TimedPose], n: u64, symmetry| scored(&m, &gt, est, &frames(n), symmetry);
     let at = |k: u64, x: f64, r: UnitQuaternion<f64>| TimedPose {
         t_us: k * 33_000,
         pose: pose([x, 0.0, 1.0], r),
