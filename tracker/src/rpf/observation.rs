@@ -999,25 +999,24 @@ impl Observation {
 
     /// Distance to the nearest edge pixel at image point `(u, v)`, bilinear in the distance transform,
     /// and its gradient (pixels): smooth, pixel-accurate; `None` outside the image.
+    #[inline]
     pub fn sample_bilinear(&self, u: f32, v: f32) -> Option<(f32, [f32; 2])> {
         if !(u >= 0.0 && v >= 0.0) {
             return None;
         }
         // Non-negative here: the signed conversion is the cheap one (saturating, like unsigned,
-        // so a huge coordinate still falls outside).
-        let (x0, y0) = (u as i32 as usize, v as i32 as usize);
+        // so a huge coordinate still falls outside), and so is its conversion back to f32.
+        let (xi, yi) = (u as i32, v as i32);
+        let (x0, y0) = (xi as usize, yi as usize);
         let (w, h) = (self.width as usize, self.height as usize);
         if x0 + 1 >= w || y0 + 1 >= h {
             return None;
         }
-        let (fx, fy) = (u - x0 as f32, v - y0 as f32);
+        let (fx, fy) = (u - xi as f32, v - yi as f32);
         let i = y0 * w + x0;
-        let (a, b, c, d) = (
-            self.dt[i],
-            self.dt[i + 1],
-            self.dt[i + w],
-            self.dt[i + w + 1],
-        );
+        // The cell's two rows as pairs (in the image by the test above).
+        let &[a, b] = self.dt[i..].first_chunk::<2>()?;
+        let &[c, d] = self.dt[i + w..].first_chunk::<2>()?;
         let top = a + (b - a) * fx;
         let bottom = c + (d - c) * fx;
         let value = top + (bottom - top) * fy;
