@@ -193,6 +193,19 @@ impl EventFrame {
 
     /// True when a pixel of the 8-neighbourhood of (x, y) fired in `[t − SUPPORT_WINDOW_US, t]`.
     fn has_recent_neighbour(&self, x: usize, y: usize, t_us: u64) -> bool {
+        // `t <= t_us && t_us - t <= window` in one comparison (a later t wraps to a huge age).
+        let recent = |t: u64| t != 0 && t_us.wrapping_sub(t) <= SUPPORT_WINDOW_US;
+        let w = self.width;
+        if x >= 1 && y >= 1 && x + 1 < w && y + 1 < self.height {
+            // Interior: the three rows of the 3 × 3 block as slices, no test per neighbour.
+            let i = y * w + x;
+            let row = |c: usize| &self.last_t_us[c - 1..c + 2];
+            let (up, mid, down) = (row(i - w), row(i), row(i + w));
+            return up.iter().any(|&t| recent(t))
+                || recent(mid[0])
+                || recent(mid[2])
+                || down.iter().any(|&t| recent(t));
+        }
         let (x0, x1) = (x.saturating_sub(1), (x + 1).min(self.width - 1));
         let (y0, y1) = (y.saturating_sub(1), (y + 1).min(self.height - 1));
         for yy in y0..=y1 {
@@ -200,8 +213,7 @@ impl EventFrame {
                 if xx == x && yy == y {
                     continue;
                 }
-                let t = self.last_t_us[yy * self.width + xx];
-                if t != 0 && t <= t_us && t_us - t <= SUPPORT_WINDOW_US {
+                if recent(self.last_t_us[yy * self.width + xx]) {
                     return true;
                 }
             }
@@ -214,19 +226,17 @@ impl EventFrame {
         let w = self.width;
         if x >= 1 && y >= 1 && x + 1 < w && y + 1 < self.height {
             // Interior: the whole kernel, without a bounds test per pixel.
-            for (dy, krow) in K.iter().enumerate() {
-                let yy = y + dy - 1;
-                let s = &mut self.spans[yy];
+            let rows = self.spans[y - 1..y + 2].iter_mut().zip(&K).zip(y - 1..);
+            for ((s, krow), yy) in rows {
                 *s = if s[0] < s[1] {
                     [s[0].min(x - 1), s[1].max(x + 2)]
                 } else {
                     [x - 1, x + 2]
                 };
-                let i = yy * w + x - 1;
-                if let Some(p) = self.trace.get_mut(i..i + 3) {
-                    p[0] = p[0].saturating_add(krow[0] * SPLAT_GAIN);
-                    p[1] = p[1].saturating_add(krow[1] * SPLAT_GAIN);
-                    p[2] = p[2].saturating_add(krow[2] * SPLAT_GAIN);
+                if let Some(p) = self.trace[yy * w + x - 1..].first_chunk_mut::<3>() {
+                    for (v, &k) in p.iter_mut().zip(krow) {
+                        *v = v.saturating_add(k * SPLAT_GAIN);
+                    }
                 }
             }
             return;
