@@ -1185,7 +1185,6 @@ struct Parabola {
 /// pixel (`near_row`: each column's nearest edge row; `w`, `x0`: the image width and the row's
 /// first column, for the pixel index; `u32::MAX` for none). Each envelope parabola's pixels are
 /// written as one run, so the per-pixel work has no search and no index test.
-#[allow(clippy::too_many_arguments)]
 fn edt_row<const NEAREST: bool>(
     f: &[f32],
     dt: &mut [f32],
@@ -1221,7 +1220,8 @@ fn edt_row<const NEAREST: bool>(
         k += 1;
     }
     if k == 0 {
-        dt.fill(libm::sqrtf(FAR_SQ).min(DT_NO_EDGE_PX));
+        // No edge in any column: "far" (what √FAR_SQ capped at DT_NO_EDGE_PX gives).
+        dt.fill(DT_NO_EDGE_PX);
         if NEAREST {
             nearest.fill(u32::MAX);
         }
