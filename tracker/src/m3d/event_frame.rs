@@ -206,14 +206,14 @@ impl EventFrame {
                 || recent(mid[2])
                 || down.iter().any(|&t| recent(t));
         }
-        let (x0, x1) = (x.saturating_sub(1), (x + 1).min(self.width - 1));
+        let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
         let (y0, y1) = (y.saturating_sub(1), (y + 1).min(self.height - 1));
         for yy in y0..=y1 {
             for xx in x0..=x1 {
                 if xx == x && yy == y {
                     continue;
                 }
-                if recent(self.last_t_us[yy * self.width + xx]) {
+                if recent(self.last_t_us[yy * w + xx]) {
                     return true;
                 }
             }

@@ -1241,8 +1241,9 @@ fn edt_row<const NEAREST: bool>(
         } else if zr < 0.0 {
             0
         } else {
-            (zr as usize + 1).max(start)
+            zr as usize + 1
         };
+        // Empty when the next parabola takes over before this one's first pixel.
         if end <= start {
             continue;
         }
