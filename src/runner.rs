@@ -1,5 +1,6 @@
 //! Feeds the tracker from any hal sources: slices both event streams into fixed windows, attaches the
-//! stereo RGB pair whose mid-exposure falls into a window, and runs one tracker step per window.
+//! stereo RGB pair whose mid-exposure falls into a window (its end included), and runs one tracker
+//! step per window.
 //!
 //! The buffers are sized once; a window with more events than the buffer holds keeps the first ones and
 //! counts the rest as dropped (the tracker subsamples beyond its own cap anyway), so nothing is lost
@@ -183,14 +184,16 @@ where
         }
 
         let mut meta: Option<StereoMeta> = None;
-        // Every pair whose mid-exposure lies before the window's end is due; when several are (a slow
+        // Every pair whose mid-exposure lies at or before the window's end is due (the step's pose
+        // is stamped with that end, so a pair exposed then belongs to it: the first pair, at 4 ms,
+        // once waited for the 6 ms step and its instant went unscored); when several are (a slow
         // event stream), the newest wins and the older ones are skipped.
         while let Some(t) = self
             .frames
             .peek_t_us()
             .map_err(|e| RunError::Frames(format!("{e:?}")))?
         {
-            if t >= until {
+            if t > until {
                 break;
             }
             meta = self

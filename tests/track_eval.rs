@@ -118,8 +118,9 @@ fn sim_then_track_then_eval() {
 #[test]
 fn a_still_object_is_found_on_the_first_rgb_pair() {
     let (dir, first, q) = lblock_first_pose("still", "3");
-    // The first frame is exposed until 4 ms; its pair arrives with the step at 6 ms.
-    assert!(first.t_us <= 6500, "first pose at {} µs", first.t_us);
+    // The first pair's mid-exposure is 4 ms, the end of the second window: the step ending then
+    // takes it, so the first pose is stamped with the frame's own time and `eval` scores it.
+    assert!(first.t_us <= 4000, "first pose at {} µs", first.t_us);
     let e_cm = translation_error_cm(&first.pose, &q.pose);
     // Measured 0.08 cm (before the proposals: no pose at all in the 0.1 s); ADD@0.1d of the
     // L-block allows 1 cm.
