@@ -139,7 +139,8 @@ fn a_flipped_start_is_turned_back_at_initialisation() {
         &q.pose.rotation,
         &SymmetryGroup::new(Symmetry::None),
     );
-    // Measured 12.0° (the refinement brings it under 4° within 70 ms); before: 175.7°.
+    // Measured 0.8°, at 4 ms (before the initialisation's centre search: 12.0° at 38 ms, brought
+    // under 4° by the refinement within 70 ms; before the challengers: 175.7°).
     assert!(
         angle_deg < 30.0,
         "first pose turned {angle_deg:.1}° from the truth"

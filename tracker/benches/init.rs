@@ -1,6 +1,6 @@
 //! One initialisation (global rotation search at a known centre) of the cube and of the L-block at
 //! 346x260, on synthetic observations rendered by the rasterizer: the template pre-selection (the
-//! default) against the exhaustive render of every grid rotation (`template_points: 0`); and one
+//! default, with its centre search; without it) against the exhaustive render of every grid rotation (`template_points: 0`); and one
 //! slice of the tracking scan for a challenger turn (`Initialiser::scan_turn`, a quarter of the
 //! grid, as the tracker runs it every step).
 #![allow(clippy::unwrap_used, missing_docs)]
@@ -24,6 +24,14 @@ fn benches(c: &mut Criterion) {
         let group = SymmetryGroup::new(mesh.symmetry());
         for (label, config) in [
             ("templates", InitConfig::default()),
+            // What the centre search costs.
+            (
+                "templates, no centre search",
+                InitConfig {
+                    centre_search_px: 0,
+                    ..InitConfig::default()
+                },
+            ),
             // What the search costs besides the refinement of the best candidates.
             (
                 "templates, no refinement",

@@ -13,7 +13,11 @@
 //! `template_rescore` are rendered and scored exactly, and the best `refine_top_k` of those are
 //! refined as above. The score returned is always the exact scorer's. `template_points: 0` renders
 //! and scores every grid rotation instead (the exhaustive reference).
-//! [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
+//!
+//! The given centre may be off (a stereo proposal's by up to a fifth of the object): without a
+//! prior, the templates are also read at centres moved across the line of sight on a small grid
+//! (`centre_search_px`), and that search's best `refine_top_k` are refined beside the given
+//! centre's. [`Initialiser::new`] allocates; [`Initialiser::initialise`] does not.
 
 pub mod proposal;
 pub mod templates;
@@ -31,7 +35,7 @@ use crate::rpf::score::{
 };
 use crate::rpf::Observation;
 use crate::symmetry::SymmetryGroup;
-use templates::{EdgeTemplates, TemplateCost};
+use templates::{line_of_sight, EdgeTemplates, Placement, TemplateCost};
 
 /// The constant ψ of super-Fibonacci spirals: the real root of ψ⁴ = ψ + 4.
 const SUPER_FIBONACCI_PSI: f64 = 1.533_751_168_755_204_3;
@@ -50,6 +54,21 @@ pub const DEFAULT_TEMPLATE_POINTS: usize = 64;
 pub const DEFAULT_TEMPLATE_RESCORE: usize = 64;
 /// Most heap bytes the grid templates may take: a larger grid keeps fewer points per template.
 pub const MAX_TEMPLATE_BYTES: usize = 2 << 20;
+/// Default half-width of the centre search, pixels (see [`InitConfig::centre_search_px`]).
+/// Stereo depth's centre proposals were measured 5–30 mm off the true centre at 0.45 m (3–20 px
+/// in the image), mostly sideways; at such a centre the right rotation's template lands off the
+/// object and a look-alike wins. On the A/B sequences (33 besides scene c; c pooled over 54) a
+/// throw-away oracle's true centre raised ADD(S) from 91.2 to 93.3 % (c's 13: 56.5 to 63.6 %);
+/// this search, ±18 px in 6 px steps at the first initialisation, to 91.8 % (c: 54.8 to 56.1 %).
+pub const DEFAULT_CENTRE_SEARCH_PX: u32 = 18;
+/// Default spacing of the centre search, pixels (see [`InitConfig::centre_step_px`]).
+pub const DEFAULT_CENTRE_STEP_PX: u32 = 6;
+/// Most steps of the centre search each way from the given centre (a 13 × 13 grid at most).
+pub const MAX_CENTRE_STEPS: u32 = 6;
+/// Every how many template samples the shifted centres' pass reads: it reads the whole grid
+/// `(2k + 1)² − 1` more times, so a coarser cost (measured on the A/B sequences: 92.0 % against
+/// 92.1 % reading every sample).
+const CENTRE_SEARCH_STRIDE: usize = 4;
 /// Fewest points per template: a grid too large to keep this many within [`MAX_TEMPLATE_BYTES`]
 /// is searched exhaustively instead.
 pub const MIN_TEMPLATE_POINTS: usize = 16;
@@ -77,6 +96,18 @@ pub struct InitConfig {
     /// grid rotation at initialisation). Capped so the templates fit [`MAX_TEMPLATE_BYTES`]; below
     /// [`MIN_TEMPLATE_POINTS`] the search is exhaustive.
     pub template_points: usize,
+    /// Half-width of the lateral centre search, pixels (0: the given centre only). With templates,
+    /// the grid is also placed at centres shifted across the line of sight (same depth) every
+    /// `centre_step_px` within ±this (at most [`MAX_CENTRE_STEPS`] steps each way); the best
+    /// `refine_top_k` of those shifted candidates are refined beside the given centre's own, so
+    /// that a shifted look-alike cannot crowd those out. Only a search without a prior runs it
+    /// (the first initialisation: nothing is tracked yet, so it has time, and its centre is a
+    /// stereo proposal's); a re-initialisation after a loss starts from M3D's centre or the
+    /// track's last and stays quick (searching there too measured 54.4 % on scene c's 54 A/B
+    /// sequences, against 56.1 % without). Unused by the exhaustive search.
+    pub centre_search_px: u32,
+    /// Spacing of the centre search, pixels (≥ 1).
+    pub centre_step_px: u32,
     /// Best template candidates rendered and scored exactly (`refine_top_k..=`[`MAX_RESCORE`]).
     pub template_rescore: usize,
 }
@@ -94,6 +125,8 @@ impl Default for InitConfig {
             crease_spread_px: DEFAULT_CREASE_SPREAD_PX,
             template_points: DEFAULT_TEMPLATE_POINTS,
             template_rescore: DEFAULT_TEMPLATE_RESCORE,
+            centre_search_px: DEFAULT_CENTRE_SEARCH_PX,
+            centre_step_px: DEFAULT_CENTRE_STEP_PX,
         }
     }
 }
@@ -146,8 +179,16 @@ pub struct Initialiser<S: Scorer = ChamferScorer> {
     obs_points: Vec<[i32; 2]>,
     /// Grid edge templates (`None` when `template_points` is 0).
     templates: Option<EdgeTemplates>,
-    /// Template candidates of the last initialisation: (template cost, grid index), best first.
+    /// Template candidates of the last initialisation at its given centre: (template cost, grid
+    /// index), best first.
     rescore: Vec<(f32, usize)>,
+    /// As `rescore`, at the shifted centres of the centre search: (template cost,
+    /// `shift · grid + index`), best first.
+    rescore_shifted: Vec<(f32, usize)>,
+    /// The shifted candidates' best exact scores, as `top`.
+    top_shifted: Vec<(f32, usize)>,
+    /// One template's samples projected at the given centre, pixels (the centre search's scratch).
+    projected: Vec<[i32; 2]>,
     /// Rotation of the template frame into the camera frame at the last initialisation.
     view: UnitQuaternion<f64>,
     /// The grid index the next [`Initialiser::scan_turn`] slice starts at.
@@ -196,6 +237,7 @@ impl<S: Scorer> Initialiser<S> {
         config.template_rescore = config
             .template_rescore
             .clamp(config.refine_top_k, MAX_RESCORE);
+        config.centre_step_px = config.centre_step_px.max(1);
         let group = SymmetryGroup::new(mesh.symmetry());
         let rotations: Vec<UnitQuaternion<f64>> = rotation_grid(config.rotation_samples.max(1))
             .filter(|q| {
@@ -228,6 +270,9 @@ impl<S: Scorer> Initialiser<S> {
                 config.template_points,
             )
         });
+        let projected = templates
+            .as_ref()
+            .map_or(0, |t| t.max_points().div_ceil(CENTRE_SEARCH_STRIDE));
         Self {
             config,
             camera,
@@ -241,6 +286,9 @@ impl<S: Scorer> Initialiser<S> {
             obs_points: Vec::with_capacity(crate::rpf::score::MAX_REGION_POINTS),
             templates,
             rescore: Vec::with_capacity(MAX_RESCORE),
+            rescore_shifted: Vec::with_capacity(MAX_RESCORE),
+            top_shifted: Vec::with_capacity(MAX_TOP_K),
+            projected: alloc::vec![[0; 2]; projected],
             view: UnitQuaternion::identity(),
             scan_next: 0,
             scan_best: None,
@@ -326,6 +374,68 @@ impl<S: Scorer> Initialiser<S> {
         )
     }
 
+    /// The centre search's render-free pass (see [`InitConfig::centre_search_px`]): every template,
+    /// projected once by the given centre's placement `at`, read at every other centre of the
+    /// search's grid (a coarse cost); the best `template_rescore` go to `rescore_shifted`.
+    fn search_centres(&mut self, obs: &Observation, at: &Placement) {
+        let Some(templates) = &self.templates else {
+            return;
+        };
+        let m = self.config.template_rescore;
+        let steps = self.centre_steps() as i32;
+        let step = self.config.centre_step_px as i32;
+        let side = 2 * steps + 1;
+        let coarse = self.template_cost(CENTRE_SEARCH_STRIDE);
+        for i in 0..self.rotations.len() {
+            let n = templates.project(i, at, CENTRE_SEARCH_STRIDE, &mut self.projected);
+            let projected = &self.projected[..n];
+            for shift in (0..side * side).filter(|&s| s != side * side / 2) {
+                let d = [(shift % side - steps) * step, (shift / side - steps) * step];
+                let bound = if self.rescore_shifted.len() < m {
+                    f32::INFINITY
+                } else {
+                    -self.rescore_shifted[self.rescore_shifted.len() - 1].0
+                };
+                let cost = templates.chamfer_projected(i, projected, d, obs, &coarse, bound);
+                let j = shift as usize * self.rotations.len() + i;
+                keep_best(&mut self.rescore_shifted, m, -cost, j);
+            }
+        }
+    }
+
+    /// Steps of the centre search each way from the given centre (0: no search).
+    fn centre_steps(&self) -> u32 {
+        (self.config.centre_search_px / self.config.centre_step_px).min(MAX_CENTRE_STEPS)
+    }
+
+    /// Centre `shift` of the centre search's grid about `centre_cam_m` (row-major over the
+    /// `(2k + 1)²` grid, its middle the centre itself): moved across the line of sight by whole
+    /// steps of `centre_step_px` at the centre's depth.
+    fn shifted_centre(&self, centre_cam_m: &Vector3<f64>, shift: usize) -> Vector3<f64> {
+        let k = self.centre_steps() as usize;
+        let side = 2 * k + 1;
+        let step = f64::from(self.config.centre_step_px);
+        let sx = (shift % side) as f64 - k as f64;
+        let sy = (shift / side) as f64 - k as f64;
+        let z = centre_cam_m.z;
+        centre_cam_m
+            + Vector3::new(
+                sx * step * z / f64::from(self.camera.fx),
+                sy * step * z / f64::from(self.camera.fy),
+                0.0,
+            )
+    }
+
+    /// The pose of shifted candidate `j` (`shift · grid + index`, see `rescore_shifted`).
+    fn shifted_pose(&self, centre_cam_m: &Vector3<f64>, j: usize) -> Isometry3<f64> {
+        let n = self.rotations.len();
+        let c = self.shifted_centre(centre_cam_m, j / n);
+        Isometry3::from_parts(
+            Translation3::from(c),
+            line_of_sight(&c) * self.rotations[j % n],
+        )
+    }
+
     /// Searches the rotation at centre `centre_cam_m` (left camera frame, metres) that best explains `obs`.
     pub fn initialise(&mut self, obs: &Observation, centre_cam_m: Vector3<f64>) -> InitResult {
         self.initialise_with_prior(obs, centre_cam_m, None)
@@ -335,7 +445,8 @@ impl<S: Scorer> Initialiser<S> {
     /// tracked one after a loss) refined as one more start beside the grid's best: a
     /// re-initialisation then keeps the track's own rotation when the observation explains it at
     /// least as well as the grid's, instead of a near-symmetric look-alike the grid happened to
-    /// reach first.
+    /// reach first. With a prior the centre is not searched (see
+    /// [`InitConfig::centre_search_px`]).
     pub fn initialise_with_prior(
         &mut self,
         obs: &Observation,
@@ -368,6 +479,8 @@ impl<S: Scorer> Initialiser<S> {
         }
         self.top.clear();
         self.rescore.clear();
+        self.top_shifted.clear();
+        self.rescore_shifted.clear();
         self.view = UnitQuaternion::identity();
         let k = self.config.refine_top_k;
         let translation = Translation3::from(centre_cam_m);
@@ -386,11 +499,20 @@ impl<S: Scorer> Initialiser<S> {
                 let cost = templates.chamfer(i, &at, obs, &self.template_cost(1), bound);
                 keep_best(&mut self.rescore, m, -cost, i);
             }
+            if prior.is_none() {
+                self.search_centres(obs, &at);
+            }
             for n in 0..self.rescore.len() {
                 let i = self.rescore[n].1;
                 let pose = Isometry3::from_parts(translation, self.view * self.rotations[i]);
                 let s = self.score_pose(obs, &pose);
                 keep_best(&mut self.top, k, s, i);
+            }
+            for n in 0..self.rescore_shifted.len() {
+                let j = self.rescore_shifted[n].1;
+                let pose = self.shifted_pose(&centre_cam_m, j);
+                let s = self.score_pose(obs, &pose);
+                keep_best(&mut self.top_shifted, k, s, j);
             }
         } else {
             for i in 0..self.rotations.len() {
@@ -402,13 +524,17 @@ impl<S: Scorer> Initialiser<S> {
         result.candidates = self.rotations.len();
         let mut best: Option<(f32, Isometry3<f64>)> = None;
         let mut runner: f32 = f32::NEG_INFINITY;
-        for n in 0..self.top.len() + usize::from(prior.is_some()) {
-            let rotation = match (self.top.get(n), prior) {
-                (Some(&(_, i)), _) => self.view * self.rotations[i],
-                (None, Some(q)) => q,
-                (None, None) => break,
+        let (given, shifted) = (self.top.len(), self.top_shifted.len());
+        for n in 0..given + shifted + usize::from(prior.is_some()) {
+            let start = if let Some(&(_, i)) = self.top.get(n) {
+                Isometry3::from_parts(translation, self.view * self.rotations[i])
+            } else if let Some(&(_, j)) = self.top_shifted.get(n - given) {
+                self.shifted_pose(&centre_cam_m, j)
+            } else if let Some(q) = prior {
+                Isometry3::from_parts(translation, q)
+            } else {
+                break;
             };
-            let start = Isometry3::from_parts(translation, rotation);
             let refined = refine(
                 &mut self.raster,
                 &mut self.target,
@@ -638,6 +764,40 @@ mod test {
                 "case {k}: nearest candidate {nearest}°, final {e}° {et} m"
             );
         }
+    }
+
+    #[test]
+    fn the_centre_search_finds_an_object_beside_the_given_centre() {
+        let mesh = crate::model::test_meshes::lblock();
+        let g = SymmetryGroup::new(Symmetry::None);
+        let mut with = Initialiser::new(InitConfig::default(), CALIB, &mesh);
+        let alone = InitConfig {
+            centre_search_px: 0,
+            ..InitConfig::default()
+        };
+        let mut without = Initialiser::new(alone, CALIB, &mesh);
+        let mut rng = crate::rng::Rng::new(17);
+        let c = Vector3::new(0.02, -0.01, 0.45);
+        let (mut found_with, mut found_without) = (0, 0);
+        for k in 0..12 {
+            let truth = Isometry3::from_parts(Translation3::from(c), random_rotation(&mut rng));
+            let obs = synthetic_observation(&mesh, &truth);
+            // Given 20 mm (13 px) to the side, as a stereo proposal can be.
+            let side = k as f64;
+            let given = c + 0.02 * Vector3::new(libm::cos(side), libm::sin(side), 0.0);
+            let found = |r: &InitResult| {
+                let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+                usize::from(r.valid && e < 2.0 && (r.pose.translation.vector - c).norm() < 0.006)
+            };
+            found_with += found(&with.initialise(&obs, given));
+            found_without += found(&without.initialise(&obs, given));
+        }
+        // Measured: 11 of 12 with the search (the 12th is the half-turn look-alike, 178° off,
+        // which the tracker's challengers turn back), 0 of 12 from the given centre alone.
+        assert!(
+            found_with >= 11 && found_without <= 1,
+            "found {found_with} of 12 with the search, {found_without} without"
+        );
     }
 
     #[test]

@@ -21,6 +21,8 @@ use crate::rpf::Observation;
 const SUBPIXEL: f32 = 16.0;
 /// The running cost is compared with the caller's bound every this many samples.
 const EARLY_OUT_EVERY: usize = 8;
+/// Where a template sample behind the camera lands, pixels: outside any image, even shifted.
+const BEHIND_PX: i32 = -1 << 20;
 /// Share of the render region the object's diameter spans at the reference distance.
 const REFERENCE_FILL: f64 = 0.5;
 
@@ -55,6 +57,13 @@ pub(crate) struct Placement {
     h: [[f32; 3]; 3],
     /// Rotation of the template frame into the camera frame (`R_c`).
     pub view: UnitQuaternion<f64>,
+}
+
+/// The rotation that turns the optical axis onto the ray through `centre_cam_m` (`R_c`: a
+/// template stands for `R_c · Q` at that centre).
+pub(crate) fn line_of_sight(centre_cam_m: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&Vector3::z(), centre_cam_m)
+        .unwrap_or_else(UnitQuaternion::identity)
 }
 
 impl EdgeTemplates {
@@ -145,6 +154,11 @@ impl EdgeTemplates {
         self.reference_m
     }
 
+    /// Most samples a template keeps.
+    pub(crate) fn max_points(&self) -> usize {
+        self.max_points
+    }
+
     /// Heap bytes of the stored templates.
     pub fn bytes(&self) -> usize {
         self.points.len() * core::mem::size_of::<[i16; 2]>()
@@ -155,8 +169,7 @@ impl EdgeTemplates {
     /// front of the camera).
     pub(crate) fn placement(&self, camera: &Camera, centre_cam_m: &Vector3<f64>) -> Placement {
         let distance = centre_cam_m.norm();
-        let view = UnitQuaternion::rotation_between(&Vector3::z(), centre_cam_m)
-            .unwrap_or_else(UnitQuaternion::identity);
+        let view = line_of_sight(centre_cam_m);
         // Template offset (ox, oy) → ray (s·ox/fx, s·oy/fy, 1) in the template frame, rotated
         // into the camera and projected: image = K · R_c · diag(s/fx, s/fy, 1) · (ox, oy, 1).
         let s = self.reference_m / distance;
@@ -200,49 +213,141 @@ impl EdgeTemplates {
         cost: &TemplateCost,
         bound: f32,
     ) -> f32 {
-        let TemplateCost {
-            truncation_px,
-            crease_weight,
-            stride,
-        } = *cost;
-        let Some(&(n, n_sil)) = self.counts.get(j) else {
-            return truncation_px;
+        let Some(samples) = self.samples(j, cost.stride) else {
+            return cost.truncation_px;
         };
+        chamfer_of(samples, cost, bound, |p| {
+            truncated_distance(obs, at.pixel(p), cost.truncation_px)
+        })
+    }
+
+    /// Template `j`'s samples placed by `at` and rounded to pixels, every `stride`-th, into the
+    /// front of `out` (a sample behind the camera lands far outside the image): how many.
+    pub(crate) fn project(
+        &self,
+        j: usize,
+        at: &Placement,
+        stride: usize,
+        out: &mut [[i32; 2]],
+    ) -> usize {
+        let Some(samples) = self.samples(j, stride) else {
+            return 0;
+        };
+        let mut n = 0;
+        for (o, p) in out
+            .iter_mut()
+            .zip(samples.points.iter().step_by(samples.stride))
+        {
+            let (x, y) = at.pixel(p);
+            *o = [x, y];
+            n += 1;
+        }
+        n
+    }
+
+    /// As [`EdgeTemplates::chamfer`], for template `j`'s samples already projected by
+    /// [`EdgeTemplates::project`] (with the same stride) and moved by `shift` pixels: a template
+    /// placed at a centre moved across the line of sight by that much lands there, up to the
+    /// small turn of the line of sight, which the exact re-score absorbs.
+    pub(crate) fn chamfer_projected(
+        &self,
+        j: usize,
+        projected: &[[i32; 2]],
+        shift: [i32; 2],
+        obs: &Observation,
+        cost: &TemplateCost,
+        bound: f32,
+    ) -> f32 {
+        let Some(samples) = self.samples(j, cost.stride) else {
+            return cost.truncation_px;
+        };
+        let mut next = projected.iter();
+        chamfer_of(samples, cost, bound, |_| match next.next() {
+            Some(&[x, y]) => {
+                truncated_distance(obs, (x + shift[0], y + shift[1]), cost.truncation_px)
+            }
+            None => cost.truncation_px,
+        })
+    }
+
+    /// Template `j`'s stored samples, read every `stride`-th (`None`: no such template).
+    fn samples(&self, j: usize, stride: usize) -> Option<Samples<'_>> {
+        let &(n, n_sil) = self.counts.get(j)?;
         let stride = stride.max(1);
         let (n, n_sil) = (usize::from(n), usize::from(n_sil));
         // Samples k = 0, stride, 2·stride, …: the silhouette's come first.
         let (taken, taken_sil) = (n.div_ceil(stride), n_sil.div_ceil(stride));
-        let weight = taken_sil as f32 + crease_weight * (taken - taken_sil) as f32;
-        if weight <= 0.0 {
-            return truncation_px;
-        }
-        let pts = &self.points[j * self.max_points..j * self.max_points + n];
-        let dt = obs.distance();
-        let (w, hgt) = (obs.width() as i32, obs.height() as i32);
-        let h = &at.h;
-        let read = |p: &[i16; 2]| {
-            let (ox, oy) = (f32::from(p[0]), f32::from(p[1]));
-            let z = h[2][0] * ox + h[2][1] * oy + h[2][2];
-            if z <= 0.0 {
-                return truncation_px;
-            }
-            let inv = 1.0 / z;
-            let x = round_px((h[0][0] * ox + h[0][1] * oy + h[0][2]) * inv);
-            let y = round_px((h[1][0] * ox + h[1][1] * oy + h[1][2]) * inv);
-            if x < 0 || y < 0 || x >= w || y >= hgt {
-                return truncation_px;
-            }
-            dt[y as usize * w as usize + x as usize].min(truncation_px)
+        Some(Samples {
+            points: &self.points[j * self.max_points..j * self.max_points + n],
+            stride,
+            taken,
+            taken_sil,
+        })
+    }
+}
+
+/// The samples of one template that a cost reads.
+struct Samples<'a> {
+    points: &'a [[i16; 2]],
+    stride: usize,
+    /// Samples read, and of those the first `taken_sil` are on the silhouette.
+    taken: usize,
+    taken_sil: usize,
+}
+
+/// The observation's distance at pixel `(x, y)`, capped at `truncation_px` (which it also is
+/// outside the image).
+fn truncated_distance(obs: &Observation, (x, y): (i32, i32), truncation_px: f32) -> f32 {
+    let (w, h) = (obs.width() as i32, obs.height() as i32);
+    if x < 0 || y < 0 || x >= w || y >= h {
+        return truncation_px;
+    }
+    obs.distance()[y as usize * w as usize + x as usize].min(truncation_px)
+}
+
+/// The weighted mean of `distance(sample)` over `samples` (silhouette 1, creases
+/// `crease_weight`), with [`EdgeTemplates::chamfer`]'s early exit above `bound`.
+fn chamfer_of(
+    samples: Samples<'_>,
+    cost: &TemplateCost,
+    bound: f32,
+    mut distance: impl FnMut(&[i16; 2]) -> f32,
+) -> f32 {
+    let weight =
+        samples.taken_sil as f32 + cost.crease_weight * (samples.taken - samples.taken_sil) as f32;
+    if weight <= 0.0 {
+        return cost.truncation_px;
+    }
+    let limit = bound * weight;
+    let mut sum = 0.0f32;
+    for (m, p) in samples.points.iter().step_by(samples.stride).enumerate() {
+        let d = distance(p);
+        sum += if m < samples.taken_sil {
+            d
+        } else {
+            cost.crease_weight * d
         };
-        let limit = bound * weight;
-        let mut sum = 0.0f32;
-        for (m, p) in pts.iter().step_by(stride).enumerate() {
-            let d = read(p);
-            sum += if m < taken_sil { d } else { crease_weight * d };
-            if m % EARLY_OUT_EVERY == EARLY_OUT_EVERY - 1 && sum > limit {
-                return sum / weight;
-            }
+        if m % EARLY_OUT_EVERY == EARLY_OUT_EVERY - 1 && sum > limit {
+            return sum / weight;
         }
-        sum / weight
+    }
+    sum / weight
+}
+
+impl Placement {
+    /// The pixel a template offset (1/`SUBPIXEL` pixels) lands on; far outside any image when
+    /// it is behind the camera.
+    fn pixel(&self, p: &[i16; 2]) -> (i32, i32) {
+        let h = &self.h;
+        let (ox, oy) = (f32::from(p[0]), f32::from(p[1]));
+        let z = h[2][0] * ox + h[2][1] * oy + h[2][2];
+        if z <= 0.0 {
+            return (BEHIND_PX, BEHIND_PX);
+        }
+        let inv = 1.0 / z;
+        (
+            round_px((h[0][0] * ox + h[0][1] * oy + h[0][2]) * inv),
+            round_px((h[1][0] * ox + h[1][1] * oy + h[1][2]) * inv),
+        )
     }
 }
