@@ -55,7 +55,7 @@ pub const DEFAULT_TEMPLATE_RESCORE: usize = 64;
 /// Most heap bytes the grid templates may take: a larger grid keeps fewer points per template.
 pub const MAX_TEMPLATE_BYTES: usize = 2 << 20;
 /// Default half-width of the centre search, pixels (see [`InitConfig::centre_search_px`]).
-/// Stereo depth's centre proposals were measured 5–30 mm off the true centre at 0.45 m (3–20 px
+/// Stereo depth's centre proposals were measured 6–42 mm off the true centre at 0.45 m (4–28 px
 /// in the image), mostly sideways; at such a centre the right rotation's template lands off the
 /// object and a look-alike wins. On the A/B sequences (33 besides scene c; c pooled over 54) a
 /// throw-away oracle's true centre raised ADD(S) from 91.2 to 93.3 % (c's 13: 56.5 to 63.6 %);
