@@ -382,22 +382,20 @@ impl<S: Scorer> Initialiser<S> {
             return;
         };
         let m = self.config.template_rescore;
-        let steps = self.centre_steps() as i32;
-        let step = self.config.centre_step_px as i32;
-        let side = 2 * steps + 1;
+        let side = 2 * self.centre_steps() as usize + 1;
         let coarse = self.template_cost(CENTRE_SEARCH_STRIDE);
         for i in 0..self.rotations.len() {
             let n = templates.project(i, at, CENTRE_SEARCH_STRIDE, &mut self.projected);
             let projected = &self.projected[..n];
             for shift in (0..side * side).filter(|&s| s != side * side / 2) {
-                let d = [(shift % side - steps) * step, (shift / side - steps) * step];
+                let d = self.shift_px(shift);
                 let bound = if self.rescore_shifted.len() < m {
                     f32::INFINITY
                 } else {
                     -self.rescore_shifted[self.rescore_shifted.len() - 1].0
                 };
                 let cost = templates.chamfer_projected(i, projected, d, obs, &coarse, bound);
-                let j = shift as usize * self.rotations.len() + i;
+                let j = shift * self.rotations.len() + i;
                 keep_best(&mut self.rescore_shifted, m, -cost, j);
             }
         }
@@ -408,20 +406,25 @@ impl<S: Scorer> Initialiser<S> {
         (self.config.centre_search_px / self.config.centre_step_px).min(MAX_CENTRE_STEPS)
     }
 
-    /// Centre `shift` of the centre search's grid about `centre_cam_m` (row-major over the
-    /// `(2k + 1)²` grid, its middle the centre itself): moved across the line of sight by whole
-    /// steps of `centre_step_px` at the centre's depth.
-    fn shifted_centre(&self, centre_cam_m: &Vector3<f64>, shift: usize) -> Vector3<f64> {
-        let k = self.centre_steps() as usize;
+    /// Image offset of centre `shift` of the centre search's grid, pixels (row-major over the
+    /// `(2k + 1)²` grid, its middle the given centre): whole steps of `centre_step_px`.
+    fn shift_px(&self, shift: usize) -> [i32; 2] {
+        let k = self.centre_steps() as i32;
         let side = 2 * k + 1;
-        let step = f64::from(self.config.centre_step_px);
-        let sx = (shift % side) as f64 - k as f64;
-        let sy = (shift / side) as f64 - k as f64;
+        let step = self.config.centre_step_px as i32;
+        let shift = shift as i32;
+        [(shift % side - k) * step, (shift / side - k) * step]
+    }
+
+    /// Centre `shift` of the centre search's grid about `centre_cam_m`: moved across the line of
+    /// sight by [`Initialiser::shift_px`] at the centre's depth.
+    fn shifted_centre(&self, centre_cam_m: &Vector3<f64>, shift: usize) -> Vector3<f64> {
+        let [dx, dy] = self.shift_px(shift);
         let z = centre_cam_m.z;
         centre_cam_m
             + Vector3::new(
-                sx * step * z / f64::from(self.camera.fx),
-                sy * step * z / f64::from(self.camera.fy),
+                f64::from(dx) * z / f64::from(self.camera.fx),
+                f64::from(dy) * z / f64::from(self.camera.fy),
                 0.0,
             )
     }

@@ -233,16 +233,10 @@ impl EdgeTemplates {
         let Some(samples) = self.samples(j, stride) else {
             return 0;
         };
-        let mut n = 0;
-        for (o, p) in out
-            .iter_mut()
+        out.iter_mut()
             .zip(samples.points.iter().step_by(samples.stride))
-        {
-            let (x, y) = at.pixel(p);
-            *o = [x, y];
-            n += 1;
-        }
-        n
+            .map(|(o, p)| *o = at.pixel(p))
+            .count()
     }
 
     /// As [`EdgeTemplates::chamfer`], for template `j`'s samples already projected by
@@ -264,7 +258,7 @@ impl EdgeTemplates {
         let mut next = projected.iter();
         chamfer_of(samples, cost, bound, |_| match next.next() {
             Some(&[x, y]) => {
-                truncated_distance(obs, (x + shift[0], y + shift[1]), cost.truncation_px)
+                truncated_distance(obs, [x + shift[0], y + shift[1]], cost.truncation_px)
             }
             None => cost.truncation_px,
         })
@@ -297,7 +291,7 @@ struct Samples<'a> {
 
 /// The observation's distance at pixel `(x, y)`, capped at `truncation_px` (which it also is
 /// outside the image).
-fn truncated_distance(obs: &Observation, (x, y): (i32, i32), truncation_px: f32) -> f32 {
+fn truncated_distance(obs: &Observation, [x, y]: [i32; 2], truncation_px: f32) -> f32 {
     let (w, h) = (obs.width() as i32, obs.height() as i32);
     if x < 0 || y < 0 || x >= w || y >= h {
         return truncation_px;
@@ -337,17 +331,17 @@ fn chamfer_of(
 impl Placement {
     /// The pixel a template offset (1/`SUBPIXEL` pixels) lands on; far outside any image when
     /// it is behind the camera.
-    fn pixel(&self, p: &[i16; 2]) -> (i32, i32) {
+    fn pixel(&self, p: &[i16; 2]) -> [i32; 2] {
         let h = &self.h;
         let (ox, oy) = (f32::from(p[0]), f32::from(p[1]));
         let z = h[2][0] * ox + h[2][1] * oy + h[2][2];
         if z <= 0.0 {
-            return (BEHIND_PX, BEHIND_PX);
+            return [BEHIND_PX; 2];
         }
         let inv = 1.0 / z;
-        (
+        [
             round_px((h[0][0] * ox + h[0][1] * oy + h[0][2]) * inv),
             round_px((h[1][0] * ox + h[1][1] * oy + h[1][2]) * inv),
-        )
+        ]
     }
 }
