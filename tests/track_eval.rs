@@ -45,12 +45,12 @@ fn sim_then_track_blind(
     (dir, seq, est, out)
 }
 
-/// The first 0.1 s of the L-block in scene a with `seed`, tracked blind: (directory, first pose,
-/// the truth nearest it in time).
-fn lblock_first_pose(name: &str, seed: &str) -> (PathBuf, TimedPose, TimedPose) {
-    let lblock = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/firmware-config/objects/lblock.obj"
+/// The first 0.1 s of `object` (a mesh of firmware-config/objects) in scene a with `seed`,
+/// tracked blind: (directory, first pose, the truth nearest it in time).
+fn first_pose(name: &str, object: &str, seed: &str) -> (PathBuf, TimedPose, TimedPose) {
+    let mesh = format!(
+        "{}/firmware-config/objects/{object}.obj",
+        env!("CARGO_MANIFEST_DIR")
     );
     let (dir, seq, est, _) = sim_then_track_blind(
         name,
@@ -62,7 +62,7 @@ fn lblock_first_pose(name: &str, seed: &str) -> (PathBuf, TimedPose, TimedPose) 
             "--seed",
             seed,
             "--object",
-            lblock,
+            &mesh,
         ],
     );
     let est = read_tum(&est).unwrap();
@@ -117,7 +117,7 @@ fn sim_then_track_then_eval() {
 /// `posestreamer_tracker::init::proposal`).
 #[test]
 fn a_still_object_is_found_on_the_first_rgb_pair() {
-    let (dir, first, q) = lblock_first_pose("still", "3");
+    let (dir, first, q) = first_pose("still", "lblock", "3");
     // The first pair's mid-exposure is 4 ms, the end of the second window: the step ending then
     // takes it, so the first pose is stamped with the frame's own time and `eval` scores it.
     assert!(first.t_us <= 4000, "first pose at {} µs", first.t_us);
@@ -128,12 +128,33 @@ fn a_still_object_is_found_on_the_first_rgb_pair() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The wedge of scene a, seed 7, is grey on a grey background and still: its frame shows faint
+/// edges, and even the right initial pose leaves the right eye 2.2 px from them. With the right
+/// eye's check at 1.5 px it was rejected frame after frame and the first pose came at 0.3 s.
+#[test]
+fn a_still_low_contrast_object_is_found_on_the_first_rgb_pair() {
+    let (dir, first, q) = first_pose("faint", "wedge", "7");
+    assert!(first.t_us <= 4000, "first pose at {} µs", first.t_us);
+    let e_cm = translation_error_cm(&first.pose, &q.pose);
+    let angle_deg = rotation_error_deg(
+        &first.pose.rotation,
+        &q.pose.rotation,
+        &SymmetryGroup::new(Symmetry::None),
+    );
+    // Measured 0.19 cm and 3.6° (with the check at 1.5 px: no pose at all in the 0.1 s).
+    assert!(
+        e_cm < 0.5 && angle_deg < 10.0,
+        "first pose {e_cm:.2} cm, {angle_deg:.1}° from the truth"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The L-block's outline from one eye fits it turned half a turn about a principal axis about as
 /// well (scene a, seed 2: the initial pose was 176° off, and the track kept it for 0.17 s until the
 /// challenger cycle reached the turn). Every challenger is tried at the start, with both eyes.
 #[test]
 fn a_flipped_start_is_turned_back_at_initialisation() {
-    let (dir, first, q) = lblock_first_pose("flipped", "2");
+    let (dir, first, q) = first_pose("flipped", "lblock", "2");
     let angle_deg = rotation_error_deg(
         &first.pose.rotation,
         &q.pose.rotation,

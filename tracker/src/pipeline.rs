@@ -47,7 +47,8 @@
 //! stereo depth alone ([`crate::init::proposal`], [`TrackerConfig::stereo_proposals`]), tried after
 //! M3D's centre; an initial pose found at a proposal is refined with both eyes and kept only when
 //! the right eye agrees with it ([`PROPOSAL_MAX_RIGHT_COST_PX`]; without the right eye's
-//! observation, never). A track whose refined pose stays unexplained by the
+//! observation, never). No candidate counts where the object would project too small for the
+//! chamfer to tell it from texture ([`INIT_MIN_PROJECTED_TRUNCATIONS`]). A track whose refined pose stays unexplained by the
 //! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
 //! centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
 //! tracked rotation competing with the global search's candidates. A step whose observation is too
@@ -293,14 +294,20 @@ pub const MIN_INIT_EDGES: usize = 100;
 pub const INIT_RETRY_STEPS: u32 = 4;
 /// An initial pose found at a stereo proposal (not M3D's centre) is accepted only when the right
 /// eye's mean truncated edge distance at it, after the right eye's depth fix, is at most this,
-/// pixels. Measured on the first frames of 31 simulated sequences: right initial poses 0.5–1.6
-/// px, wrong ones (a wedge turned 120° at 5 cm too far, say) 3–4 px; of the thresholds 2.5, 2, 1.5
-/// and 1, 1 ended best (fewest wrong starts, at the cost of waiting for a later frame). Since
-/// initial poses are challenged before this check (turned ones are judged turned back), 1.5 ends
-/// best: on 47 A/B sequences six start 32–428 ms earlier (a/b objects' ADD(S) 88.2 → 89.0 %,
-/// Switch 143 → 139; scene c 55.7 → 55.5 %), and 2.0 admits wrong starts again (L-block and
-/// wedge seed 2: −18 and −25 points).
-pub const PROPOSAL_MAX_RIGHT_COST_PX: f64 = 1.5;
+/// pixels. Right initial poses measure 0.3–2.3 px: low-contrast or noisy frames raise it (a
+/// still grey wedge on a grey background 2.2, scene c's noisy cube 2.3), and 1.5 rejected them
+/// frame after frame (the wedge of A/B sequence w7 waited 0.3 s). Wrong ones measure 0.7–4.3 px,
+/// so this check alone cannot tell them apart: the ones it admits at 2.5 were placed 2 m deep and
+/// about 15 px wide, which [`INIT_MIN_PROJECTED_TRUNCATIONS`] now rules out. Together, on the 47
+/// A/B sequences: a/b objects' ADD(S) 91.8 → 92.9 % (Regular 86.6 → 90.5), scene c 56.7 →
+/// 63.6 %; 2.0 measured 92.2 and 57.4 %, 3.0 the same as 2.5.
+pub const PROPOSAL_MAX_RIGHT_COST_PX: f64 = 2.5;
+/// An initialisation candidate (a centre to search at, or the pose found there) counts only
+/// where the model's bounding sphere projects at least this many init chamfer truncations wide.
+/// A narrower projection lies within about one truncation of any edge near its centre, so it
+/// fits a textured background about as well as the object: a 9 cm wedge placed 2 m deep (15 px)
+/// scored −1.9 px where the true pose scored −3.6 px, and its right eye agreed to 1.6 px.
+pub const INIT_MIN_PROJECTED_TRUNCATIONS: f64 = 2.0;
 
 /// Share of the translation velocity and rotation rate a held step (no refinement) keeps.
 pub const HOLD_MOTION_DECAY: f64 = 0.5;
@@ -524,7 +531,9 @@ impl Tracker {
         let init_centre = if searching {
             self.lost_steps = self.lost_steps.saturating_add(1);
             let recent = self.reinit_count > 0 && self.lost_steps <= REINIT_AT_LAST_STEPS;
-            centre.or(recent.then_some(self.pose.translation.vector))
+            centre
+                .or(recent.then_some(self.pose.translation.vector))
+                .filter(|c| self.wide_enough_to_initialise(c))
         } else {
             None
         };
@@ -556,6 +565,9 @@ impl Tracker {
             let _ = init_candidates.push(c);
         }
         for p in &proposals[..n_proposals] {
+            if !self.wide_enough_to_initialise(p) {
+                continue;
+            }
             let apart = |c: &Vector3<f64>| (c - p).norm() > 2.0 * self.model_radius_m;
             if init_candidates.iter().all(apart) {
                 let _ = init_candidates.push(*p);
@@ -703,7 +715,10 @@ impl Tracker {
                             r.score = t.score;
                         }
                     }
-                    if !(r.valid && r.score > -max_cost) {
+                    if !(r.valid
+                        && r.score > -max_cost
+                        && self.wide_enough_to_initialise(&r.pose.translation.vector))
+                    {
                         continue;
                     }
                     // Turned back before the right eye judges a proposal: its check is of the
@@ -1121,6 +1136,13 @@ impl Tracker {
 
     /// Mean truncated distance of `pose`'s edges in the right eye's observation, pixels (the
     /// truncation when too little of the model is in view there).
+    /// Whether the model centred at `centre` (left camera frame, metres) projects wide enough
+    /// for the initialisation's chamfer, see [`INIT_MIN_PROJECTED_TRUNCATIONS`].
+    fn wide_enough_to_initialise(&self, centre: &Vector3<f64>) -> bool {
+        let min_px = INIT_MIN_PROJECTED_TRUNCATIONS * f64::from(self.config.init.truncation_px);
+        centre.z > 0.0 && 2.0 * self.model_radius_m * self.calib.fx >= min_px * centre.z
+    }
+
     fn right_eye_cost(&mut self, pose: &Isometry3<f64>) -> f64 {
         self.stereo
             .cost(self.rpf.mesh(), pose, &self.obs_right)
