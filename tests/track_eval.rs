@@ -149,6 +149,35 @@ fn a_still_low_contrast_object_is_found_on_the_first_rgb_pair() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Scene c, seed 2: the cube stands still while two bars move in front of it. M3D follows the
+/// bars, and a pose found at M3D's centre was accepted there without the right eye's check (the
+/// first pose, at 20 ms, lay 18 cm from the cube, the worst 21 cm); meanwhile the retry wait
+/// skipped every RGB pair whose proposals held the cube. Whatever is streamed must be the cube.
+#[test]
+fn no_pose_is_streamed_on_a_moving_occluder() {
+    let (dir, seq, est, _) = sim_then_track_blind(
+        "occluders",
+        &["--scene", "c", "--seconds", "0.2", "--seed", "2"],
+    );
+    let est = read_tum(&est).unwrap();
+    let truth = read_tum(&seq.join("gt.tum")).unwrap();
+    assert!(!est.is_empty(), "no pose at all in 0.2 s");
+    for e in &est {
+        let q = truth
+            .iter()
+            .min_by_key(|g| g.t_us.abs_diff(e.t_us))
+            .unwrap();
+        let e_cm = translation_error_cm(&TimedPose::from_tum(e).pose, &TimedPose::from_tum(q).pose);
+        // Measured at most 1.8 cm (2 poses, the first at 72 ms).
+        assert!(
+            e_cm < 3.0,
+            "pose at {} µs is {e_cm:.1} cm from the cube",
+            e.t_us
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The L-block's outline from one eye fits it turned half a turn about a principal axis about as
 /// well (scene a, seed 2: the initial pose was 176° off, and the track kept it for 0.17 s until the
 /// challenger cycle reached the turn). Every challenger is tried at the start, with both eyes.

@@ -47,7 +47,8 @@
 //! stereo depth alone ([`crate::init::proposal`], [`TrackerConfig::stereo_proposals`]), tried after
 //! M3D's centre; an initial pose found at a proposal is refined with both eyes and kept only when
 //! the right eye agrees with it ([`PROPOSAL_MAX_RIGHT_COST_PX`]; without the right eye's
-//! observation, never). No candidate counts where the object would project too small for the
+//! observation, never; M3D's own, when the right eye is observed, to a looser
+//! [`M3D_INIT_MAX_RIGHT_COST_PX`]). No candidate counts where the object would project too small for the
 //! chamfer to tell it from texture ([`INIT_MIN_PROJECTED_TRUNCATIONS`]). A track whose refined pose stays unexplained by the
 //! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
 //! centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
@@ -290,7 +291,11 @@ pub const MIN_INIT_EDGES: usize = 100;
 /// After a rejected initialisation, the next attempt comes this many steps later. A global search
 /// costs several event windows of time (the benchmark's initialisations take 19–33 ms), and the
 /// next window's centre is rarely a better one: scene c's occluders held M3D's centre for up to
-/// 0.5 s, and retrying on every step searched 486 times in 4 s.
+/// 0.5 s, and retrying on every step searched 486 times in 4 s. A step whose RGB pair proposes
+/// centres (see [`crate::init::proposal`]) searches without waiting: the proposals are new places
+/// to look, and a wait on M3D's every 4th window can miss every pair (A/B sequence c2: attempts at
+/// 4, 12, 20, ... ms, pairs at 38, 72, 104, ... ms, and the still cube beside the moving occluders
+/// that M3D followed was not tried again until 172 ms).
 pub const INIT_RETRY_STEPS: u32 = 4;
 /// An initial pose found at a stereo proposal (not M3D's centre) is accepted only when the right
 /// eye's mean truncated edge distance at it, after the right eye's depth fix, is at most this,
@@ -302,6 +307,15 @@ pub const INIT_RETRY_STEPS: u32 = 4;
 /// A/B sequences: a/b objects' ADD(S) 91.8 → 92.9 % (Regular 86.6 → 90.5), scene c 56.7 →
 /// 63.6 %; 2.0 measured 92.2 and 57.4 %, 3.0 the same as 2.5.
 pub const PROPOSAL_MAX_RIGHT_COST_PX: f64 = 2.5;
+/// The right eye's check of an initial pose found at M3D's centre (or a lost track's last), pixels
+/// as [`PROPOSAL_MAX_RIGHT_COST_PX`]. Looser, because such a pose is mostly found on an event
+/// window of a moving object, whose right eye lags or blurs: right re-initialisations measured up
+/// to 3.5 px. In scene c M3D's centre is often a moving occluder's: of 45 initial poses found at
+/// it on the 13 A/B sequences, 37 were wrong, and all 8 above 4 px were. With this check (and
+/// the pair's proposals tried without waiting, see [`INIT_RETRY_STEPS`]), scene c over 33
+/// sequences: ADD(S) 64.7 → 66.6 %, Switch 420 → 382 (3 px: 65.8 %, 5 px: 63.6 %); the a/b
+/// objects' sequences are unchanged.
+pub const M3D_INIT_MAX_RIGHT_COST_PX: f64 = 4.0;
 /// An initialisation candidate (a centre to search at, or the pose found there) counts only
 /// where the model's bounding sphere projects at least this many init chamfer truncations wide.
 /// A narrower projection lies within about one truncation of any edge near its centre, so it
@@ -687,7 +701,7 @@ impl Tracker {
             if !init_candidates.is_empty()
                 && have_obs
                 && self.obs.edge_count() >= MIN_INIT_EDGES
-                && self.init_wait == 0
+                && (self.init_wait == 0 || n_proposals > 0)
             {
                 sc.begin();
                 // After a loss, the last tracked rotation is one more candidate.
@@ -729,9 +743,14 @@ impl Tracker {
                     } else {
                         pose
                     };
-                    if proposed
-                        && (!have_right || self.right_eye_cost(&pose) > PROPOSAL_MAX_RIGHT_COST_PX)
-                    {
+                    let max_right_px = if proposed {
+                        PROPOSAL_MAX_RIGHT_COST_PX
+                    } else {
+                        M3D_INIT_MAX_RIGHT_COST_PX
+                    };
+                    let right_agrees = have_right && self.right_eye_cost(&pose) <= max_right_px;
+                    // A proposal needs the right eye; M3D's centre (found by motion) does not.
+                    if !right_agrees && (proposed || have_right) {
                         continue;
                     }
                     found = Some(pose);
