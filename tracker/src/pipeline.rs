@@ -47,10 +47,10 @@
 //! stereo depth alone ([`crate::init::proposal`], [`TrackerConfig::stereo_proposals`]), tried after
 //! M3D's centre; an initial pose found at a proposal is refined with both eyes and kept only when
 //! the right eye agrees with it ([`PROPOSAL_MAX_RIGHT_COST_PX`]; without the right eye's
-//! observation, never; M3D's own, when the right eye is observed, to a looser
-//! [`M3D_INIT_MAX_RIGHT_COST_PX`]). No candidate counts where the object would project too small for the
-//! chamfer to tell it from texture ([`INIT_MIN_PROJECTED_TRUNCATIONS`]). A track whose refined pose stays unexplained by the
-//! observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
+//! observation, never; one found at M3D's centre, when the right eye is observed, to a looser
+//! [`M3D_INIT_MAX_RIGHT_COST_PX`]). No candidate counts where the object would project too small
+//! for the chamfer to tell it from texture ([`INIT_MIN_PROJECTED_TRUNCATIONS`]). A track whose
+//! refined pose stays unexplained by the observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
 //! centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
 //! tracked rotation competing with the global search's candidates. A step whose observation is too
 //! sparse to refine holds the prediction, the measured motion fading by [`HOLD_MOTION_DECAY`] per
@@ -304,8 +304,9 @@ pub const INIT_RETRY_STEPS: u32 = 4;
 /// frame after frame (the wedge of A/B sequence w7 waited 0.3 s). Wrong ones measure 0.7–4.3 px,
 /// so this check alone cannot tell them apart: the ones it admits at 2.5 were placed 2 m deep and
 /// about 15 px wide, which [`INIT_MIN_PROJECTED_TRUNCATIONS`] now rules out. Together, on the 47
-/// A/B sequences: a/b objects' ADD(S) 91.8 → 92.9 % (Regular 86.6 → 90.5), scene c 56.7 →
-/// 63.6 %; 2.0 measured 92.2 and 57.4 %, 3.0 the same as 2.5.
+/// A/B sequences: the 34 of a/b objects ADD(S) 91.8 → 92.9 % (Regular 86.6 → 90.5), the 13 of
+/// scene c 56.7 → 63.6 % (20 more of scene c: 60.3 → 65.4 %); 2.0 measured 92.2 and 57.4 %,
+/// 3.0 the same as 2.5.
 pub const PROPOSAL_MAX_RIGHT_COST_PX: f64 = 2.5;
 /// The right eye's check of an initial pose found at M3D's centre (or a lost track's last), pixels
 /// as [`PROPOSAL_MAX_RIGHT_COST_PX`]. Looser, because such a pose is mostly found on an event
@@ -1153,8 +1154,6 @@ impl Tracker {
             .map_or(pose, |fix| fix.pose)
     }
 
-    /// Mean truncated distance of `pose`'s edges in the right eye's observation, pixels (the
-    /// truncation when too little of the model is in view there).
     /// Whether the model centred at `centre` (left camera frame, metres) projects wide enough
     /// for the initialisation's chamfer, see [`INIT_MIN_PROJECTED_TRUNCATIONS`].
     fn wide_enough_to_initialise(&self, centre: &Vector3<f64>) -> bool {
@@ -1162,6 +1161,8 @@ impl Tracker {
         centre.z > 0.0 && 2.0 * self.model_radius_m * self.calib.fx >= min_px * centre.z
     }
 
+    /// Mean truncated distance of `pose`'s edges in the right eye's observation, pixels (the
+    /// truncation when too little of the model is in view there).
     fn right_eye_cost(&mut self, pose: &Isometry3<f64>) -> f64 {
         self.stereo
             .cost(self.rpf.mesh(), pose, &self.obs_right)
