@@ -750,8 +750,10 @@ impl Tracker {
                         M3D_INIT_MAX_RIGHT_COST_PX
                     };
                     let right_agrees = have_right && self.right_eye_cost(&pose) <= max_right_px;
-                    // A proposal needs the right eye; M3D's centre (found by motion) does not.
-                    if !right_agrees && (proposed || have_right) {
+                    // A proposal needs the right eye; M3D's centre (found by motion) only where
+                    // the right eye observed edges at all.
+                    let right_seen = have_right && self.obs_right.edge_count() >= MIN_INIT_EDGES;
+                    if !right_agrees && (proposed || right_seen) {
                         continue;
                     }
                     found = Some(pose);
