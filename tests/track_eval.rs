@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use posestreamer::metrics::{rotation_error_deg, translation_error_cm, TimedPose};
-use posestreamer_drivers::tum::read_tum;
+use posestreamer_drivers::tum::{read_tum, TumPose};
 use posestreamer_tracker::symmetry::{Symmetry, SymmetryGroup};
 
 fn posestreamer(args: &[&str]) -> std::process::Output {
@@ -67,12 +67,19 @@ fn first_pose(name: &str, object: &str, seed: &str) -> (PathBuf, TimedPose, Time
     );
     let est = read_tum(&est).unwrap();
     let truth = read_tum(&seq.join("gt.tum")).unwrap();
-    let first = est.first().expect("no pose at all in 0.1 s");
-    let q = truth
-        .iter()
-        .min_by_key(|g| g.t_us.abs_diff(first.t_us))
-        .unwrap();
-    (dir, TimedPose::from_tum(first), TimedPose::from_tum(q))
+    let first = TimedPose::from_tum(est.first().expect("no pose at all in 0.1 s"));
+    let q = nearest_truth(&truth, first.t_us);
+    (dir, first, q)
+}
+
+/// The truth sample nearest `t_us`.
+fn nearest_truth(truth: &[TumPose], t_us: u64) -> TimedPose {
+    TimedPose::from_tum(
+        truth
+            .iter()
+            .min_by_key(|g| g.t_us.abs_diff(t_us))
+            .expect("empty truth"),
+    )
 }
 
 /// A path as a command-line argument.
@@ -162,12 +169,8 @@ fn no_pose_is_streamed_on_a_moving_occluder() {
     let est = read_tum(&est).unwrap();
     let truth = read_tum(&seq.join("gt.tum")).unwrap();
     assert!(!est.is_empty(), "no pose at all in 0.2 s");
-    for e in &est {
-        let q = truth
-            .iter()
-            .min_by_key(|g| g.t_us.abs_diff(e.t_us))
-            .unwrap();
-        let e_cm = translation_error_cm(&TimedPose::from_tum(e).pose, &TimedPose::from_tum(q).pose);
+    for e in est.iter().map(TimedPose::from_tum) {
+        let e_cm = translation_error_cm(&e.pose, &nearest_truth(&truth, e.t_us).pose);
         // Measured at most 1.8 cm (2 poses, the first at 72 ms).
         assert!(
             e_cm < 3.0,

@@ -50,8 +50,8 @@
 //! observation, never; one found at M3D's centre, when the right eye is observed, to a looser
 //! [`M3D_INIT_MAX_RIGHT_COST_PX`]). No candidate counts where the object would project too small
 //! for the chamfer to tell it from texture ([`INIT_MIN_PROJECTED_TRUNCATIONS`]). A track whose
-//! refined pose stays unexplained by the observation, or whose centre jumps implausibly, is declared lost and re-initialised from the next
-//! centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
+//! refined pose stays unexplained by the observation, or whose centre jumps implausibly, is
+//! declared lost and re-initialised from the next centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
 //! tracked rotation competing with the global search's candidates. A step whose observation is too
 //! sparse to refine holds the prediction, the measured motion fading by [`HOLD_MOTION_DECAY`] per
 //! held step.
@@ -749,11 +749,11 @@ impl Tracker {
                     } else {
                         M3D_INIT_MAX_RIGHT_COST_PX
                     };
-                    let right_agrees = have_right && self.right_eye_cost(&pose) <= max_right_px;
                     // A proposal needs the right eye; M3D's centre (found by motion) only where
                     // the right eye observed edges at all.
-                    let right_seen = have_right && self.obs_right.edge_count() >= MIN_INIT_EDGES;
-                    if !right_agrees && (proposed || right_seen) {
+                    let checked =
+                        proposed || (have_right && self.obs_right.edge_count() >= MIN_INIT_EDGES);
+                    if checked && !(have_right && self.right_eye_cost(&pose) <= max_right_px) {
                         continue;
                     }
                     found = Some(pose);
