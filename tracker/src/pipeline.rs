@@ -51,10 +51,12 @@
 //! [`M3D_INIT_MAX_RIGHT_COST_PX`]). No candidate counts where the object would project too small
 //! for the chamfer to tell it from texture ([`INIT_MIN_PROJECTED_TRUNCATIONS`]). A track whose
 //! refined pose stays unexplained by the observation, or whose centre jumps implausibly, is
-//! declared lost and re-initialised from the next centre (for [`REINIT_AT_LAST_STEPS`] steps, its own last centre when M3D has none), the last
-//! tracked rotation competing with the global search's candidates. A step whose observation is too
-//! sparse to refine holds the prediction, the measured motion fading by [`HOLD_MOTION_DECAY`] per
-//! held step.
+//! declared lost and re-initialised from the next centre (for [`REINIT_AT_LAST_STEPS`] steps, its
+//! own last centre when M3D has none), the last tracked rotation competing with the global
+//! search's candidates. A step whose observation is too sparse to refine, over the image
+//! ([`MIN_EVENT_PIXELS`]) or around the predicted object
+//! ([`MIN_OBJECT_EVENT_PIXELS_PER_CIRCUMFERENCE_PX`]), holds the prediction, the measured motion
+//! fading by [`HOLD_MOTION_DECAY`] per held step.
 //!
 //! The paper's Baseline is a configuration ([`Modules::BASELINE`]): RGB frames only, no events, no M3D,
 //! no AMQ, no ray hypotheses — frame-to-frame refinement from the last pose (it is still initialised
@@ -270,6 +272,12 @@ pub const INIT_MAX_COST_FRACTION: f64 = 0.5;
 pub const RAY_SEARCH_RESIDUAL_FRACTION: f64 = 0.5;
 /// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
 pub const MIN_EVENT_PIXELS: usize = 300;
+/// Fewest event pixels of a window around the predicted object for RPF to run on it, per pixel of
+/// the circumference of the object's projected bounding circle (0.75 × 2π × 33 px ≈ 155 for the
+/// cube at 0.45 m); below, the pose is held. The whole image's count ([`MIN_EVENT_PIXELS`]) is
+/// met by any other moving thing: on scene c, a slow cube lit about 50 pixels of a window whose
+/// 300 were mostly the occluders', and the refinement on it left the cube by 3.5 cm in three steps.
+pub const MIN_OBJECT_EVENT_PIXELS_PER_CIRCUMFERENCE_PX: f64 = 0.75;
 /// Background activity (isolated event pixels per pixel and second, see
 /// [`Tracker::event_noise_hz`]) above which a sparse event window counts only its edge pixels
 /// that have a lit neighbour towards [`MIN_EVENT_PIXELS`]. With a noisy sensor the noise alone
@@ -818,7 +826,14 @@ impl Tracker {
             } else {
                 0
             };
-            let enough = have_obs && self.obs.edge_count().saturating_sub(noise) >= needed;
+            // The region's count last: it is a pass over the region, the others are read.
+            let enough = have_obs
+                && self.obs.edge_count().saturating_sub(noise) >= needed
+                && (obs_from_frame
+                    || self.obs.region_edge_count() as f64
+                        >= MIN_OBJECT_EVENT_PIXELS_PER_CIRCUMFERENCE_PX
+                            * core::f64::consts::PI
+                            * self.projected_diameter_px(&predicted_centre));
             sc.begin();
             if due && enough && !skip_rpf {
                 // First the cheap, precise step: refinement from the predicted pose. At 500 Hz the
@@ -1160,7 +1175,13 @@ impl Tracker {
     /// for the initialisation's chamfer, see [`INIT_MIN_PROJECTED_TRUNCATIONS`].
     fn wide_enough_to_initialise(&self, centre: &Vector3<f64>) -> bool {
         let min_px = INIT_MIN_PROJECTED_TRUNCATIONS * f64::from(self.config.init.truncation_px);
-        centre.z > 0.0 && 2.0 * self.model_radius_m * self.calib.fx >= min_px * centre.z
+        centre.z > 0.0 && self.projected_diameter_px(centre) >= min_px
+    }
+
+    /// Diameter of the model's bounding sphere projected at `centre` (left camera frame, metres;
+    /// depth floored at 1 mm), pixels.
+    fn projected_diameter_px(&self, centre: &Vector3<f64>) -> f64 {
+        2.0 * self.model_radius_m * self.calib.fx / centre.z.max(1.0e-3)
     }
 
     /// Mean truncated distance of `pose`'s edges in the right eye's observation, pixels (the
@@ -1439,6 +1460,40 @@ mod test {
         let (refined, hz) = run(1.0);
         assert!(!refined);
         assert!(hz > EVENT_NOISE_HIGH_HZ, "{hz} Hz");
+    }
+
+    #[test]
+    fn another_moving_thing_does_not_make_a_window_of_the_object() {
+        let mesh = Mesh::cube(0.057);
+        let truth = crate::rpf::test::true_pose();
+        let w = CALIB.width as usize;
+        let outline = edge_pixels(&mesh, &truth);
+        // A bar passing far from the object: a solid 10 × 60 px block (no isolated pixels) at the
+        // image's left edge, rows 100–159.
+        let bar = || (0..600).map(|k| (100 + k / 10) * w + k % 10);
+        let run = |object_pixels: usize| {
+            let events = events_at(
+                outline.iter().copied().take(object_pixels).chain(bar()),
+                1500,
+            );
+            let input = StepInput {
+                t_us: 2000,
+                events_left: &events,
+                events_right: &[],
+                frames: None,
+            };
+            let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+            t.state = TrackState::Tracking;
+            t.pose = truth;
+            let out = t.step(&input, &mut posestreamer_hal::ManualClock::new(0, 1));
+            assert!(out.sample.flags.contains(PoseFlags::TRACKING));
+            out.rpf.is_some()
+        };
+        // 650 lit pixels, over MIN_EVENT_PIXELS, but only 50 of them the object's: held.
+        assert!(!run(50));
+        // The object's whole outline with the same bar: refined.
+        assert!(outline.len() > 200, "{} outline pixels", outline.len());
+        assert!(run(outline.len()));
     }
 
     #[test]

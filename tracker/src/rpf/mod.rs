@@ -21,8 +21,12 @@
 //! Rule for the multi-start, measured on the simulator (scenes a and b, frames 0–8, 120 random
 //! 3°/10° perturbations): on RGB-frame edges, refinements that found the right basin ended at mean
 //! residuals of 0.39–0.61 px and wrong minima at 0.66–0.85 px, hence the 0.6 px default; event
-//! windows sit at 2–4 px, so the multi-start runs on every event step (6 × 3 + 8 more LM iterations
-//! at most). Set `multistart_starts` to 0 where that cost matters more than the recovery.
+//! windows sit at 2–4 px, so the multi-start runs on every event step (4 × 3 + 8 more LM iterations
+//! at most). Set `multistart_starts` to 0 where that cost matters more than the recovery. Four
+//! starts, not six: the starts are most of a tracking step's work (six: 70 % of its refinement
+//! iterations on scene a). Over 67 simulated sequences, ADD(S) of the cube, L-block and wedge in
+//! scenes a and b measured 92.9 % with six and 93.1 % with four; scene c 66.6 and 65.3 % (67.6 %
+//! with four and the tracker's hold of windows that barely light the object).
 //!
 //! [`Rpf::step_stereo`] adds the right camera's observation to every refinement of 5–6 (residuals of
 //! both eyes in one system, see [`refine::RightView`]): the hypotheses and scores stay the left
@@ -180,7 +184,7 @@ impl Default for RpfConfig {
             obs_truncation_px: DEFAULT_OBS_TRUNCATION_PX,
             obs_weight: 1.0,
             multistart_deg: 10.0,
-            multistart_starts: 6,
+            multistart_starts: 4,
             multistart_iterations: 3,
             multistart_residual_px: 0.6,
             multistart_margin_px: 0.1,

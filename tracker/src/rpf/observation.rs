@@ -434,6 +434,21 @@ impl Observation {
         }
     }
 
+    /// Edge pixels inside the region of the last distance transform (while tracking: the
+    /// predicted object's neighbourhood). One pass over the region; allocates nothing.
+    pub fn region_edge_count(&self) -> usize {
+        let r = self.dt_region;
+        let w = self.width as usize;
+        (r.y0..r.y1)
+            .map(|y| {
+                self.edges[y * w + r.x0..y * w + r.x1]
+                    .iter()
+                    .filter(|&&e| e != 0)
+                    .count()
+            })
+            .sum()
+    }
+
     /// The edge pixels without an edge among their 8 neighbours, counted inside the region of
     /// the last distance transform and outside it. Lines of events, or of a frame's edges, have
     /// neighbours; an event camera's background activity (noise) lights isolated pixels. One pass
