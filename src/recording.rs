@@ -43,9 +43,9 @@ impl Recording {
             ..Self::default()
         };
         let err = |what| {
-            move |e: &dyn std::fmt::Debug| RecordError {
+            move |e: &dyn std::fmt::Display| RecordError {
                 what,
-                message: format!("{e:?}"),
+                message: e.to_string(),
             }
         };
         let mut buf = vec![Event::default(); 1 << 15];
@@ -128,7 +128,7 @@ trait EventDrain {
 impl<S: EventSource> EventDrain for S {
     fn drain(&mut self, buf: &mut [Event], until: u64, out: &mut Vec<Event>) -> Result<(), String> {
         loop {
-            let n = self.read(buf, until).map_err(|e| format!("{e:?}"))?;
+            let n = self.read(buf, until).map_err(|e| e.to_string())?;
             out.extend_from_slice(&buf[..n]);
             if n < buf.len() {
                 return Ok(());

@@ -143,7 +143,7 @@ where
         let frames_left = self
             .frames
             .peek_t_us()
-            .map_err(|e| RunError::Frames(format!("{e:?}")))?;
+            .map_err(|e| RunError::Frames(e.to_string()))?;
         let events_done = self.left.is_finished() && self.right.is_finished();
         if !self.use_events {
             // Frames only: one step per frame, the window ending at the frame's time.
@@ -191,7 +191,7 @@ where
         while let Some(t) = self
             .frames
             .peek_t_us()
-            .map_err(|e| RunError::Frames(format!("{e:?}")))?
+            .map_err(|e| RunError::Frames(e.to_string()))?
         {
             if t > until {
                 break;
@@ -199,7 +199,7 @@ where
             meta = self
                 .frames
                 .capture(&mut self.img_left, &mut self.img_right)
-                .map_err(|e| RunError::Frames(format!("{e:?}")))?;
+                .map_err(|e| RunError::Frames(e.to_string()))?;
             if meta.is_none() {
                 break;
             }
@@ -244,9 +244,7 @@ fn read_window<S: EventSource>(
 ) -> Result<(usize, u64), String> {
     let mut n = 0;
     loop {
-        let got = src
-            .read(&mut buf[n..], until)
-            .map_err(|e| format!("{e:?}"))?;
+        let got = src.read(&mut buf[n..], until).map_err(|e| e.to_string())?;
         n += got;
         if n < buf.len() {
             return Ok((n, 0));
@@ -257,7 +255,7 @@ fn read_window<S: EventSource>(
     }
     let mut dropped = 0u64;
     loop {
-        let got = src.read(scratch, until).map_err(|e| format!("{e:?}"))?;
+        let got = src.read(scratch, until).map_err(|e| e.to_string())?;
         dropped += got as u64;
         if got < scratch.len() {
             return Ok((n, dropped));

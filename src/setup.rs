@@ -105,7 +105,7 @@ pub fn build_tracker(
     symmetry: Symmetry,
 ) -> Result<Tracker, CmdError> {
     let mesh = Mesh::from_triangles(&mesh.positions, &mesh.triangles, symmetry)
-        .map_err(|e| format!("object model: {e:?}"))?;
+        .map_err(|e| format!("object model: {e}"))?;
     Ok(Tracker::new(config, calib, &mesh)?)
 }
 

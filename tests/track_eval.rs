@@ -200,3 +200,114 @@ fn a_flipped_start_is_turned_back_at_initialisation() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A corrupt line in the middle of an event file stops `track` with an error that names the file
+/// and the line; the poses tracked before it are written, none after it.
+#[test]
+fn a_corrupt_event_file_stops_tracking_with_its_line_and_keeps_the_poses_before_it() {
+    let dir = std::env::temp_dir().join(format!("posestreamer-corrupt-{}", std::process::id()));
+    let seq = dir.join("seq");
+    posestreamer(&[
+        "sim",
+        "--scene",
+        "a",
+        "--seconds",
+        "0.3",
+        "--seed",
+        "3",
+        "--quiet",
+        "--out",
+        s(&seq),
+    ]);
+    let events = seq.join("right/events.txt");
+    let text = std::fs::read_to_string(&events).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    let bad = lines.len() / 2;
+    let bad_t_us = (lines[bad]
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse::<f64>()
+        .unwrap()
+        * 1e6) as u64;
+    lines[bad] = "0.1 not an event";
+    std::fs::write(&events, lines.join("\n") + "\n").unwrap();
+
+    let est = dir.join("est.tum");
+    let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
+        .args(["track", s(&seq), "--out", s(&est)])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a corrupt file was accepted");
+    let expected = format!(
+        "{}: corrupt event data at line {}",
+        events.display(),
+        bad + 1
+    );
+    assert!(
+        stderr.contains(&expected),
+        "expected {expected:?} in {stderr:?}"
+    );
+    let poses = read_tum(&est).unwrap();
+    assert!(
+        poses.len() > 20,
+        "only {} poses kept before the damage at {bad_t_us} µs",
+        poses.len()
+    );
+    // A window ends at most one window (2 ms) after the damaged event it failed to read.
+    let last = poses.last().unwrap().t_us;
+    assert!(
+        last <= bad_t_us + 2_000,
+        "a pose at {last} µs, after the damage at {bad_t_us} µs"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An invalid calibration value is reported with its file, line and value.
+#[test]
+fn an_invalid_calibration_names_its_line() {
+    let dir = std::env::temp_dir().join(format!("posestreamer-calib-{}", std::process::id()));
+    let seq = dir.join("seq");
+    posestreamer(&[
+        "sim",
+        "--scene",
+        "a",
+        "--seconds",
+        "0.05",
+        "--seed",
+        "1",
+        "--quiet",
+        "--out",
+        s(&seq),
+    ]);
+    let calib = seq.join("calib.toml");
+    let text = std::fs::read_to_string(&calib).unwrap();
+    let line = text.lines().position(|l| l.starts_with("fy")).unwrap() + 1;
+    let text: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("fy") {
+                "fy = -2.5".into()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    std::fs::write(&calib, text.join("\n")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
+        .args(["track", s(&seq), "--out", s(&dir.join("est.tum"))])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let expected = format!(
+        "{}:{line}: calibration fy = -2.5 is invalid",
+        calib.display()
+    );
+    assert!(
+        stderr.contains(&expected),
+        "expected {expected:?} in {stderr:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

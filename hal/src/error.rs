@@ -34,8 +34,9 @@ impl fmt::Display for ErrorKind {
     }
 }
 
-/// A driver error: any `Debug` type that can say what kind of failure it is.
-pub trait Error: fmt::Debug {
+/// A driver error: any type that can say what kind of failure it is, and say it to a user (`Display`:
+/// what was wrong and where, without the type's internals).
+pub trait Error: fmt::Debug + fmt::Display {
     /// The generic kind of this error.
     fn kind(&self) -> ErrorKind;
 }

@@ -722,8 +722,8 @@ fn write_plots(
             "error_over_time_{}.png",
             scene.name.replace('/', "_")
         ));
-        let pix = plot::render_line_plot(&p, 800, 400).map_err(|e| format!("{e:?}"))?;
-        plot::save_png(&pix, &file).map_err(|e| format!("{}: {e:?}", file.display()))?;
+        let pix = plot::render_line_plot(&p, 800, 400).map_err(|e| e.to_string())?;
+        plot::save_png(&pix, &file).map_err(|e| format!("{}: {e}", file.display()))?;
     }
     let pooled = |runs: &[Pooled], name: &str, color| {
         let bins: [fn(&EvalReport) -> &BinMetrics; 4] =
@@ -751,8 +751,8 @@ fn write_plots(
         y_max: Some(100.0),
     };
     let file = out.join("add_s_per_bin.png");
-    let pix = plot::render_bar_plot(&bars, 800, 400).map_err(|e| format!("{e:?}"))?;
-    plot::save_png(&pix, &file).map_err(|e| format!("{}: {e:?}", file.display()))?;
+    let pix = plot::render_bar_plot(&bars, 800, 400).map_err(|e| e.to_string())?;
+    plot::save_png(&pix, &file).map_err(|e| format!("{}: {e}", file.display()))?;
     Ok(())
 }
 

@@ -14,7 +14,7 @@ use posestreamer_tracker::symmetry::Symmetry;
 
 use super::CmdError;
 use crate::profile::Profile;
-use crate::runner::Runner;
+use crate::runner::{RunError, Runner};
 use crate::setup::{build_tracker, tracker_config, StdClock};
 
 /// Arguments of `track`.
@@ -49,6 +49,8 @@ pub struct OpenSequence {
     pub left: AnyEventReader,
     /// Right events.
     pub right: AnyEventReader,
+    /// The left and right event files, for messages.
+    pub event_files: [PathBuf; 2],
 }
 
 /// Opens a sequence directory's streams (bounded memory: files are streamed, never loaded whole).
@@ -68,12 +70,15 @@ pub fn open_sequence(root: &Path) -> Result<OpenSequence, CmdError> {
             .into())
         }
     };
+    let (left, left_file) = open_events(&dir, Side::Left)?;
+    let (right, right_file) = open_events(&dir, Side::Right)?;
     Ok(OpenSequence {
         calib: dir.calib(),
         seconds: dir.info().seconds,
         frames: dir.frames()?,
-        left: open_events(&dir, Side::Left)?,
-        right: open_events(&dir, Side::Right)?,
+        left,
+        right,
+        event_files: [left_file, right_file],
         mesh,
         symmetry,
     })
@@ -83,7 +88,8 @@ pub fn open_sequence(root: &Path) -> Result<OpenSequence, CmdError> {
 /// or a recording in its camera's own format (Prophesee RAW EVT 2.0 / 3.0, iniVation AEDAT 4).
 pub const EVENT_FILES: [&str; 3] = ["events.txt", "events.raw", "events.aedat4"];
 
-fn open_events(dir: &SequenceDir, side: Side) -> Result<AnyEventReader, CmdError> {
+/// The camera's event reader and its file.
+fn open_events(dir: &SequenceDir, side: Side) -> Result<(AnyEventReader, PathBuf), CmdError> {
     let calib = dir.calib();
     let options = OpenOptions {
         resolution: Some((calib.width as u16, calib.height as u16)),
@@ -91,8 +97,10 @@ fn open_events(dir: &SequenceDir, side: Side) -> Result<AnyEventReader, CmdError
     for name in EVENT_FILES {
         let path = dir.camera_file(side, name);
         if path.exists() {
-            return AnyEventReader::open(&path, &options)
-                .map_err(|e| format!("{}: {e}", path.display()).into());
+            return match AnyEventReader::open(&path, &options) {
+                Ok(reader) => Ok((reader, path)),
+                Err(e) => Err(format!("{}: {e}", path.display()).into()),
+            };
         }
     }
     Err(format!(
@@ -129,7 +137,13 @@ pub fn run(args: TrackArgs) -> Result<(), CmdError> {
     let mut clock = StdClock::new();
     let t0 = std::time::Instant::now();
     let (mut written, mut lost) = (0u64, 0u64);
-    while let Some(o) = runner.step(&mut tracker, &mut clock)? {
+    // A corrupt or truncated input stops the run; what was tracked before it is kept and said.
+    let stopped = loop {
+        let o = match runner.step(&mut tracker, &mut clock) {
+            Ok(Some(o)) => o,
+            Ok(None) => break None,
+            Err(e) => break Some(e),
+        };
         let s = o.sample;
         bar.set_position(s.t_us / 1000);
         if s.flags.contains(PoseFlags::LOST) {
@@ -145,7 +159,7 @@ pub fn run(args: TrackArgs) -> Result<(), CmdError> {
         };
         write_tum_line(&mut out, &pose).map_err(|e| format!("{}: {e}", args.out.display()))?;
         written += 1;
-    }
+    };
     out.flush()
         .map_err(|e| format!("{}: {e}", args.out.display()))?;
     bar.finish_and_clear();
@@ -165,5 +179,23 @@ pub fn run(args: TrackArgs) -> Result<(), CmdError> {
         st.events_dropped,
         st.frames
     );
-    Ok(())
+    match stopped {
+        None => Ok(()),
+        Some(e) => Err(stopped_early(&e, &seq.event_files, runner.now_us()).into()),
+    }
+}
+
+/// Why a run stopped before the end of its input, naming the file and the sensor time reached.
+fn stopped_early(e: &RunError, event_files: &[PathBuf; 2], t_us: u64) -> String {
+    let what = match e {
+        RunError::Events { side, message } => {
+            let file = &event_files[usize::from(*side == "right")];
+            format!("{side} events {}: {message}", file.display())
+        }
+        other => other.to_string(),
+    };
+    format!(
+        "stopped at {:.3} s of sensor time (the poses before it are written): {what}",
+        t_us as f64 * 1e-6
+    )
 }

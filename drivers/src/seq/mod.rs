@@ -16,6 +16,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use posestreamer_hal::calib::CalibError;
 use posestreamer_hal::{Event, StereoCalib, StereoMeta};
 use serde::{Deserialize, Serialize};
 
@@ -60,7 +61,7 @@ pub enum SeqError {
         source: std::io::Error,
     },
     /// A text file is malformed.
-    #[error("{file}:{line}: {message}")]
+    #[error("{}{}: {message}", file.display(), at_line(*line))]
     Parse {
         /// The file.
         file: PathBuf,
@@ -95,6 +96,26 @@ impl posestreamer_hal::Error for SeqError {
             _ => posestreamer_hal::ErrorKind::Corrupt,
         }
     }
+}
+
+/// `:LINE` for a known line, nothing for 0 (unknown).
+fn at_line(line: usize) -> String {
+    if line == 0 {
+        String::new()
+    } else {
+        format!(":{line}")
+    }
+}
+
+/// The 1-based line of `text` that sets `key` (`key = ...`), 0 when none does.
+fn key_line(text: &str, key: &str) -> usize {
+    text.lines()
+        .position(|l| {
+            l.trim_start()
+                .strip_prefix(key)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
+        })
+        .map_or(0, |i| i + 1)
 }
 
 fn io_err(file: &Path) -> impl FnOnce(std::io::Error) -> SeqError + '_ {
@@ -373,9 +394,10 @@ pub struct SequenceDir {
     calib: StereoCalib,
 }
 
-fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, SeqError> {
+/// Reads and parses a TOML file; returns its text too, for the lines of later checks.
+fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<(T, String), SeqError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    toml::from_str(&text).map_err(|e| {
+    let value = toml::from_str(&text).map_err(|e| {
         let line = e.span().map_or(0, |s| {
             text[..s.start.min(text.len())].matches('\n').count() + 1
         });
@@ -384,7 +406,8 @@ fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, SeqError>
             line,
             message: e.message().trim().to_string(),
         }
-    })
+    })?;
+    Ok((value, text))
 }
 
 impl SequenceDir {
@@ -392,15 +415,21 @@ impl SequenceDir {
     pub fn open(root: &Path) -> Result<Self, SeqError> {
         let seq_path = root.join(names::SEQUENCE);
         let info = if seq_path.exists() {
-            read_toml(&seq_path)?
+            read_toml(&seq_path)?.0
         } else {
             SequenceInfo::default()
         };
         let calib_path = root.join(names::CALIB);
-        let calib: StereoCalib = read_toml::<CalibFile>(&calib_path)?.into();
+        let (calib, text) = read_toml::<CalibFile>(&calib_path)?;
+        let calib = StereoCalib::from(calib);
         calib.validate().map_err(|e| SeqError::Parse {
             file: calib_path.clone(),
-            line: 0,
+            line: match e {
+                CalibError::Invalid { field, .. } => key_line(&text, field),
+                CalibError::EmptyImage => {
+                    key_line(&text, if calib.width == 0 { "width" } else { "height" })
+                }
+            },
             message: e.to_string(),
         })?;
         Ok(Self {
