@@ -261,6 +261,37 @@ fn a_corrupt_event_file_stops_tracking_with_its_line_and_keeps_the_poses_before_
         last <= bad_t_us + 2_000,
         "a pose at {last} µs, after the damage at {bad_t_us} µs"
     );
+
+    // The live job replaying the same directory ends the same way, after its summary.
+    let board = format!(
+        "{}/firmware-config/boards/sim-default.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let profile = std::fs::read_to_string(board)
+        .unwrap()
+        .replacen("source = \"sim\"", "source = \"replay\"", 1)
+        .replacen(
+            "replay_path = \"\"",
+            &format!("replay_path = {:?}", s(&seq)),
+            1,
+        );
+    let replay = dir.join("replay.toml");
+    std::fs::write(&replay, profile).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
+        .args(["run", "--fast", "--config", s(&replay), "--output"])
+        .arg("udp://127.0.0.1:9")
+        .output()
+        .unwrap();
+    assert!(
+        !out.status.success(),
+        "the live job accepted a corrupt file"
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("run summary"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&expected),
+        "expected {expected:?} in {stderr:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

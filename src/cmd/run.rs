@@ -85,6 +85,7 @@ pub fn run(args: RunArgs) -> Result<(), CmdError> {
                 sink,
                 Some(&truth),
                 Symmetry::Cube,
+                None,
                 &args,
                 &name,
             )
@@ -95,7 +96,17 @@ pub fn run(args: RunArgs) -> Result<(), CmdError> {
             let tracker = build_tracker(config, seq.calib, &seq.mesh, seq.symmetry)?;
             let runner = Runner::new(seq.frames, seq.left, seq.right, window_us, max_events, 0)
                 .with_end(end_us);
-            live(runner, tracker, sink, None, seq.symmetry, &args, &name)
+            let files = seq.event_files;
+            live(
+                runner,
+                tracker,
+                sink,
+                None,
+                seq.symmetry,
+                Some(&files),
+                &args,
+                &name,
+            )
         }
         SensorSource::Device => Err(format!(
             "{name}: sensors.source = \"device\": this build has no live camera drivers; \
@@ -105,13 +116,16 @@ pub fn run(args: RunArgs) -> Result<(), CmdError> {
     }
 }
 
-/// The live loop: steps, pacing, sink, status line, summary.
+/// The live loop: steps, pacing, sink, status line, summary. A corrupt or truncated input ends it
+/// like the end of the data (summary, sink drained), then fails naming `event_files` when given.
+#[allow(clippy::too_many_arguments)]
 fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
     mut runner: Runner<F, L, R>,
     mut tracker: Tracker,
     mut sink: Option<QueuedSink>,
     truth: Option<&[TimedPose]>,
     symmetry: Symmetry,
+    event_files: Option<&[PathBuf; 2]>,
     args: &RunArgs,
     name: &str,
 ) -> Result<(), CmdError> {
@@ -134,10 +148,16 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
     let mut scored = 0u64;
     let mut pace_behind_us = 0u64;
     let mut stderr = std::io::stderr();
+    let mut stopped = None;
     while !stop.load(Ordering::SeqCst) {
         let t_wall = Instant::now();
-        let Some(out) = runner.step(&mut tracker, &mut clock)? else {
-            break;
+        let out = match runner.step(&mut tracker, &mut clock) {
+            Ok(Some(out)) => out,
+            Ok(None) => break,
+            Err(e) => {
+                stopped = Some(e);
+                break;
+            }
         };
         let s = out.sample;
         if !args.fast {
@@ -249,7 +269,10 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
     if stop.load(Ordering::SeqCst) {
         println!("  stopped by Ctrl-C");
     }
-    Ok(())
+    match stopped {
+        None => Ok(()),
+        Some(e) => Err(track::stopped_early(&e, event_files, runner.now_us()).into()),
+    }
 }
 
 type Simulated = (

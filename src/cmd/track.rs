@@ -181,21 +181,22 @@ pub fn run(args: TrackArgs) -> Result<(), CmdError> {
     );
     match stopped {
         None => Ok(()),
-        Some(e) => Err(stopped_early(&e, &seq.event_files, runner.now_us()).into()),
+        Some(e) => Err(stopped_early(&e, Some(&seq.event_files), runner.now_us()).into()),
     }
 }
 
-/// Why a run stopped before the end of its input, naming the file and the sensor time reached.
-fn stopped_early(e: &RunError, event_files: &[PathBuf; 2], t_us: u64) -> String {
-    let what = match e {
-        RunError::Events { side, message } => {
-            let file = &event_files[usize::from(*side == "right")];
+/// Why a run stopped before the end of its input, naming the event file (when known) and the
+/// sensor time reached; what was tracked before it is kept (written or streamed) by the caller.
+pub(crate) fn stopped_early(e: &RunError, event_files: Option<&[PathBuf; 2]>, t_us: u64) -> String {
+    let what = match (e, event_files) {
+        (RunError::Events { side, message }, Some(files)) => {
+            let file = &files[usize::from(*side == "right")];
             format!("{side} events {}: {message}", file.display())
         }
-        other => other.to_string(),
+        (other, _) => other.to_string(),
     };
     format!(
-        "stopped at {:.3} s of sensor time (the poses before it are written): {what}",
+        "stopped at {:.3} s of sensor time: {what}",
         t_us as f64 * 1e-6
     )
 }
