@@ -182,3 +182,40 @@ fn errors_name_the_file_and_line() {
     );
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// A truncated estimate (the tracker stopped mid-line) is scored over the span its valid poses
+/// cover, and `eval` still fails, naming the line.
+#[test]
+fn a_truncated_estimate_scores_its_valid_poses_and_fails() {
+    let d = dir("cut");
+    write_sequence(&d, "none");
+    let est = std::fs::read_to_string(d.join("est.tum")).unwrap();
+    let mut cut: String = est.lines().take(7).map(|l| format!("{l}\n")).collect();
+    cut.push_str("0.233331 0.03 0");
+    std::fs::write(d.join("est.tum"), cut).unwrap();
+    let json = p(&d, "out.json");
+    let (ok, out, err) = eval(&[
+        "--gt",
+        &p(&d, "gt.tum"),
+        "--est",
+        &p(&d, "est.tum"),
+        "--model",
+        &p(&d, "model.obj"),
+        "--json",
+        &json,
+    ]);
+    assert!(!ok, "a truncated estimate passed: {out}");
+    assert!(
+        err.contains("est.tum:8: expected 8 fields") && err.contains("score the poses before it"),
+        "{err}"
+    );
+    // Frames 0–6 are scored (5 within 0.1·d, 2 at 3 cm); frames 7–9, after the cut, are not.
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let o = &v["at_frames"]["overall"];
+    assert_eq!(o["count"], 7, "{o}");
+    let add = o["add_pct"].as_f64().unwrap();
+    assert!((add - 500.0 / 7.0).abs() < 1e-9, "ADD {add}");
+    assert!(v["input_error"].as_str().unwrap().contains("est.tum:8:"));
+    std::fs::remove_dir_all(&d).unwrap();
+}

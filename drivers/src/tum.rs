@@ -41,20 +41,57 @@ pub enum TumError {
     },
 }
 
+/// What a TUM file holds up to its first bad line: the poses before it, and the error (`None`: the
+/// whole file was read).
+#[derive(Debug)]
+pub struct TumPrefix {
+    /// The valid poses before the error, in file order.
+    pub poses: Vec<TumPose>,
+    /// Why reading stopped early.
+    pub error: Option<TumError>,
+}
+
+impl TumPrefix {
+    /// The poses when the whole file was valid, else the error.
+    pub fn into_result(self) -> Result<Vec<TumPose>, TumError> {
+        match self.error {
+            None => Ok(self.poses),
+            Some(e) => Err(e),
+        }
+    }
+}
+
 /// Reads a whole TUM file (trajectories are small: one line per pose). Lines starting with `#` are skipped.
 /// Times must not decrease; quaternions are normalised and must not be zero.
 pub fn read_tum(path: &Path) -> Result<Vec<TumPose>, TumError> {
+    read_tum_prefix(path).into_result()
+}
+
+/// [`read_tum`] that keeps the valid poses before a corrupt or truncated line.
+pub fn read_tum_prefix(path: &Path) -> TumPrefix {
     let file = path.display().to_string();
-    let f = std::fs::File::open(path).map_err(|source| TumError::Io {
-        file: file.clone(),
-        source,
-    })?;
-    parse_tum(std::io::BufReader::new(f), &file)
+    match std::fs::File::open(path) {
+        Ok(f) => parse_tum_prefix(std::io::BufReader::new(f), &file),
+        Err(source) => TumPrefix {
+            poses: Vec::new(),
+            error: Some(TumError::Io { file, source }),
+        },
+    }
 }
 
 /// Parses TUM text from any reader; `file` names it in errors.
 pub fn parse_tum(input: impl BufRead, file: &str) -> Result<Vec<TumPose>, TumError> {
-    let mut out: Vec<TumPose> = Vec::new();
+    parse_tum_prefix(input, file).into_result()
+}
+
+/// [`parse_tum`] that keeps the valid poses before a corrupt or truncated line.
+pub fn parse_tum_prefix(input: impl BufRead, file: &str) -> TumPrefix {
+    let mut poses = Vec::new();
+    let error = parse_into(input, file, &mut poses).err();
+    TumPrefix { poses, error }
+}
+
+fn parse_into(input: impl BufRead, file: &str, out: &mut Vec<TumPose>) -> Result<(), TumError> {
     for (i, line) in input.lines().enumerate() {
         let line = line.map_err(|source| TumError::Io {
             file: file.into(),
@@ -102,7 +139,7 @@ pub fn parse_tum(input: impl BufRead, file: &str) -> Result<Vec<TumPose>, TumErr
             orientation_wxyz: [v[6] / n, v[3] / n, v[4] / n, v[5] / n],
         });
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Writes poses as TUM text (9 significant decimals for metres and quaternions).
@@ -165,5 +202,18 @@ mod test {
         assert!(e.to_string().starts_with("g.tum:1: non-finite"));
         assert!(parse_tum(&b"1.0 0 0 0 0 0 0\n"[..], "g.tum").is_err());
         assert!(parse_tum(&b"1.0 0 0 0 0 0 0 0\n"[..], "g.tum").is_err());
+    }
+
+    #[test]
+    fn a_truncated_file_keeps_the_poses_before_the_cut() {
+        let text =
+            b"# t tx ty tz qx qy qz qw\n0.001 0 0 0.5 0 0 0 1\n0.002 0 0 0.6 0 0 0 1\n0.003 0 0";
+        let p = parse_tum_prefix(&text[..], "cut.tum");
+        let t: Vec<u64> = p.poses.iter().map(|q| q.t_us).collect();
+        assert_eq!(t, [1000, 2000]);
+        assert_eq!(
+            p.error.map(|e| e.to_string()).as_deref(),
+            Some("cut.tum:4: expected 8 fields `t tx ty tz qx qy qz qw`, found 3")
+        );
     }
 }

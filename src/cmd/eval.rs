@@ -7,7 +7,7 @@ use super::CmdError;
 use crate::metrics::{score_all, score_at_frames, EvalInput, EvalReport, Model, TimedPose};
 use crate::report::table::eval_table;
 use posestreamer_drivers::mesh::{load_mesh, MeshData, MeshError};
-use posestreamer_drivers::tum::read_tum;
+use posestreamer_drivers::tum::{read_tum_prefix, TumError};
 use posestreamer_hal::StereoCalib;
 use posestreamer_tracker::symmetry::Symmetry;
 
@@ -95,14 +95,14 @@ pub enum EvalError {
 /// Runs `posestreamer eval`.
 pub fn run(args: EvalArgs) -> Result<(), CmdError> {
     let seq_dir = args.gt.parent().map(Path::to_path_buf).unwrap_or_default();
-    let gt: Vec<TimedPose> = read_tum(&args.gt)?
-        .iter()
-        .map(TimedPose::from_tum)
-        .collect();
-    let est: Vec<TimedPose> = read_tum(&args.est)?
-        .iter()
-        .map(TimedPose::from_tum)
-        .collect();
+    let (mut gt, gt_cut) = read_trajectory(&args.gt)?;
+    let (est, est_cut) = read_trajectory(&args.est)?;
+    // A cut estimate is scored over the span it covers: later instants would be scored with its
+    // last pose, as if the tracker had stopped there.
+    if est_cut.is_some() {
+        let end_us = est.last().map_or(0, |p| p.t_us);
+        gt.retain(|g| g.t_us <= end_us);
+    }
     let mesh = load_model(&args.model)?;
     let model = Model::from_mesh(&mesh.positions, &mesh.triangles)
         .map_err(|e| format!("{}: {e}", args.model.display()))?;
@@ -174,8 +174,14 @@ pub fn run(args: EvalArgs) -> Result<(), CmdError> {
     if let Some(r) = &all {
         print_report("Every emitted pose (interpolated truth)", r);
     }
+    // Why the scores cover only part of the input (a corrupt or truncated file), for the JSON.
+    let input_error = gt_cut
+        .as_ref()
+        .or(est_cut.as_ref())
+        .map(ToString::to_string);
     if let Some(path) = &args.json {
         let json = serde_json::json!({
+            "input_error": input_error,
             "gt": args.gt.display().to_string(),
             "est": args.est.display().to_string(),
             "model": args.model.display().to_string(),
@@ -189,7 +195,28 @@ pub fn run(args: EvalArgs) -> Result<(), CmdError> {
         })?;
         println!("wrote {}", path.display());
     }
-    Ok(())
+    match (gt_cut, est_cut) {
+        (None, None) => Ok(()),
+        (Some(e), _) | (None, Some(e)) => Err(format!(
+            "{e} (the metrics above score the poses before it{})",
+            if gt.is_empty() {
+                "; no truth was left"
+            } else {
+                ""
+            }
+        )
+        .into()),
+    }
+}
+
+/// A trajectory's valid poses and, when it is corrupt or truncated after at least one pose, the
+/// error that cut it; a file without a single valid pose is an error.
+fn read_trajectory(path: &Path) -> Result<(Vec<TimedPose>, Option<TumError>), CmdError> {
+    let read = read_tum_prefix(path);
+    match read.error {
+        Some(e) if read.poses.is_empty() => Err(e.into()),
+        error => Ok((read.poses.iter().map(TimedPose::from_tum).collect(), error)),
+    }
 }
 
 fn print_report(title: &str, r: &EvalReport) {
