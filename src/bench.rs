@@ -112,6 +112,9 @@ pub struct RunResult {
     /// Per-step total durations of tracking steps (flagged tracking: initialisation and lost /
     /// searching steps excluded), µs.
     pub step_us: Vec<u32>,
+    /// Per tracking step (as `step_us`): whether it was fed an RGB pair, the steps that carry the
+    /// frame work (pyramids, frame edges) on top of the event window's.
+    pub step_had_pair: Vec<bool>,
     /// Durations of the initialisation steps, µs.
     pub init_us: Vec<u32>,
     /// Durations of the lost (searching) steps that did not initialise, µs.
@@ -169,8 +172,12 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
         Vec::new(),
         Vec::new(),
     );
+    let mut step_had_pair = Vec::new();
     let mut busy_us = 0u64;
+    let mut pairs = 0;
     while let Some(out) = runner.step(&mut tracker, &mut clock)? {
+        let had_pair = runner.stats().frames > pairs;
+        pairs = runner.stats().frames;
         busy_us += u64::from(out.timing.step_us);
         stage_us.push(out.timing.stage_us);
         all_us.push(out.timing.step_us);
@@ -180,6 +187,7 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
             lost_us.push(out.timing.step_us);
         } else {
             step_us.push(out.timing.step_us);
+            step_had_pair.push(had_pair);
         }
         if !out.sample.flags.contains(PoseFlags::LOST) {
             estimates.push(TimedPose {
@@ -206,6 +214,7 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
         track_s: busy_us as f64 * 1e-6,
         stage_us,
         step_us,
+        step_had_pair,
         init_us,
         lost_us,
         all_us,

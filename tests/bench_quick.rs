@@ -32,6 +32,26 @@ fn quick_bench_meets_its_floors() {
         steps >= 50.0,
         "{steps:.0} steps/s below the 50 steps/s floor"
     );
+    // The tracking steps split into those fed an RGB pair (1 s at 30 Hz: at most 30, one of
+    // them the initialisation's) and the events-only ones.
+    let stage_steps = |name: &str| {
+        json["runtime"]["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["stage"] == name)
+            .unwrap_or_else(|| panic!("no runtime row {name:?}"))["steps"]
+            .as_u64()
+            .unwrap()
+    };
+    let tracking = stage_steps("step (tracking)");
+    let with_pair = stage_steps("step (tracking, with an RGB pair)");
+    let events_only = stage_steps("step (tracking, events only)");
+    assert_eq!(with_pair + events_only, tracking);
+    assert!(
+        (20..=30).contains(&with_pair),
+        "{with_pair} tracking steps with an RGB pair in 1 s of 30 Hz frames"
+    );
     // The report has every table the quick run promises, and the plots are real PNGs.
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
     for needle in [

@@ -135,12 +135,14 @@ fn ablation_tables_have_the_paper_rows() {
         stages: vec![
             StageTiming {
                 stage: "m3d".into(),
+                steps: 40,
                 p50_us: 200.0,
                 p99_us: 260.0,
                 max_us: 400.0,
             },
             StageTiming {
                 stage: "step".into(),
+                steps: 40,
                 p50_us: 500.0,
                 p99_us: 700.0,
                 max_us: 900.0,
@@ -150,8 +152,14 @@ fn ablation_tables_have_the_paper_rows() {
         init_ms: 120.5,
     };
     let t = runtime(&rt);
-    assert!(t.contains("| m3d | 200.0 | 260.0 | 400.0 | 1.30 |"), "{t}");
-    assert!(t.contains("| step | 500.0 | 700.0 | 900.0 | 1.40 |"), "{t}");
+    assert!(
+        t.contains("| m3d | 40 | 200.0 | 260.0 | 400.0 | 1.30 |"),
+        "{t}"
+    );
+    assert!(
+        t.contains("| step | 40 | 500.0 | 700.0 | 900.0 | 1.40 |"),
+        "{t}"
+    );
     assert!(
         t.contains("Steps/s (one core): 1900; initialisation: 120.5 ms"),
         "{t}"

@@ -327,7 +327,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         "runtime": {
             "steps_per_s": runtime.steps_per_s,
             "init_ms": runtime.init_ms,
-            "stages": runtime.stages.iter().map(|s| json!({"stage": s.stage, "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})).collect::<Vec<_>>(),
+            "stages": runtime.stages.iter().map(|s| json!({"stage": s.stage, "steps": s.steps, "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})).collect::<Vec<_>>(),
             "per_sequence": per_scene.iter().map(|s| json!({"sequence": s.sequence, "steps_per_s": s.steps_per_s, "p50_us": s.p50_us, "p99_us": s.p99_us})).collect::<Vec<_>>(),
             "timing_runs": args.timing_runs,
             "budgets_us": {"stages": ours_cfg.budgets.stage_us, "step": ours_cfg.budgets.step_us},
@@ -647,6 +647,7 @@ fn overrun_share<'a>(runs: impl Iterator<Item = &'a RunResult>, b: &Budgets) -> 
 fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runtime {
     let mut per_stage: Vec<Vec<f64>> = vec![Vec::new(); STAGE_COUNT];
     let mut step = Vec::new();
+    let (mut with_pair, mut events_only) = (Vec::new(), Vec::new());
     let mut lost = Vec::new();
     let mut all = Vec::new();
     let mut init = Vec::new();
@@ -658,6 +659,14 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
             }
         }
         step.extend(r.step_us.iter().map(|&v| f64::from(v)));
+        for (&v, &pair) in r.step_us.iter().zip(&r.step_had_pair) {
+            if pair {
+                &mut with_pair
+            } else {
+                &mut events_only
+            }
+            .push(f64::from(v));
+        }
         lost.extend(r.lost_us.iter().map(|&v| f64::from(v)));
         all.extend(r.all_us.iter().map(|&v| f64::from(v)));
         init.extend(r.init_us.iter().map(|&v| f64::from(v)));
@@ -666,6 +675,7 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
     }
     let timing = |stage: &str, v: &[f64]| table::StageTiming {
         stage: stage.into(),
+        steps: v.len(),
         p50_us: table::percentile(v, 50.0),
         p99_us: table::percentile(v, 99.0),
         max_us: v.iter().copied().fold(f64::NAN, f64::max),
@@ -676,6 +686,8 @@ fn runtime_summary<'a>(runs: impl Iterator<Item = &'a RunResult>) -> table::Runt
         .map(|(n, v)| timing(n, v))
         .collect();
     stages.push(timing("step (tracking)", &step));
+    stages.push(timing("step (tracking, with an RGB pair)", &with_pair));
+    stages.push(timing("step (tracking, events only)", &events_only));
     stages.push(timing("step (lost, searching)", &lost));
     stages.push(timing("step (all, init included)", &all));
     table::Runtime {

@@ -285,6 +285,8 @@ pub fn rpf_distribution_ablation(rows: &[RpfDistributionRow]) -> String {
 pub struct StageTiming {
     /// Stage name (`events`, `m3d`, `amq`, `rpf`, `step`).
     pub stage: String,
+    /// Steps measured.
+    pub steps: usize,
     /// Median, µs.
     pub p50_us: f64,
     /// 99th percentile, µs.
@@ -304,12 +306,13 @@ pub struct Runtime {
     pub init_ms: f64,
 }
 
-/// The runtime table: per-stage p50 / p99 / max µs, then steps/s and initialisation time.
+/// The runtime table: per-stage steps, p50 / p99 / max µs, then steps/s and initialisation time.
 pub fn runtime(r: &Runtime) -> String {
-    let mut s = header(&["Stage", "p50 µs", "p99 µs", "max µs", "p99 / p50"]);
+    let mut s = header(&["Stage", "steps", "p50 µs", "p99 µs", "max µs", "p99 / p50"]);
     for t in &r.stages {
         s.push_str(&row(&[
             t.stage.clone(),
+            t.steps.to_string(),
             num(t.p50_us, 1),
             num(t.p99_us, 1),
             num(t.max_us, 1),
