@@ -216,6 +216,8 @@ fn a_truncated_estimate_scores_its_valid_poses_and_fails() {
     assert_eq!(o["count"], 7, "{o}");
     let add = o["add_pct"].as_f64().unwrap();
     assert!((add - 500.0 / 7.0).abs() < 1e-9, "ADD {add}");
-    assert!(v["input_error"].as_str().unwrap().contains("est.tum:8:"));
+    let cuts = v["input_errors"].as_array().unwrap();
+    assert_eq!(cuts.len(), 1);
+    assert!(cuts[0].as_str().unwrap().contains("est.tum:8:"), "{cuts:?}");
     std::fs::remove_dir_all(&d).unwrap();
 }

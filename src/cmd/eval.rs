@@ -174,14 +174,15 @@ pub fn run(args: EvalArgs) -> Result<(), CmdError> {
     if let Some(r) = &all {
         print_report("Every emitted pose (interpolated truth)", r);
     }
-    // Why the scores cover only part of the input (a corrupt or truncated file), for the JSON.
-    let input_error = gt_cut
-        .as_ref()
-        .or(est_cut.as_ref())
-        .map(ToString::to_string);
+    // Why the scores cover only part of the input (a corrupt or truncated file).
+    let cuts: Vec<String> = [gt_cut, est_cut]
+        .iter()
+        .flatten()
+        .map(ToString::to_string)
+        .collect();
     if let Some(path) = &args.json {
         let json = serde_json::json!({
-            "input_error": input_error,
+            "input_errors": cuts,
             "gt": args.gt.display().to_string(),
             "est": args.est.display().to_string(),
             "model": args.model.display().to_string(),
@@ -195,18 +196,19 @@ pub fn run(args: EvalArgs) -> Result<(), CmdError> {
         })?;
         println!("wrote {}", path.display());
     }
-    match (gt_cut, est_cut) {
-        (None, None) => Ok(()),
-        (Some(e), _) | (None, Some(e)) => Err(format!(
-            "{e} (the metrics above score the poses before it{})",
-            if gt.is_empty() {
-                "; no truth was left"
-            } else {
-                ""
-            }
-        )
-        .into()),
+    if cuts.is_empty() {
+        return Ok(());
     }
+    Err(format!(
+        "{} (the metrics above score the poses before it{})",
+        cuts.join("; "),
+        if gt.is_empty() {
+            "; no truth was left"
+        } else {
+            ""
+        }
+    )
+    .into())
 }
 
 /// A trajectory's valid poses and, when it is corrupt or truncated after at least one pose, the
