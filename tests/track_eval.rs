@@ -23,20 +23,39 @@ fn posestreamer(args: &[&str]) -> std::process::Output {
     out
 }
 
-/// Simulates a sequence with the `sim` options `sim_args` into a fresh `name` directory and tracks
-/// it with its truth hidden (the tracker must not need it). Returns (directory, sequence, estimate,
-/// `track`'s output).
-fn sim_then_track_blind(
-    name: &str,
-    sim_args: &[&str],
-) -> (PathBuf, PathBuf, PathBuf, std::process::Output) {
+/// Runs `posestreamer args` expecting it to fail; returns its (stdout, stderr).
+fn posestreamer_fails(args: &[&str]) -> (String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "posestreamer {args:?} succeeded");
+    (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Simulates a sequence with the `sim` options `sim_args` into a fresh `name` directory. Returns
+/// (directory, sequence).
+fn simulate(name: &str, sim_args: &[&str]) -> (PathBuf, PathBuf) {
     let dir = std::env::temp_dir().join(format!("posestreamer-{name}-{}", std::process::id()));
     let seq = dir.join("seq");
-    let est = dir.join("est.tum");
     let mut args = vec!["sim"];
     args.extend_from_slice(sim_args);
     args.extend(["--quiet", "--out", s(&seq)]);
     posestreamer(&args);
+    (dir, seq)
+}
+
+/// [`simulate`], then tracks the sequence with its truth hidden (the tracker must not need it).
+/// Returns (directory, sequence, estimate, `track`'s output).
+fn sim_then_track_blind(
+    name: &str,
+    sim_args: &[&str],
+) -> (PathBuf, PathBuf, PathBuf, std::process::Output) {
+    let (dir, seq) = simulate(name, sim_args);
+    let est = dir.join("est.tum");
     let gt = seq.join("gt.tum");
     let hidden = dir.join("gt.hidden");
     std::fs::rename(&gt, &hidden).unwrap();
@@ -205,20 +224,10 @@ fn a_flipped_start_is_turned_back_at_initialisation() {
 /// and the line; the poses tracked before it are written, none after it.
 #[test]
 fn a_corrupt_event_file_stops_tracking_with_its_line_and_keeps_the_poses_before_it() {
-    let dir = std::env::temp_dir().join(format!("posestreamer-corrupt-{}", std::process::id()));
-    let seq = dir.join("seq");
-    posestreamer(&[
-        "sim",
-        "--scene",
-        "a",
-        "--seconds",
-        "0.3",
-        "--seed",
-        "3",
-        "--quiet",
-        "--out",
-        s(&seq),
-    ]);
+    let (dir, seq) = simulate(
+        "corrupt",
+        &["--scene", "a", "--seconds", "0.3", "--seed", "3"],
+    );
     let events = seq.join("right/events.txt");
     let text = std::fs::read_to_string(&events).unwrap();
     let mut lines: Vec<&str> = text.lines().collect();
@@ -232,19 +241,14 @@ fn a_corrupt_event_file_stops_tracking_with_its_line_and_keeps_the_poses_before_
         * 1e6) as u64;
     lines[bad] = "0.1 not an event";
     std::fs::write(&events, lines.join("\n") + "\n").unwrap();
-
-    let est = dir.join("est.tum");
-    let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
-        .args(["track", s(&seq), "--out", s(&est)])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "a corrupt file was accepted");
     let expected = format!(
         "{}: corrupt event data at line {}",
         events.display(),
         bad + 1
     );
+
+    let est = dir.join("est.tum");
+    let (_, stderr) = posestreamer_fails(&["track", s(&seq), "--out", s(&est)]);
     assert!(
         stderr.contains(&expected),
         "expected {expected:?} in {stderr:?}"
@@ -277,17 +281,15 @@ fn a_corrupt_event_file_stops_tracking_with_its_line_and_keeps_the_poses_before_
         );
     let replay = dir.join("replay.toml");
     std::fs::write(&replay, profile).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
-        .args(["run", "--fast", "--config", s(&replay), "--output"])
-        .arg("udp://127.0.0.1:9")
-        .output()
-        .unwrap();
-    assert!(
-        !out.status.success(),
-        "the live job accepted a corrupt file"
-    );
-    assert!(String::from_utf8_lossy(&out.stdout).contains("run summary"));
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let (stdout, stderr) = posestreamer_fails(&[
+        "run",
+        "--fast",
+        "--config",
+        s(&replay),
+        "--output",
+        "udp://127.0.0.1:9",
+    ]);
+    assert!(stdout.contains("run summary"), "{stdout}");
     assert!(
         stderr.contains(&expected),
         "expected {expected:?} in {stderr:?}"
@@ -298,40 +300,19 @@ fn a_corrupt_event_file_stops_tracking_with_its_line_and_keeps_the_poses_before_
 /// An invalid calibration value is reported with its file, line and value.
 #[test]
 fn an_invalid_calibration_names_its_line() {
-    let dir = std::env::temp_dir().join(format!("posestreamer-calib-{}", std::process::id()));
-    let seq = dir.join("seq");
-    posestreamer(&[
-        "sim",
-        "--scene",
-        "a",
-        "--seconds",
-        "0.05",
-        "--seed",
-        "1",
-        "--quiet",
-        "--out",
-        s(&seq),
-    ]);
+    let (dir, seq) = simulate(
+        "calib",
+        &["--scene", "a", "--seconds", "0.05", "--seed", "1"],
+    );
     let calib = seq.join("calib.toml");
     let text = std::fs::read_to_string(&calib).unwrap();
     let line = text.lines().position(|l| l.starts_with("fy")).unwrap() + 1;
-    let text: Vec<String> = text
+    let text: Vec<&str> = text
         .lines()
-        .map(|l| {
-            if l.starts_with("fy") {
-                "fy = -2.5".into()
-            } else {
-                l.to_string()
-            }
-        })
+        .map(|l| if l.starts_with("fy") { "fy = -2.5" } else { l })
         .collect();
     std::fs::write(&calib, text.join("\n")).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_posestreamer"))
-        .args(["track", s(&seq), "--out", s(&dir.join("est.tum"))])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let (_, stderr) = posestreamer_fails(&["track", s(&seq), "--out", s(&dir.join("est.tum"))]);
     let expected = format!(
         "{}:{line}: calibration fy = -2.5 is invalid",
         calib.display()
