@@ -6,6 +6,7 @@
 //! counts the rest as dropped (the tracker subsamples beyond its own cap anyway), so nothing is lost
 //! silently.
 
+use posestreamer_drivers::seq::Side;
 use posestreamer_hal::{
     Clock, Event, EventSource, FrameMeta, ImageFrame, StereoFrameSource, StereoMeta,
 };
@@ -21,10 +22,10 @@ pub enum RunError {
     #[error("frames: {0}")]
     Frames(String),
     /// An event source failed.
-    #[error("{side} events: {message}")]
+    #[error("{} events: {message}", side.dir())]
     Events {
-        /// `left` or `right`.
-        side: &'static str,
+        /// Which camera's.
+        side: Side,
         /// The driver's error.
         message: String,
     },
@@ -163,7 +164,7 @@ where
             let (kept, dl) =
                 read_window(&mut self.left, &mut self.buf_left, &mut self.scratch, until).map_err(
                     |message| RunError::Events {
-                        side: "left",
+                        side: Side::Left,
                         message,
                     },
                 )?;
@@ -175,7 +176,7 @@ where
                 until,
             )
             .map_err(|message| RunError::Events {
-                side: "right",
+                side: Side::Right,
                 message,
             })?;
             nr = kept;

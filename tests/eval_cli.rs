@@ -75,22 +75,20 @@ fn p(d: &Path, f: &str) -> String {
     d.join(f).display().to_string()
 }
 
+/// `eval` of the sequence in `d` (its gt.tum, est.tum and model.obj), with `extra` arguments.
+fn eval_sequence(d: &Path, extra: &[&str]) -> (bool, String, String) {
+    let (gt, est, model) = (p(d, "gt.tum"), p(d, "est.tum"), p(d, "model.obj"));
+    let mut args = vec!["--gt", &gt, "--est", &est, "--model", &model];
+    args.extend_from_slice(extra);
+    eval(&args)
+}
+
 #[test]
 fn prints_the_table_and_writes_json_with_sibling_defaults() {
     let d = dir("ok");
     write_sequence(&d, "none");
     let json = p(&d, "out.json");
-    let (ok, out, err) = eval(&[
-        "--gt",
-        &p(&d, "gt.tum"),
-        "--est",
-        &p(&d, "est.tum"),
-        "--model",
-        &p(&d, "model.obj"),
-        "--json",
-        &json,
-        "--all",
-    ]);
+    let (ok, out, err) = eval_sequence(&d, &["--json", &json, "--all"]);
     assert!(ok, "{err}");
     assert!(out.contains("symmetry none"), "{out}");
     assert!(out.contains("| ADD(S)@0.1d % | 50.0 |"), "{out}");
@@ -107,16 +105,7 @@ fn prints_the_table_and_writes_json_with_sibling_defaults() {
     assert_eq!(v["all"]["overall"]["count"], 10);
     assert_eq!(v["at_frames"]["symmetry"], "none");
     // --symmetry overrides sequence.toml.
-    let (ok, out, _) = eval(&[
-        "--gt",
-        &p(&d, "gt.tum"),
-        "--est",
-        &p(&d, "est.tum"),
-        "--model",
-        &p(&d, "model.obj"),
-        "--symmetry",
-        "cube",
-    ]);
+    let (ok, out, _) = eval_sequence(&d, &["--symmetry", "cube"]);
     assert!(ok);
     assert!(out.contains("symmetry cube"), "{out}");
     std::fs::remove_dir_all(&d).unwrap();
@@ -194,16 +183,7 @@ fn a_truncated_estimate_scores_its_valid_poses_and_fails() {
     cut.push_str("0.233331 0.03 0");
     std::fs::write(d.join("est.tum"), cut).unwrap();
     let json = p(&d, "out.json");
-    let (ok, out, err) = eval(&[
-        "--gt",
-        &p(&d, "gt.tum"),
-        "--est",
-        &p(&d, "est.tum"),
-        "--model",
-        &p(&d, "model.obj"),
-        "--json",
-        &json,
-    ]);
+    let (ok, out, err) = eval_sequence(&d, &["--json", &json]);
     assert!(!ok, "a truncated estimate passed: {out}");
     assert!(
         err.contains("est.tum:8: expected 8 fields") && err.contains("score the poses before it"),

@@ -189,9 +189,12 @@ pub fn run(args: TrackArgs) -> Result<(), CmdError> {
 /// sensor time reached; what was tracked before it is kept (written or streamed) by the caller.
 pub(crate) fn stopped_early(e: &RunError, event_files: Option<&[PathBuf; 2]>, t_us: u64) -> String {
     let what = match (e, event_files) {
-        (RunError::Events { side, message }, Some(files)) => {
-            let file = &files[usize::from(*side == "right")];
-            format!("{side} events {}: {message}", file.display())
+        (RunError::Events { side, message }, Some([left, right])) => {
+            let file = match side {
+                Side::Left => left,
+                Side::Right => right,
+            };
+            format!("{} events {}: {message}", side.dir(), file.display())
         }
         (other, _) => other.to_string(),
     };
