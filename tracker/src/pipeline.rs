@@ -56,7 +56,8 @@
 //! search's candidates. A step whose observation is too sparse to refine, over the image
 //! ([`MIN_EVENT_PIXELS`]) or around the predicted object
 //! ([`MIN_OBJECT_EVENT_PIXELS_PER_CIRCUMFERENCE_PX`]), holds the prediction, the measured motion
-//! fading by [`HOLD_MOTION_DECAY`] per held step.
+//! fading by [`HOLD_MOTION_DECAY`] per held step. The prediction carries the translation velocity
+//! smoothed over refined steps ([`VELOCITY_GAIN`]), the rotation rate the AMQ history's mean turn.
 //!
 //! The paper's Baseline is a configuration ([`Modules::BASELINE`]): RGB frames only, no events, no M3D,
 //! no AMQ, no ray hypotheses — frame-to-frame refinement from the last pose (it is still initialised
@@ -334,6 +335,23 @@ pub const INIT_MIN_PROJECTED_TRUNCATIONS: f64 = 2.0;
 
 /// Share of the translation velocity and rotation rate a held step (no refinement) keeps.
 pub const HOLD_MOTION_DECAY: f64 = 0.5;
+
+/// Share of a refined step's measured displacement that goes into the translation velocity; the
+/// rest is the velocity before (exponential smoothing, about two steps of memory).
+///
+/// Why: one step's displacement carries that step's measurement error whole, and the depth, which
+/// the left eye reads from the object's apparent size, is off by up to a centimetre from one window
+/// to the next. Taken as the velocity, that error went into the next prediction and the next
+/// refinement started there; on the pendulum scene, a run of such steps carried a still cube
+/// from 0.47 to 0.65 m deep in 80 ms. At 0.5 the error carried over is halved; a change of speed
+/// is followed within a few 2 ms steps. Measured on two sets of 40 three-second sequences (cube,
+/// L-block and wedge on scenes a and b): ADD(S) 90.92 → 91.19 % and 90.47 → 90.92 %, Switch
+/// 168 → 183 and 208 → 166, the Extreme bin +0.9 and +1.1 points, Faster +0.3 and +0.7; 40 scene
+/// c sequences: no change (−3.1, 0.0 and +1.0 points on sets of 8, 8 and 24). The same rule
+/// rounded otherwise (`v·(1 − g) + m·g`) measured +0.7 and +0.6 points: gains of that size are
+/// near this comparison's noise, only their sign on both sets and in the fast bins counts. A gain
+/// of 0.25 gained less on the second set.
+pub const VELOCITY_GAIN: f64 = 0.5;
 
 /// For this many steps after a loss (0.25 s at 2 ms), a step without M3D's centre re-initialises
 /// at the last tracked centre.
@@ -1100,7 +1118,8 @@ impl Tracker {
             });
             if refined_before {
                 self.rate = r.pose.rotation * self.pose.rotation.inverse();
-                self.velocity = r.pose.translation.vector - self.pose.translation.vector;
+                let measured = r.pose.translation.vector - self.pose.translation.vector;
+                self.velocity += (measured - self.velocity) * VELOCITY_GAIN;
             } else {
                 self.rate = UnitQuaternion::identity();
                 self.velocity = Vector3::zeros();
@@ -1354,6 +1373,32 @@ mod test {
         };
         t.update_track(&r, true, None);
         t.state == TrackState::Tracking
+    }
+
+    #[test]
+    fn the_velocity_follows_a_steady_motion_and_halves_a_one_step_error() {
+        let mesh = Mesh::cube(0.057);
+        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+        t.state = TrackState::Tracking;
+        t.pose = Isometry3::translation(0.0, 0.0, 0.45);
+        let refine_to = |t: &mut Tracker, c: Vector3<f64>| {
+            let r = hold(c, t.pose.rotation);
+            t.update_track(&r, true, None);
+        };
+        // 1 m/s sideways: 2 mm per step.
+        let step = Vector3::new(0.002, 0.0, 0.0);
+        for _ in 0..30 {
+            let next = t.pose.translation.vector + step;
+            refine_to(&mut t, next);
+        }
+        assert!((t.velocity - step).norm() < 1e-9, "{:?}", t.velocity);
+        // One step measured 1 cm too deep, then the motion as before: the prediction after the
+        // wrong step is off by half of it along the depth, not all of it.
+        let true_next = t.pose.translation.vector + step;
+        refine_to(&mut t, true_next + Vector3::new(0.0, 0.0, 0.01));
+        let predicted = t.pose.translation.vector + t.velocity;
+        let carried = predicted.z - (true_next.z + 0.01);
+        assert!((carried - 0.005).abs() < 1e-9, "{carried} m");
     }
 
     #[test]
