@@ -886,12 +886,8 @@ impl Tracker {
                     // cube's 2 × 2 sticker block at 1.5 × the depth fits its edges about as well
                     // as the whole cube), which the right eye's disparity rules out.
                     let ray_wins = ray.valid
-                        && if have_right {
-                            ray.score - self.right_eye_cost(&ray.pose)
-                                > track.score - self.right_eye_cost(&track.pose)
-                        } else {
-                            ray.score > track.score
-                        };
+                        && self.judged_score(&ray, have_right)
+                            > self.judged_score(&track, have_right);
                     if ray_wins {
                         ray
                     } else {
@@ -1134,24 +1130,48 @@ impl Tracker {
         self.pose = r.pose;
     }
 
+    /// A refined pose's score as both eyes judge it: the left eye's score less the right eye's
+    /// cost ([`Tracker::right_eye_cost`]) when the right eye is observed, else the score alone.
+    /// From one eye, a wrong scale (a Rubik's cube's 2 × 2 sticker block at 1.5 × the depth) or
+    /// a near-symmetric object turned about a principal axis fits the edges about as well; from
+    /// 0.1 m to the side it does not.
+    fn judged_score(&mut self, r: &RpfResult, have_right: bool) -> f64 {
+        if have_right {
+            r.score - self.right_eye_cost(&r.pose)
+        } else {
+            r.score
+        }
+    }
+
     /// One challenger for the refined `r`: the grid scan's best turn when a pass ends, else the next
     /// principal turn, refined in the region the refinement from the prediction aimed at (the
-    /// challenger shares its centre). A winner replaces `r`; returns its object-frame turn.
+    /// challenger shares its centre). It replaces `r` when both eyes judge it better by
+    /// [`TrackerConfig::challenge_margin_px`] ([`Tracker::judged_score`]); returns its object-frame
+    /// turn then.
+    ///
+    /// Judged by the left eye's score alone, as before, ADD(S) on 40 scene c sequences measured
+    /// 2.0 points lower (+3.8, +1.5 and +1.6 points on sets of 8, 8 and 24 for both eyes); the
+    /// cube, L-block and wedge on scenes a and b were unchanged (+0.1 and −0.1 on two sets of 40).
     fn challenge(&mut self, r: &mut RpfResult, have_right: bool) -> Option<UnitQuaternion<f64>> {
         let scanned = self.init.scan_turn(&self.obs, &r.pose);
         let turn = scanned.or_else(|| self.challengers.next_turn())?;
-        let margin = self.config.challenge_margin_px;
         let right = have_right.then_some(&self.obs_right);
+        // Every challenger is refined; the judging is done here, with both eyes.
         let c = self
             .refine_only
-            .challenge_stereo(&self.obs, right, r, &turn, margin)?;
+            .challenge_stereo(&self.obs, right, r, &turn, f64::NEG_INFINITY)?;
+        let margin = self.config.challenge_margin_px;
+        let wins = self.judged_score(&c, have_right) > self.judged_score(r, have_right) + margin;
+        if !wins {
+            return None;
+        }
         let turned = r.pose.rotation.inverse() * c.pose.rotation;
         *r = c;
         Some(turned)
     }
 
-    /// The best of an initial `pose`'s challengers when one scores better than the pose itself,
-    /// else `None`: every turn is tried at once, with both eyes, where the track tries one per
+    /// The best of an initial `pose`'s challengers when both eyes judge one better than the pose
+    /// itself ([`Tracker::judged_score`]), else `None`: every turn is tried at once, where the track tries one per
     /// step. A near-symmetric object's outline fits the object turned about a principal axis
     /// about as well from one eye, and a track that starts turned keeps its turn until the cycle
     /// reaches the turn that undoes it.
@@ -1170,15 +1190,26 @@ impl Tracker {
         if !start.valid {
             return None;
         }
-        // No track to protect yet: the best score wins, without the tracking challenger's margin
-        // (which kept a flipped L-block start at -2.15 against its true turn's -1.87).
+        // No track to protect yet: the best judged score wins, without the tracking challenger's
+        // margin (which kept a flipped L-block start at -2.15 against its true turn's -1.87).
         let mut best: Option<RpfResult> = None;
-        for turn in self.challengers.turns() {
-            let to_beat = best.map_or(0.0, |b| b.score - start.score);
-            let c = self
-                .refine_only
-                .challenge_stereo(&self.obs, right, &start, turn, to_beat);
-            best = c.or(best);
+        let mut to_beat = self.judged_score(&start, have_right);
+        for k in 0..self.challengers.turns().len() {
+            let turn = self.challengers.turns()[k];
+            let right = have_right.then_some(&self.obs_right);
+            let Some(c) = self.refine_only.challenge_stereo(
+                &self.obs,
+                right,
+                &start,
+                &turn,
+                f64::NEG_INFINITY,
+            ) else {
+                continue;
+            };
+            let judged = self.judged_score(&c, have_right);
+            if judged > to_beat {
+                (to_beat, best) = (judged, Some(c));
+            }
         }
         best.map(|b| b.pose)
     }
