@@ -1171,10 +1171,10 @@ impl Tracker {
     }
 
     /// The best of an initial `pose`'s challengers when both eyes judge one better than the pose
-    /// itself ([`Tracker::judged_score`]), else `None`: every turn is tried at once, where the track tries one per
-    /// step. A near-symmetric object's outline fits the object turned about a principal axis
-    /// about as well from one eye, and a track that starts turned keeps its turn until the cycle
-    /// reaches the turn that undoes it.
+    /// itself ([`Tracker::judged_score`]), else `None`: every turn is tried at once, where the
+    /// track tries one per step. A near-symmetric object's outline fits the object turned about a
+    /// principal axis about as well from one eye, and a track that starts turned keeps its turn
+    /// until the cycle reaches the turn that undoes it.
     fn challenge_start(
         &mut self,
         pose: &Isometry3<f64>,
@@ -1423,8 +1423,8 @@ mod test {
             refine_to(&mut t, next);
         }
         assert!((t.velocity - step).norm() < 1e-9, "{:?}", t.velocity);
-        // One step measured 1 cm too deep, then the motion as before: the prediction after the
-        // wrong step is off by half of it along the depth, not all of it.
+        // One step measured 1 cm too deep: the prediction from it is off by half the error in
+        // depth, where the last step's displacement as the velocity carried all of it.
         let true_next = t.pose.translation.vector + step;
         refine_to(&mut t, true_next + Vector3::new(0.0, 0.0, 0.01));
         let predicted = t.pose.translation.vector + t.velocity;
