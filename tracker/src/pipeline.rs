@@ -1156,10 +1156,9 @@ impl Tracker {
         let scanned = self.init.scan_turn(&self.obs, &r.pose);
         let turn = scanned.or_else(|| self.challengers.next_turn())?;
         let right = have_right.then_some(&self.obs_right);
-        // Every challenger is refined; the judging is done here, with both eyes.
         let c = self
             .refine_only
-            .challenge_stereo(&self.obs, right, r, &turn, f64::NEG_INFINITY)?;
+            .challenge_stereo(&self.obs, right, r, &turn);
         let margin = self.config.challenge_margin_px;
         let wins = self.judged_score(&c, have_right) > self.judged_score(r, have_right) + margin;
         if !wins {
@@ -1197,15 +1196,9 @@ impl Tracker {
         for k in 0..self.challengers.turns().len() {
             let turn = self.challengers.turns()[k];
             let right = have_right.then_some(&self.obs_right);
-            let Some(c) = self.refine_only.challenge_stereo(
-                &self.obs,
-                right,
-                &start,
-                &turn,
-                f64::NEG_INFINITY,
-            ) else {
-                continue;
-            };
+            let c = self
+                .refine_only
+                .challenge_stereo(&self.obs, right, &start, &turn);
             let judged = self.judged_score(&c, have_right);
             if judged > to_beat {
                 (to_beat, best) = (judged, Some(c));
@@ -1392,12 +1385,17 @@ mod test {
             .collect()
     }
 
-    /// A tracking tracker at `pose`, fed one refined result at `next`: is it still tracking?
-    fn tracks_after(pose: Isometry3<f64>, next: Isometry3<f64>) -> bool {
-        let mesh = Mesh::cube(0.057);
-        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+    /// A tracker of the default configuration and a 57 mm cube, tracking at `pose`.
+    fn tracking_at(pose: Isometry3<f64>) -> Tracker {
+        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &Mesh::cube(0.057)).unwrap();
         t.state = TrackState::Tracking;
         t.pose = pose;
+        t
+    }
+
+    /// A tracking tracker at `pose`, fed one refined result at `next`: is it still tracking?
+    fn tracks_after(pose: Isometry3<f64>, next: Isometry3<f64>) -> bool {
+        let mut t = tracking_at(pose);
         let r = RpfResult {
             pose: next,
             ..hold(next.translation.vector, next.rotation)
@@ -1408,10 +1406,7 @@ mod test {
 
     #[test]
     fn the_velocity_follows_a_steady_motion_and_halves_a_one_step_error() {
-        let mesh = Mesh::cube(0.057);
-        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
-        t.state = TrackState::Tracking;
-        t.pose = Isometry3::translation(0.0, 0.0, 0.45);
+        let mut t = tracking_at(Isometry3::translation(0.0, 0.0, 0.45));
         let refine_to = |t: &mut Tracker, c: Vector3<f64>| {
             let r = hold(c, t.pose.rotation);
             t.update_track(&r, true, None);
@@ -1434,10 +1429,7 @@ mod test {
 
     #[test]
     fn held_steps_let_the_motion_fade() {
-        let mesh = Mesh::cube(0.057);
-        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
-        t.state = TrackState::Tracking;
-        t.pose = Isometry3::translation(0.0, 0.0, 0.45);
+        let mut t = tracking_at(Isometry3::translation(0.0, 0.0, 0.45));
         // One noisy step measured 1.3 cm/step in depth and 10°/step about z.
         let v = Vector3::new(0.0, 0.0, 0.013);
         t.velocity = v;

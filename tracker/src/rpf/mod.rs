@@ -382,29 +382,29 @@ impl<S: Scorer> Rpf<S> {
         turn: &UnitQuaternion<f64>,
         margin_px: f64,
     ) -> Option<RpfResult> {
-        self.challenge_stereo(obs, None, result, turn, margin_px)
+        let c = self.challenge_stereo(obs, None, result, turn);
+        (c.score > result.score + margin_px).then_some(c)
     }
 
-    /// [`Rpf::challenge`] with the right camera's observation joining the refinement, as in
-    /// [`Rpf::step_stereo`].
+    /// The challenger of [`Rpf::challenge`], refined with the right camera's observation joining
+    /// the refinement as in [`Rpf::step_stereo`], whatever it scores: the caller judges it (the
+    /// tracker with both eyes, see `Tracker::judged_score`).
     pub fn challenge_stereo(
         &mut self,
         obs: &Observation,
         right: Option<&Observation>,
         result: &RpfResult,
         turn: &UnitQuaternion<f64>,
-        margin_px: f64,
-    ) -> Option<RpfResult> {
+    ) -> RpfResult {
         let start = Isometry3::from_parts(result.pose.translation, result.pose.rotation * turn);
         let refined = self.refine(obs, right, start, self.config.refine_iterations, false);
-        let score = f64::from(self.score_refined(obs, &refined));
-        (score > result.score + margin_px).then_some(RpfResult {
+        RpfResult {
             pose: refined.pose,
-            score,
+            score: f64::from(self.score_refined(obs, &refined)),
             refine_iterations: result.refine_iterations + refined.iterations,
             mean_residual_px: refined.mean_residual_px,
             ..*result
-        })
+        }
     }
 
     /// At most `iterations` refinement steps from `start` (`probe`: distance transform only).
