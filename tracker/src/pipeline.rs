@@ -37,7 +37,8 @@
 //!    over [`crate::init::SCAN_PASS_STEPS`] steps, [`Initialiser::scan_turn`]) when a pass ends, else, for an
 //!    object without symmetry, about one of its principal axes ([`crate::challenge`]), is refined
 //!    in the same region and replaces the pose when it scores better by
-//!    [`TrackerConfig::challenge_margin_px`];
+//!    [`TrackerConfig::challenge_margin_px`] (for an object without symmetry, only when the same
+//!    turn wins again on the next challenged step, see [`Tracker::challenge`]);
 //! 5. the refined rotation goes into the AMQ (turned first with a winning challenger's turn).
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
@@ -409,6 +410,9 @@ pub struct Tracker {
     event_noise_hz: f64,
     /// The turns the tracked pose is challenged with.
     challengers: Challengers,
+    /// A turn that won its challenge once and is tried again on the next challenged step (see
+    /// [`Tracker::challenge`]).
+    pending_turn: Option<UnitQuaternion<f64>>,
     /// Centre proposals from a still RGB pair, while searching.
     proposer: Proposer,
     /// How far the object's centre lies behind its visible surface, metres (M3D's offset).
@@ -483,6 +487,7 @@ impl Tracker {
             init_wait: 0,
             event_noise_hz: 0.0,
             challengers: Challengers::new(mesh),
+            pending_turn: None,
             lost_steps: 0,
             proposer: Proposer::new(ProposalConfig::default(), calib),
             centre_behind_surface_m: m3d_config.centre_depth_offset_m,
@@ -797,6 +802,7 @@ impl Tracker {
                         self.unexplained = 0;
                         self.confidence = 1.0;
                         self.reinit_count += 1;
+                        self.pending_turn = None;
                         initialised = true;
                         flags.insert(PoseFlags::REINITIALISED);
                     }
@@ -1149,12 +1155,29 @@ impl Tracker {
     /// [`TrackerConfig::challenge_margin_px`] ([`Tracker::judged_score`]); returns its object-frame
     /// turn then.
     ///
+    /// For an object without symmetry (one with principal-axis challengers) a win turns nothing
+    /// yet: the same object-frame turn is tried again on the next challenged step, in place of
+    /// the scan's slice or the cycle's next turn, and turns the pose only if it wins again. A
+    /// near-symmetric outline lets a wrong half turn win on one window: on the wedge the Switch
+    /// events were almost all such turns, undone by the turn back 8–40 ms later. Three A/B sets of
+    /// 24 L-block and wedge sequences: ADD(S) +0.61, +0.47 and +0.79 points, Switch at frame times
+    /// 127 → 126, 173 → 140 and 145 → 107 (over every emitted pose 219 → 132, 248 → 140 and
+    /// 234 → 147). The cube's turns (the scan's, none of them a look-alike) still turn at once:
+    /// confirming them too cost scene c 4 points on two sets.
+    ///
     /// Judged by the left eye's score alone, as before, ADD(S) on 40 scene c sequences measured
     /// 2.0 points lower (+3.8, +1.5 and +1.6 points on sets of 8, 8 and 24 for both eyes); the
     /// cube, L-block and wedge on scenes a and b were unchanged (+0.1 and −0.1 on two sets of 40).
     fn challenge(&mut self, r: &mut RpfResult, have_right: bool) -> Option<UnitQuaternion<f64>> {
-        let scanned = self.init.scan_turn(&self.obs, &r.pose);
-        let turn = scanned.or_else(|| self.challengers.next_turn())?;
+        let confirmed = !self.challengers.turns().is_empty();
+        let pending = self.pending_turn.take();
+        let turn = match pending {
+            Some(turn) => turn,
+            None => {
+                let scanned = self.init.scan_turn(&self.obs, &r.pose);
+                scanned.or_else(|| self.challengers.next_turn())?
+            }
+        };
         let right = have_right.then_some(&self.obs_right);
         let c = self
             .refine_only
@@ -1162,6 +1185,10 @@ impl Tracker {
         let margin = self.config.challenge_margin_px;
         let wins = self.judged_score(&c, have_right) > self.judged_score(r, have_right) + margin;
         if !wins {
+            return None;
+        }
+        if confirmed && pending.is_none() {
+            self.pending_turn = Some(turn);
             return None;
         }
         let turned = r.pose.rotation.inverse() * c.pose.rotation;
@@ -1236,6 +1263,7 @@ impl Tracker {
     }
 
     fn lose(&mut self) {
+        self.pending_turn = None;
         self.state = TrackState::Searching;
         self.lost_steps = 0;
         self.init_wait = 0;
@@ -1490,6 +1518,53 @@ mod test {
         let e = group.angle(&pose.rotation, &truth.rotation).to_degrees();
         let et = (pose.translation.vector - truth.translation.vector).norm();
         assert!(e < 2.0 && et < 0.01, "{e}° {et} m");
+    }
+
+    /// An L-block tracker whose track is the truth turned by the inverse of its first challenger
+    /// (a half turn), observing `observed`: the tracker and the refined flipped pose.
+    fn flipped_l_block(observed: &Isometry3<f64>) -> (Tracker, RpfResult, Isometry3<f64>) {
+        let mesh = crate::model::test_meshes::lblock();
+        let truth = crate::rpf::test::true_pose();
+        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+        t.state = TrackState::Tracking;
+        t.obs = crate::rpf::test::synthetic_observation(&mesh, observed);
+        let flipped = truth.rotation * t.challengers.turns()[0].inverse();
+        let r = t
+            .refine_only
+            .step_stereo(&t.obs, None, truth.translation.vector, flipped);
+        assert!(r.valid);
+        (t, r, truth)
+    }
+
+    #[test]
+    fn a_challenger_turns_a_near_symmetric_track_only_when_it_wins_twice_in_a_row() {
+        let truth = crate::rpf::test::true_pose();
+        let (mut t, mut r, _) = flipped_l_block(&truth);
+        let stuck = r.pose.rotation.angle_to(&truth.rotation).to_degrees();
+        assert!(stuck > 150.0, "{stuck}°");
+        // The first win only marks the turn; the second, on the next challenged step, turns.
+        assert_eq!(t.challenge(&mut r, false), None);
+        assert_eq!(t.pending_turn, Some(t.challengers.turns()[0]));
+        assert!(r.pose.rotation.angle_to(&truth.rotation).to_degrees() > 150.0);
+        let turned = t.challenge(&mut r, false);
+        assert!(turned.is_some() && t.pending_turn.is_none());
+        let e = r.pose.rotation.angle_to(&truth.rotation).to_degrees();
+        assert!(e < 2.0, "{e}°");
+
+        // A win the next window does not repeat turns nothing: here the observation changes to
+        // the flipped pose itself, which its turn no longer beats.
+        let (mut t, mut r, _) = flipped_l_block(&truth);
+        assert_eq!(t.challenge(&mut r, false), None);
+        assert!(t.pending_turn.is_some());
+        let at = r.pose;
+        t.obs = crate::rpf::test::synthetic_observation(t.rpf.mesh(), &at);
+        let mut r = t
+            .refine_only
+            .step_stereo(&t.obs, None, at.translation.vector, at.rotation);
+        let before = r.pose;
+        assert_eq!(t.challenge(&mut r, false), None);
+        assert!(t.pending_turn.is_none());
+        assert_eq!(r.pose, before);
     }
 
     #[test]
