@@ -1158,8 +1158,9 @@ impl Tracker {
     /// For an object without symmetry (one with principal-axis challengers) a win turns nothing
     /// yet: the same object-frame turn is tried again on the next challenged step, in place of
     /// the scan's slice or the cycle's next turn, and turns the pose only if it wins again. A
-    /// near-symmetric outline lets a wrong half turn win on one window: on the wedge the Switch
-    /// events were almost all such turns, undone by the turn back 8–40 ms later. Three A/B sets of
+    /// near-symmetric outline lets a wrong half turn win on one window: on six wedge sequences 48 of
+    /// the 58 Switch events (every emitted pose) were such turns, most undone by the turn back
+    /// 8–40 ms later. Three A/B sets of
     /// 24 L-block and wedge sequences: ADD(S) +0.61, +0.47 and +0.79 points, Switch at frame times
     /// 127 → 126, 173 → 140 and 145 → 107 (over every emitted pose 219 → 132, 248 → 140 and
     /// 234 → 147). The cube's turns (the scan's, none of them a look-alike) still turn at once:
@@ -1169,7 +1170,7 @@ impl Tracker {
     /// 2.0 points lower (+3.8, +1.5 and +1.6 points on sets of 8, 8 and 24 for both eyes); the
     /// cube, L-block and wedge on scenes a and b were unchanged (+0.1 and −0.1 on two sets of 40).
     fn challenge(&mut self, r: &mut RpfResult, have_right: bool) -> Option<UnitQuaternion<f64>> {
-        let confirmed = !self.challengers.turns().is_empty();
+        let needs_confirmation = !self.challengers.turns().is_empty();
         let pending = self.pending_turn.take();
         let turn = match pending {
             Some(turn) => turn,
@@ -1187,7 +1188,7 @@ impl Tracker {
         if !wins {
             return None;
         }
-        if confirmed && pending.is_none() {
+        if needs_confirmation && pending.is_none() {
             self.pending_turn = Some(turn);
             return None;
         }
@@ -1522,7 +1523,7 @@ mod test {
 
     /// An L-block tracker whose track is the truth turned by the inverse of its first challenger
     /// (a half turn), observing `observed`: the tracker and the refined flipped pose.
-    fn flipped_l_block(observed: &Isometry3<f64>) -> (Tracker, RpfResult, Isometry3<f64>) {
+    fn flipped_l_block(observed: &Isometry3<f64>) -> (Tracker, RpfResult) {
         let mesh = crate::model::test_meshes::lblock();
         let truth = crate::rpf::test::true_pose();
         let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
@@ -1533,13 +1534,13 @@ mod test {
             .refine_only
             .step_stereo(&t.obs, None, truth.translation.vector, flipped);
         assert!(r.valid);
-        (t, r, truth)
+        (t, r)
     }
 
     #[test]
     fn a_challenger_turns_a_near_symmetric_track_only_when_it_wins_twice_in_a_row() {
         let truth = crate::rpf::test::true_pose();
-        let (mut t, mut r, _) = flipped_l_block(&truth);
+        let (mut t, mut r) = flipped_l_block(&truth);
         let stuck = r.pose.rotation.angle_to(&truth.rotation).to_degrees();
         assert!(stuck > 150.0, "{stuck}°");
         // The first win only marks the turn; the second, on the next challenged step, turns.
@@ -1553,7 +1554,7 @@ mod test {
 
         // A win the next window does not repeat turns nothing: here the observation changes to
         // the flipped pose itself, which its turn no longer beats.
-        let (mut t, mut r, _) = flipped_l_block(&truth);
+        let (mut t, mut r) = flipped_l_block(&truth);
         assert_eq!(t.challenge(&mut r, false), None);
         assert!(t.pending_turn.is_some());
         let at = r.pose;
