@@ -1149,6 +1149,20 @@ impl Tracker {
         }
     }
 
+    /// `r` turned by `turn` (object frame) and refined ([`crate::rpf::Rpf::challenge_stereo`]),
+    /// with its [`Tracker::judged_score`].
+    fn judged_challenger(
+        &mut self,
+        r: &RpfResult,
+        turn: &UnitQuaternion<f64>,
+        have_right: bool,
+    ) -> (RpfResult, f64) {
+        let right = have_right.then_some(&self.obs_right);
+        let c = self.refine_only.challenge_stereo(&self.obs, right, r, turn);
+        let judged = self.judged_score(&c, have_right);
+        (c, judged)
+    }
+
     /// One challenger for the refined `r`: the grid scan's best turn when a pass ends, else the next
     /// principal turn, refined in the region the refinement from the prediction aimed at (the
     /// challenger shares its centre). It replaces `r` when both eyes judge it better by
@@ -1158,12 +1172,11 @@ impl Tracker {
     /// For an object without symmetry (one with principal-axis challengers) a win turns nothing
     /// yet: the same object-frame turn is tried again on the next challenged step, in place of
     /// the scan's slice or the cycle's next turn, and turns the pose only if it wins again. A
-    /// near-symmetric outline lets a wrong half turn win on one window: on six wedge sequences 48 of
-    /// the 58 Switch events (every emitted pose) were such turns, most undone by the turn back
-    /// 8–40 ms later. Three A/B sets of
-    /// 24 L-block and wedge sequences: ADD(S) +0.61, +0.47 and +0.79 points, Switch at frame times
-    /// 127 → 126, 173 → 140 and 145 → 107 (over every emitted pose 219 → 132, 248 → 140 and
-    /// 234 → 147). The cube's turns (the scan's, none of them a look-alike) still turn at once:
+    /// near-symmetric outline lets a wrong half turn win on one window: on six wedge sequences 48
+    /// of the 58 Switch events (every emitted pose) were such turns, most undone by the turn back
+    /// 8–40 ms later. Three A/B sets of 24 L-block and wedge sequences: ADD(S) +0.61, +0.47 and
+    /// +0.79 points, Switch at frame times 127 → 126, 173 → 140 and 145 → 107 (over every emitted
+    /// pose 219 → 132, 248 → 140 and 234 → 147). The cube's turns (the scan's, none of them a look-alike) still turn at once:
     /// confirming them too cost scene c 4 points on two sets.
     ///
     /// Judged by the left eye's score alone, as before, ADD(S) on 40 scene c sequences measured
@@ -1172,19 +1185,12 @@ impl Tracker {
     fn challenge(&mut self, r: &mut RpfResult, have_right: bool) -> Option<UnitQuaternion<f64>> {
         let needs_confirmation = !self.challengers.turns().is_empty();
         let pending = self.pending_turn.take();
-        let turn = match pending {
-            Some(turn) => turn,
-            None => {
-                let scanned = self.init.scan_turn(&self.obs, &r.pose);
-                scanned.or_else(|| self.challengers.next_turn())?
-            }
-        };
-        let right = have_right.then_some(&self.obs_right);
-        let c = self
-            .refine_only
-            .challenge_stereo(&self.obs, right, r, &turn);
+        let turn = pending
+            .or_else(|| self.init.scan_turn(&self.obs, &r.pose))
+            .or_else(|| self.challengers.next_turn())?;
+        let (c, judged) = self.judged_challenger(r, &turn, have_right);
         let margin = self.config.challenge_margin_px;
-        let wins = self.judged_score(&c, have_right) > self.judged_score(r, have_right) + margin;
+        let wins = judged > self.judged_score(r, have_right) + margin;
         if !wins {
             return None;
         }
@@ -1223,11 +1229,7 @@ impl Tracker {
         let mut to_beat = self.judged_score(&start, have_right);
         for k in 0..self.challengers.turns().len() {
             let turn = self.challengers.turns()[k];
-            let right = have_right.then_some(&self.obs_right);
-            let c = self
-                .refine_only
-                .challenge_stereo(&self.obs, right, &start, &turn);
-            let judged = self.judged_score(&c, have_right);
+            let (c, judged) = self.judged_challenger(&start, &turn, have_right);
             if judged > to_beat {
                 (to_beat, best) = (judged, Some(c));
             }

@@ -373,22 +373,20 @@ impl<S: Scorer> Rpf<S> {
     }
 
     /// `result` challenged by the object turned by `turn` (object frame): the turned pose refined
-    /// in the region of the last [`Rpf::step`], which must have been on `obs`. The challenger's
-    /// result when it scores better than `result` by more than `margin_px`, else `None`.
+    /// in the region of the last [`Rpf::step`], which must have been on `obs`, whatever it scores:
+    /// the caller judges it against `result`.
     pub fn challenge(
         &mut self,
         obs: &Observation,
         result: &RpfResult,
         turn: &UnitQuaternion<f64>,
-        margin_px: f64,
-    ) -> Option<RpfResult> {
-        let c = self.challenge_stereo(obs, None, result, turn);
-        (c.score > result.score + margin_px).then_some(c)
+    ) -> RpfResult {
+        self.challenge_stereo(obs, None, result, turn)
     }
 
-    /// The challenger of [`Rpf::challenge`], refined with the right camera's observation joining
-    /// the refinement as in [`Rpf::step_stereo`], whatever it scores: the caller judges it (the
-    /// tracker with both eyes, see `Tracker::judged_score`).
+    /// [`Rpf::challenge`] with the right camera's observation joining the refinement, as in
+    /// [`Rpf::step_stereo`] (the tracker judges the result with both eyes, see
+    /// `Tracker::judged_score`).
     pub fn challenge_stereo(
         &mut self,
         obs: &Observation,

@@ -216,11 +216,12 @@ fn a_challenger_turned_back_recovers_a_flipped_l_block() {
         let stuck = r.pose.rotation.angle_to(&truth.rotation).to_degrees();
         // The turn back wins by more than the margin and lands on the truth.
         let margin = 0.3;
-        let Some(c) = rpf.challenge(&obs, &r, turn, margin) else {
+        let c = rpf.challenge(&obs, &r, turn);
+        let wins = c.score > r.score + margin;
+        if !wins {
             assert!(stuck > 60.0, "turn {k}: refinement alone reached {stuck}°");
             continue;
-        };
-        assert!(c.score > r.score + margin);
+        }
         let e = c.pose.rotation.angle_to(&truth.rotation).to_degrees();
         let et = (c.pose.translation.vector - truth.translation.vector).norm();
         // A winner is nearer the truth; most land on it (the depth from one eye within 1 cm).
@@ -230,7 +231,9 @@ fn a_challenger_turned_back_recovers_a_flipped_l_block() {
         }
         // The truth itself is not beaten by its own turn.
         let t = rpf.step(&obs, truth.translation.vector, truth.rotation);
-        assert_eq!(rpf.challenge(&obs, &t, turn, margin), None, "turn {k}");
+        let own = rpf.challenge(&obs, &t, turn);
+        let beaten = own.score > t.score + margin;
+        assert!(!beaten, "turn {k}");
     }
     // Measured: 4 of 9 (three of them half turns); a third of a turn may leave the refinement
     // short of the truth, or not look different enough to win by the margin.
