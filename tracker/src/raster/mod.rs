@@ -337,6 +337,25 @@ pub struct SilhouetteSegment {
     pub obj: [[f32; 3]; 2],
     /// End points projected, image pixels.
     pub uv: [[f32; 2]; 2],
+    /// `uv[1] − uv[0]`, pixels.
+    pub d: [f32; 2],
+    /// `|d|²`, pixels².
+    pub len2: f32,
+}
+
+/// A visible edge of the current render, clipped to the near plane and projected.
+#[derive(Clone, Copy, Debug)]
+struct VisibleEdge {
+    /// The mesh edge's vertex indices.
+    vertices: [u32; 2],
+    /// End points in the camera frame, metres.
+    cam: [[f32; 3]; 2],
+    /// End points projected, image pixels.
+    uv: [[f32; 2]; 2],
+    /// Where the end points lie on the mesh edge (0 = its first vertex, 1 = its second).
+    ta: (f32, f32),
+    /// True on the silhouette, false on a crease seen from the front.
+    silhouette: bool,
 }
 
 /// What a render computes.
@@ -392,6 +411,8 @@ pub struct Rasterizer {
     samples: Vec<EdgeSample>,
     max_samples: usize,
     segments: Vec<SilhouetteSegment>,
+    /// The last render's visible edges, projected (scratch of [`Rasterizer::edges`]).
+    visible: Vec<VisibleEdge>,
     last_stats: RenderStats,
     /// Near plane, metres (> 0).
     pub near_m: f32,
@@ -408,6 +429,8 @@ impl Rasterizer {
             samples: Vec::with_capacity(max_samples),
             max_samples,
             segments: Vec::with_capacity(mesh.edges().len()),
+            // A smaller mesh than this one may have more edges, never more than three per face.
+            visible: Vec::with_capacity(mesh.edges().len().max(3 * mesh.faces().len())),
             last_stats: RenderStats::default(),
             near_m: DEFAULT_NEAR_M,
             sample_spacing_px: 2.0,
@@ -557,16 +580,28 @@ impl Rasterizer {
     ) {
         let roi = target.roi();
         let occlusion = passes.fill;
-        // First pass: total visible projected length, to spread the sample budget.
+        // First the visible edges, projected once, and their total length, which spreads the
+        // sample budget.
         let mut total_px = 0.0f32;
+        let visible_edges = &mut self.visible;
+        visible_edges.clear();
         for_visible_edges(
             mesh,
             &self.front,
             &self.cam,
             self.near_m,
-            |_, a, b, _, _| {
+            |e, a, b, ta, silhouette| {
                 let (pa, pb) = (camera.project(a), camera.project(b));
                 total_px += libm::hypotf(pb[0] - pa[0], pb[1] - pa[1]);
+                if visible_edges.len() < visible_edges.capacity() {
+                    visible_edges.push(VisibleEdge {
+                        vertices: e.vertices,
+                        cam: [a, b],
+                        uv: [pa, pb],
+                        ta,
+                        silhouette,
+                    });
+                }
             },
         );
         let mut spacing = self.sample_spacing_px.max(0.25);
@@ -578,84 +613,85 @@ impl Rasterizer {
         let samples = &mut self.samples;
         let segments = &mut self.segments;
         let verts = mesh.vertices();
-        for_visible_edges(
-            mesh,
-            &self.front,
-            &self.cam,
-            self.near_m,
-            |e, a, b, ta, silhouette| {
-                let (pa, pb) = (camera.project(a), camera.project(b));
-                let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
-                let len = libm::hypotf(dx, dy);
-                if len.is_nan() || len <= 1e-6 || !len.is_finite() {
-                    return;
+        for edge in &self.visible {
+            let &VisibleEdge {
+                vertices,
+                cam: [a, b],
+                uv: [pa, pb],
+                ta,
+                silhouette,
+            } = edge;
+            let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
+            let len = libm::hypotf(dx, dy);
+            if len.is_nan() || len <= 1e-6 || !len.is_finite() {
+                continue;
+            }
+            let normal = [-dy / len, dx / len];
+            let oa = verts[vertices[0] as usize];
+            let ob = verts[vertices[1] as usize];
+            if silhouette && passes.samples && segments.len() < segments.capacity() {
+                segments.push(SilhouetteSegment {
+                    obj: [lerp3(oa, ob, ta.0), lerp3(oa, ob, ta.1)],
+                    uv: [pa, pb],
+                    d: [dx, dy],
+                    len2: dx * dx + dy * dy,
+                });
+            }
+            let visible = |p: [f32; 3], uv: [f32; 2], target: &RenderTarget| {
+                if !occlusion {
+                    return true;
                 }
-                let normal = [-dy / len, dx / len];
-                let oa = verts[e.vertices[0] as usize];
-                let ob = verts[e.vertices[1] as usize];
-                if silhouette && passes.samples && segments.len() < segments.capacity() {
-                    segments.push(SilhouetteSegment {
-                        obj: [lerp3(oa, ob, ta.0), lerp3(oa, ob, ta.1)],
-                        uv: [pa, pb],
+                let (x, y) = (round_px(uv[0]), round_px(uv[1]));
+                let d = target.depth_at(x, y);
+                d.is_nan() || d >= p[2] - EDGE_OCCLUSION_TOLERANCE_M
+            };
+            if passes.samples {
+                let n = (libm::ceilf(len / spacing) as usize).max(1);
+                for k in 0..n {
+                    if samples.len() >= max_samples {
+                        break;
+                    }
+                    let s = (k as f32 + 0.5) / n as f32;
+                    let p = lerp3(a, b, s);
+                    if p[2] <= 0.0 {
+                        continue;
+                    }
+                    let uv = camera.project(p);
+                    if !visible(p, uv, target) {
+                        continue;
+                    }
+                    let to = ta.0 + (ta.1 - ta.0) * s;
+                    samples.push(EdgeSample {
+                        p_obj: lerp3(oa, ob, to),
+                        uv,
+                        normal,
+                        z: p[2],
+                        silhouette,
                     });
                 }
-                // ta = (t at a, t at b) along the original object-frame edge.
-                let visible = |p: [f32; 3], uv: [f32; 2], target: &RenderTarget| {
-                    if !occlusion {
-                        return true;
-                    }
+            }
+            if passes.edge_map {
+                let n = (libm::ceilf(len * 2.0) as usize).max(1);
+                for k in 0..=n {
+                    let s = k as f32 / n as f32;
+                    let p = lerp3(a, b, s);
+                    let uv = camera.project(p);
                     let (x, y) = (round_px(uv[0]), round_px(uv[1]));
-                    let d = target.depth_at(x, y);
-                    d.is_nan() || d >= p[2] - EDGE_OCCLUSION_TOLERANCE_M
-                };
-                if passes.samples {
-                    let n = (libm::ceilf(len / spacing) as usize).max(1);
-                    for k in 0..n {
-                        if samples.len() >= max_samples {
-                            break;
-                        }
-                        let s = (k as f32 + 0.5) / n as f32;
-                        let p = lerp3(a, b, s);
-                        if p[2] <= 0.0 {
-                            continue;
-                        }
-                        let uv = camera.project(p);
-                        if !visible(p, uv, target) {
-                            continue;
-                        }
-                        let to = ta.0 + (ta.1 - ta.0) * s;
-                        samples.push(EdgeSample {
-                            p_obj: lerp3(oa, ob, to),
-                            uv,
-                            normal,
-                            z: p[2],
-                            silhouette,
-                        });
+                    if !roi.contains(x, y) || !visible(p, uv, target) {
+                        continue;
+                    }
+                    let i = ((y - roi.y0) as u32 * roi.width + (x - roi.x0) as u32) as usize;
+                    let v = if silhouette {
+                        EDGE_SILHOUETTE
+                    } else {
+                        EDGE_CREASE
+                    };
+                    if target.edges[i] == 0 || v == EDGE_SILHOUETTE {
+                        target.edges[i] = v;
                     }
                 }
-                if passes.edge_map {
-                    let n = (libm::ceilf(len * 2.0) as usize).max(1);
-                    for k in 0..=n {
-                        let s = k as f32 / n as f32;
-                        let p = lerp3(a, b, s);
-                        let uv = camera.project(p);
-                        let (x, y) = (round_px(uv[0]), round_px(uv[1]));
-                        if !roi.contains(x, y) || !visible(p, uv, target) {
-                            continue;
-                        }
-                        let i = ((y - roi.y0) as u32 * roi.width + (x - roi.x0) as u32) as usize;
-                        let v = if silhouette {
-                            EDGE_SILHOUETTE
-                        } else {
-                            EDGE_CREASE
-                        };
-                        if target.edges[i] == 0 || v == EDGE_SILHOUETTE {
-                            target.edges[i] = v;
-                        }
-                    }
-                }
-            },
-        );
+            }
+        }
     }
 }
 

@@ -243,9 +243,8 @@ fn normal_equations(
         let (qx, qy) = (x as f32, y as f32);
         let mut best = (f32::INFINITY, 0usize, 0.0f32, [0.0f32; 2]);
         for (k, sg) in segs.iter().enumerate() {
-            let [a, c] = sg.uv;
-            let (abx, aby) = (c[0] - a[0], c[1] - a[1]);
-            let l2 = abx * abx + aby * aby;
+            let a = sg.uv[0];
+            let ([abx, aby], l2) = (sg.d, sg.len2);
             let u = if l2 > 0.0 {
                 (((qx - a[0]) * abx + (qy - a[1]) * aby) / l2).clamp(0.0, 1.0)
             } else {
