@@ -159,6 +159,10 @@ pub struct Sim {
     pub refractory_us: u32,
     /// Background (shot) noise events per pixel per second, Hz.
     pub noise_rate_hz: f64,
+    /// Scene b only: azimuth of the pendulum's swing plane about the vertical, degrees. 0 swings
+    /// parallel to the image, so the object stays at one depth (every built-in scene does); 90
+    /// swings towards and away from the camera.
+    pub pendulum_azimuth_deg: f64,
 }
 
 impl Default for Sim {
@@ -170,6 +174,7 @@ impl Default for Sim {
             contrast_sigma: 0.03,
             refractory_us: 500,
             noise_rate_hz: 0.1,
+            pendulum_azimuth_deg: 0.0,
         }
     }
 }
@@ -548,6 +553,11 @@ impl Profile {
         v.float("sim.contrast_sigma", sim.contrast_sigma, 0.0..=0.5)?;
         v.int("sim.refractory_us", sim.refractory_us, 0..=100_000)?;
         v.float("sim.noise_rate_hz", sim.noise_rate_hz, 0.0..=1000.0)?;
+        v.float(
+            "sim.pendulum_azimuth_deg",
+            sim.pendulum_azimuth_deg,
+            -90.0..=90.0,
+        )?;
 
         let c = &self.calibration;
         v.int("calibration.width", c.width, 16..=8192)?;

@@ -9,7 +9,7 @@ use posestreamer_tracker::rpf::Distribution;
 use nalgebra::{Isometry3, Translation3};
 use posestreamer_drivers::mesh::MeshData;
 use posestreamer_hal::StereoCalib;
-use posestreamer_sim::{GroundTruth, SceneKind, SimConfig};
+use posestreamer_sim::{GroundTruth, MotionParams, SceneKind, SimConfig};
 use posestreamer_tracker::model::Mesh;
 use posestreamer_tracker::pipeline::Tracker;
 use posestreamer_tracker::symmetry::Symmetry;
@@ -36,6 +36,9 @@ pub fn sim_config(
     cfg.events.contrast_sigma = profile.sim.contrast_sigma;
     cfg.events.refractory_us = profile.sim.refractory_us;
     cfg.events.noise_rate_hz = profile.sim.noise_rate_hz;
+    if let MotionParams::Pendulum(p) = &mut cfg.motion {
+        p.swing_azimuth_rad = profile.sim.pendulum_azimuth_deg.to_radians();
+    }
     cfg.validate()?;
     Ok(cfg)
 }
@@ -148,5 +151,36 @@ impl Default for StdClock {
 impl posestreamer_hal::Clock for StdClock {
     fn now_us(&mut self) -> u64 {
         u64::try_from(self.origin.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use posestreamer_sim::Motion;
+
+    /// Scene b's centre depth over its first 2 s, least and greatest, metres.
+    fn pendulum_depth_range(azimuth_deg: f64) -> (f64, f64) {
+        let mut p = Profile::default();
+        p.sim.pendulum_azimuth_deg = azimuth_deg;
+        let cfg = sim_config(&p, Some("b"), Some(3), 2.0).expect("valid profile");
+        let m = Motion::new(&cfg.motion, cfg.seed, cfg.seconds);
+        (0..=2000)
+            .map(|ms| m.pose_at_s(f64::from(ms) * 1e-3).1.z)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), z| {
+                (lo.min(z), hi.max(z))
+            })
+    }
+
+    #[test]
+    fn the_pendulum_azimuth_swings_scene_b_in_depth() {
+        // The default keeps the object at the pivot's depth (every built-in scene does).
+        let (lo, hi) = pendulum_depth_range(0.0);
+        assert!(hi - lo < 1e-9, "depth {lo}..{hi} m at azimuth 0");
+        // At 60° the release point (string 0.2 m at 0.9 rad) lies 0.2 · sin 0.9 · sin 60° = 0.136 m
+        // behind the pivot's 0.45 m, and half a swing later (damped to about 0.79 rad) 0.123 m in
+        // front of it.
+        let (lo, hi) = pendulum_depth_range(60.0);
+        assert!(lo < 0.34 && hi > 0.58, "depth {lo}..{hi} m at azimuth 60°");
     }
 }
