@@ -1176,8 +1176,8 @@ impl Tracker {
     /// of the 58 Switch events (every emitted pose) were such turns, most undone by the turn back
     /// 8–40 ms later. Three A/B sets of 24 L-block and wedge sequences: ADD(S) +0.61, +0.47 and
     /// +0.79 points, Switch at frame times 127 → 126, 173 → 140 and 145 → 107 (over every emitted
-    /// pose 219 → 132, 248 → 140 and 234 → 147). The cube's turns (the scan's, none of them a look-alike) still turn at once:
-    /// confirming them too cost scene c 4 points on two sets.
+    /// pose 219 → 132, 248 → 140 and 234 → 147). The cube's turns (the scan's, none of them a
+    /// look-alike) still turn at once: confirming them too cost scene c 4 points on two sets.
     ///
     /// Judged by the left eye's score alone, as before, ADD(S) on 40 scene c sequences measured
     /// 2.0 points lower (+3.8, +1.5 and +1.6 points on sets of 8, 8 and 24 for both eyes); the

@@ -337,7 +337,8 @@ pub struct SilhouetteSegment {
     pub obj: [[f32; 3]; 2],
     /// End points projected, image pixels.
     pub uv: [[f32; 2]; 2],
-    /// `uv[1] − uv[0]`, pixels.
+    /// `uv[1] − uv[0]`, pixels (kept: the refinement's search for the segment nearest an observed
+    /// pixel reads it for every pixel).
     pub d: [f32; 2],
     /// `|d|²`, pixels².
     pub len2: f32,
@@ -352,6 +353,10 @@ struct VisibleEdge {
     cam: [[f32; 3]; 2],
     /// End points projected, image pixels.
     uv: [[f32; 2]; 2],
+    /// `uv[1] − uv[0]`, pixels.
+    d: [f32; 2],
+    /// `|d|`, pixels.
+    len: f32,
     /// Where the end points lie on the mesh edge (0 = its first vertex, 1 = its second).
     ta: (f32, f32),
     /// True on the silhouette, false on a crease seen from the front.
@@ -592,12 +597,16 @@ impl Rasterizer {
             self.near_m,
             |e, a, b, ta, silhouette| {
                 let (pa, pb) = (camera.project(a), camera.project(b));
-                total_px += libm::hypotf(pb[0] - pa[0], pb[1] - pa[1]);
+                let d = [pb[0] - pa[0], pb[1] - pa[1]];
+                let len = libm::hypotf(d[0], d[1]);
+                total_px += len;
                 if visible_edges.len() < visible_edges.capacity() {
                     visible_edges.push(VisibleEdge {
                         vertices: e.vertices,
                         cam: [a, b],
                         uv: [pa, pb],
+                        d,
+                        len,
                         ta,
                         silhouette,
                     });
@@ -613,16 +622,24 @@ impl Rasterizer {
         let samples = &mut self.samples;
         let segments = &mut self.segments;
         let verts = mesh.vertices();
+        let visible = |p: [f32; 3], uv: [f32; 2], target: &RenderTarget| {
+            if !occlusion {
+                return true;
+            }
+            let (x, y) = (round_px(uv[0]), round_px(uv[1]));
+            let d = target.depth_at(x, y);
+            d.is_nan() || d >= p[2] - EDGE_OCCLUSION_TOLERANCE_M
+        };
         for edge in &self.visible {
             let &VisibleEdge {
                 vertices,
                 cam: [a, b],
                 uv: [pa, pb],
+                d: [dx, dy],
+                len,
                 ta,
                 silhouette,
             } = edge;
-            let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
-            let len = libm::hypotf(dx, dy);
             if len.is_nan() || len <= 1e-6 || !len.is_finite() {
                 continue;
             }
@@ -637,14 +654,6 @@ impl Rasterizer {
                     len2: dx * dx + dy * dy,
                 });
             }
-            let visible = |p: [f32; 3], uv: [f32; 2], target: &RenderTarget| {
-                if !occlusion {
-                    return true;
-                }
-                let (x, y) = (round_px(uv[0]), round_px(uv[1]));
-                let d = target.depth_at(x, y);
-                d.is_nan() || d >= p[2] - EDGE_OCCLUSION_TOLERANCE_M
-            };
             if passes.samples {
                 let n = (libm::ceilf(len / spacing) as usize).max(1);
                 for k in 0..n {
