@@ -126,7 +126,9 @@ fn two_runs_are_bit_identical() {
 }
 
 /// The observation computed only in the region where the renders land gives the poses of the
-/// whole-image observation, bit for bit (the region is a speed-up, not an approximation).
+/// whole-image observation, bit for bit (the region is a speed-up, not an approximation). On this
+/// sequence the two rules that count the region's own events (see the pipeline's module docs)
+/// decide as they do over the whole image.
 #[test]
 fn region_observation_matches_the_whole_image() {
     let (a, _) = run_once();

@@ -18,10 +18,14 @@
 //!    the observation (edges and distance transform) is then computed only in the region where this
 //!    step's renders can land (the projection of the model's bounding sphere about the predicted
 //!    centre, or about the initialisation's centre, grown by the truncation and margins; the ray search
-//!    extends it when it runs): the poses are those of a whole-image observation as long as no
-//!    refinement moves the model more than [`REGION_MOTION_MARGIN_PX`] beyond its start (bit for
-//!    bit on the simulated scenes, `TrackerConfig::observation_region = false` is the reference),
-//!    at a fraction of the cost;
+//!    extends it when it runs): the poses are those of a whole-image observation
+//!    (`TrackerConfig::observation_region = false`) as long as no refinement moves the model more
+//!    than [`REGION_MOTION_MARGIN_PX`] beyond its start, at a fraction of the cost. Two rules read
+//!    the region itself and so differ from the whole image's: the object's own event count
+//!    ([`MIN_OBJECT_EVENT_PIXELS_PER_CIRCUMFERENCE_PX`]) and the background activity measured
+//!    outside the region ([`EVENT_NOISE_HIGH_HZ`]). Measured on five sequences of the simulated
+//!    benchmark: a1 and b1 bit for bit; c1, la1 and wa1 differ, and are bit for bit once those two
+//!    rules read the region in the whole-image run too;
 //! 3. **amq**: the pivot rotation `R̂` from the pose history, seeded with a constant-rate
 //!    prediction (the history carried forward at its mean rate once it is one run of refined
 //!    steps);
@@ -38,7 +42,7 @@
 //!    object without symmetry, about one of its principal axes ([`crate::challenge`]), is refined
 //!    in the same region and replaces the pose when it scores better by
 //!    [`TrackerConfig::challenge_margin_px`] (for an object without symmetry, only when the same
-//!    turn wins again on the next challenged step, see [`Tracker::challenge`]);
+//!    turn wins again on the next challenged step, see `Tracker::challenge`);
 //! 5. the refined rotation goes into the AMQ (turned first with a winning challenger's turn).
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
@@ -157,7 +161,8 @@ pub struct TrackerConfig {
     /// object's outline smears over less of its turn.
     pub event_look_back_us: u64,
     /// Compute the observation only where this step's renders can land (see the module docs); off
-    /// = the whole image every step (the reference the region reproduces, bit for bit).
+    /// = the whole image every step (the reference the region reproduces, but for the two rules
+    /// that count the region's own events).
     pub observation_region: bool,
     /// Challenge the tracked pose every k-th step (0 = never) with the object turned: by a grid
     /// scan's best turn or about a principal axis (see the module docs and `crate::challenge`).
@@ -682,7 +687,7 @@ impl Tracker {
         // The right eye's observation, for the depth search: around the same centres seen from the
         // right camera, over the search's depth range.
         let right_region = self.config.observation_region.then(|| {
-            self.observation_region(centres.iter().map(|&c| self.stereo_region_source(c)))
+            self.observation_region(centres.iter().flat_map(|&c| self.stereo_region_sources(c)))
         });
         // A sparse window's isolated pixels: the sensor's noise, see `EVENT_NOISE_HIGH_HZ`.
         let mut sparse_isolated = 0;
@@ -1306,22 +1311,22 @@ impl RegionSource {
 }
 
 impl Tracker {
-    /// Where the right eye's depth search reads: `centre` (left camera frame) seen from the right
-    /// camera, over the search's depth range.
-    fn stereo_region_source(&self, centre: Vector3<f64>) -> RegionSource {
-        let c = centre - Vector3::new(self.calib.baseline_m, 0.0, 0.0);
-        let d = c.norm();
+    /// Where the right eye's depth search reads: `centre` (left camera frame) moved along the
+    /// left camera's ray over the search's depth range (as [`StereoDepth::search`] moves it),
+    /// seen from the right camera. Its two ends bound the region: along that line the projected
+    /// centre and the sphere's projected radius change (nearly) linearly in the reciprocal depth,
+    /// so each side of their box is farthest out at an end. (Scaling the centre
+    /// about the right camera instead, the search's near end read up to 8 px short of its
+    /// truncation at the region's edge.)
+    fn stereo_region_sources(&self, centre: Vector3<f64>) -> [RegionSource; 2] {
+        let to_right = Vector3::new(self.calib.baseline_m, 0.0, 0.0);
+        let d = centre.norm();
         let rel = if d > 0.0 {
             self.config.stereo_depth.reach_m() / d
         } else {
             0.0
         };
-        RegionSource {
-            centre: c,
-            roi_px: 0,
-            depth_lo: 1.0 - rel,
-            depth_hi: 1.0 + rel,
-        }
+        [1.0 - rel, 1.0 + rel].map(|s| RegionSource::at(centre * s - to_right, 0))
     }
 }
 
@@ -1370,6 +1375,56 @@ mod test {
                 "{lo} {min} {max} {hi}"
             );
             assert!(min - lo < 1e-6 && hi - max < 1e-6, "{lo} {min} {max} {hi}");
+        }
+    }
+
+    #[test]
+    fn the_right_region_covers_the_depth_search_along_the_left_ray() {
+        let mesh = Mesh::cube(0.057);
+        let t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+        let reach = t.config.stereo_depth.reach_m();
+        // The search reads the right observation's distance transform up to its truncation
+        // beyond a sample, plus the bilinear neighbour and rounding.
+        let need = f64::from(t.config.stereo_depth.truncation_px) + f64::from(REGION_MARGIN_PX);
+        let baseline = Vector3::new(CALIB.baseline_m, 0.0, 0.0);
+        for centre in [
+            Vector3::new(0.0, 0.0, 0.45),
+            Vector3::new(0.08, -0.04, 0.45),
+            Vector3::new(-0.05, 0.03, 0.3),
+        ] {
+            let region = t.observation_region(t.stereo_region_sources(centre));
+            let ray = centre.normalize();
+            for shift in [-reach, -0.5 * reach, 0.0, 0.5 * reach, reach] {
+                let p = centre + ray * shift - baseline;
+                let turns = [0.0, 0.4, 0.8].map(|a| {
+                    UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a)
+                        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
+                });
+                let vertices = mesh
+                    .vertices()
+                    .iter()
+                    .map(|v| Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])));
+                for q in turns
+                    .iter()
+                    .flat_map(|r| vertices.clone().map(move |v| p + r * v))
+                {
+                    let u = CALIB.fx * q.x / q.z + CALIB.cx;
+                    let w = CALIB.fy * q.y / q.z + CALIB.cy;
+                    // The region is clamped to the image (beyond it a sample reads nothing).
+                    let (x1, y1) = (
+                        region.x0 + region.width as i32,
+                        region.y0 + region.height as i32,
+                    );
+                    let inside = (region.x0 == 0 || u - need >= f64::from(region.x0))
+                        && (x1 == CALIB.width as i32 || u + need <= f64::from(x1))
+                        && (region.y0 == 0 || w - need >= f64::from(region.y0))
+                        && (y1 == CALIB.height as i32 || w + need <= f64::from(y1));
+                    assert!(
+                        inside,
+                        "{centre:?} shift {shift} m: ({u}, {w}) px, {region:?}"
+                    );
+                }
+            }
         }
     }
 
