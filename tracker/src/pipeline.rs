@@ -1606,7 +1606,14 @@ mod test {
         assert!(r.pose.rotation.angle_to(&truth.rotation).to_degrees() > 150.0);
         let turned = t.challenge(&mut r, false);
         assert!(turned.is_some() && t.pending_turn.is_none());
+        // The turn lands in the truth's basin (measured 16°: the challenger's refinement reaches
+        // 6 px, see `DEFAULT_REFINE_TRUNCATION_PX`), and the next step's refinement on it.
         let e = r.pose.rotation.angle_to(&truth.rotation).to_degrees();
+        assert!(e < 30.0, "{e}°");
+        let next =
+            t.refine_only
+                .step_stereo(&t.obs, None, r.pose.translation.vector, r.pose.rotation);
+        let e = next.pose.rotation.angle_to(&truth.rotation).to_degrees();
         assert!(e < 2.0, "{e}°");
 
         // A win the next window does not repeat turns nothing: here the observation changes to

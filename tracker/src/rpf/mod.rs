@@ -78,6 +78,19 @@ pub const LAPLACE_SCALE: f64 = 0.3;
 pub const BETA_SHAPE: f64 = 2.0;
 /// Redraws of a truncated distribution before falling back to 0.
 const MAX_REDRAWS: usize = 16;
+/// Default distance cap of the refinement, pixels (see [`RpfConfig::refine_truncation_px`]).
+///
+/// Why shorter than the score's 8 px: an edge 6–8 px from a model edge sample is more often
+/// another thing's than the object's own. On scene c, a board passing in front hides part of the
+/// cube and its long edges cross the cube's outline; the outline samples behind it reached those
+/// edges and pulled the cube smaller, too far in depth (12 % of scene c's tracked poses were more
+/// than 3 cm too far). Measured against 8 px, ADD(S) on the A/B sets (3 s each): cube, L-block
+/// and wedge in scenes a and b +0.14, +1.00 and +1.53 points (sets of 40, 40 and 24 sequences),
+/// the 60° pendulum (8) +0.14; scene c +2.64, +2.64, +3.10 and −2.78 (sets of 8, 8, 24 and 16).
+/// 5 px: +0.08 / +0.61 and scene c +4.03 / −0.55 / +1.76 (first three sets); 4 px: 0.00 / +1.38
+/// and −1.53 / −0.14 / +1.11. Challengers refined at 8 px (a turned start lies farther from its
+/// basin) lost most of the gain: scene c −1.67 / −1.53 / −0.28 against 8 px everywhere.
+pub const DEFAULT_REFINE_TRUNCATION_PX: f32 = 6.0;
 /// Default reach of the refinement's observation → model term, pixels (see
 /// [`refine::RefineParams::obs_truncation_px`]). Measured: 4 px halves the along-ray bias of scene b
 /// (2.5 → 1.6 mm) but not scene a's (4.0 → 4.6–5.1 mm, depending on the other settings), so the
@@ -103,8 +116,12 @@ pub struct RpfConfig {
     pub include_prior: bool,
     /// β as a multiple of the model's diameter (the paper: 1).
     pub beta_scale: f64,
-    /// Chamfer truncation, pixels.
+    /// Chamfer truncation of the score, pixels.
     pub truncation_px: f32,
+    /// The refinement's distance cap, pixels: its residuals and the observation → model term's
+    /// reach are capped at this, and so is the mean residual it reports (which the tracker's
+    /// loss and ray-search tests read). See [`DEFAULT_REFINE_TRUNCATION_PX`].
+    pub refine_truncation_px: f32,
     /// Softmax temperature of the confidence, in score units (pixels).
     pub softmax_temperature_px: f32,
     /// Most edge samples per render.
@@ -172,6 +189,7 @@ impl Default for RpfConfig {
             include_prior: true,
             beta_scale: 1.0,
             truncation_px: score::DEFAULT_TRUNCATION_PX,
+            refine_truncation_px: DEFAULT_REFINE_TRUNCATION_PX,
             softmax_temperature_px: 0.5,
             max_edge_samples: 256,
             sample_spacing_px: 2.0,
@@ -434,7 +452,7 @@ impl<S: Scorer> Rpf<S> {
             start,
             &refine::RefineParams {
                 iterations,
-                truncation_px: self.config.truncation_px,
+                truncation_px: self.config.refine_truncation_px,
                 crease_weight: self.config.refine_crease_weight,
                 crease_spread_px: self.config.crease_spread_px,
                 obs_truncation_px: self.config.obs_truncation_px,

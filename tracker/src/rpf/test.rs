@@ -235,9 +235,10 @@ fn a_challenger_turned_back_recovers_a_flipped_l_block() {
         let beaten = own.score > t.score + margin;
         assert!(!beaten, "turn {k}");
     }
-    // Measured: 4 of 9 (three of them half turns); a third of a turn may leave the refinement
-    // short of the truth, or not look different enough to win by the margin.
-    assert!(recovered >= 4, "{recovered} of 9 flipped starts recovered");
+    // Measured: 3 of 9 (4 with the refinement's truncation at the score's 8 px, see
+    // `DEFAULT_REFINE_TRUNCATION_PX`); a third of a turn may leave the refinement short of the
+    // truth, or not look different enough to win by the margin.
+    assert!(recovered >= 3, "{recovered} of 9 flipped starts recovered");
 }
 
 /// `pose` moved `shift_m` along the left camera's ray through its centre (positive = farther).
