@@ -94,7 +94,7 @@ pub const DEFAULT_REFINE_TRUNCATION_PX: f32 = 6.0;
 /// Default reach of the refinement's observation → model term, pixels (see
 /// [`refine::RefineParams::obs_truncation_px`]). Measured: 4 px halves the along-ray bias of scene b
 /// (2.5 → 1.6 mm) but not scene a's (4.0 → 4.6–5.1 mm, depending on the other settings), so the
-/// full truncation stays.
+/// full truncation stays: the refinement caps it at its own, [`DEFAULT_REFINE_TRUNCATION_PX`].
 pub const DEFAULT_OBS_TRUNCATION_PX: f32 = 8.0;
 /// Most hypotheses a filter can be configured with.
 pub const MAX_HYPOTHESES: usize = 1024;
