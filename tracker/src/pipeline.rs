@@ -1357,6 +1357,7 @@ fn hold(centre: Vector3<f64>, pivot: UnitQuaternion<f64>) -> RpfResult {
 #[cfg(test)]
 mod test {
     use super::*;
+    use crate::raster::Camera;
     use crate::rpf::test::CALIB;
 
     #[test]
@@ -1382,6 +1383,7 @@ mod test {
     fn the_right_region_covers_the_depth_search_along_the_left_ray() {
         let mesh = Mesh::cube(0.057);
         let t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+        let camera = Camera::from_calib(&CALIB);
         let reach = t.config.stereo_depth.reach_m();
         // The search reads the right observation's distance transform up to its truncation
         // beyond a sample, plus the bilinear neighbour and rounding.
@@ -1408,8 +1410,8 @@ mod test {
                     .iter()
                     .flat_map(|r| vertices.clone().map(move |v| p + r * v))
                 {
-                    let u = CALIB.fx * q.x / q.z + CALIB.cx;
-                    let w = CALIB.fy * q.y / q.z + CALIB.cy;
+                    let [u, w] = camera.project([q.x as f32, q.y as f32, q.z as f32]);
+                    let (u, w) = (f64::from(u), f64::from(w));
                     // The region is clamped to the image (beyond it a sample reads nothing).
                     let (x1, y1) = (
                         region.x0 + region.width as i32,
