@@ -114,7 +114,21 @@ fn sim_then_track_then_eval() {
     );
     let json = dir.join("eval.json");
     let gt = seq.join("gt.tum");
-    assert!(String::from_utf8_lossy(&out.stdout).contains("poses written"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("poses written"), "{stdout}");
+    // The summary says why tracks were lost and what the initialisation tried: it started once
+    // at least, so it ran one candidate centre at least.
+    let events = stdout
+        .lines()
+        .find(|l| l.contains("losses: "))
+        .unwrap_or_else(|| panic!("no loss line in {stdout}"));
+    let candidates: u32 = events
+        .split("initialisation candidates: ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no candidate count in {events}"));
+    assert!(candidates >= 1, "{events}");
     let lines = std::fs::read_to_string(&est).unwrap().lines().count();
     assert!(lines > 200, "only {lines} poses in the estimate");
     posestreamer(&[

@@ -245,6 +245,7 @@ fn live<F: StereoFrameSource, L: EventSource, R: EventSource>(
         "  poses: {tracked} tracking, {lost} lost, {} re-initialisations, {overruns} budget overruns",
         tracker.reinit_count()
     );
+    println!("  {}", tracker.track_stats());
     println!(
         "  latency: mean {:.0} µs, max {} µs",
         latency_sum as f64 / stats.steps.max(1) as f64,

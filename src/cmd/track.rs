@@ -179,6 +179,7 @@ pub fn run(args: TrackArgs) -> Result<(), CmdError> {
         st.events_dropped,
         st.frames
     );
+    println!("  {}", tracker.track_stats());
     match stopped {
         None => Ok(()),
         Some(e) => Err(stopped_early(&e, Some(&seq.event_files), runner.now_us()).into()),

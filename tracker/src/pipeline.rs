@@ -58,7 +58,9 @@
 //! refined pose stays unexplained by the observation, or whose centre jumps implausibly, is
 //! declared lost and re-initialised from the next centre (for [`REINIT_AT_LAST_STEPS`] steps, its
 //! own last centre when M3D has none), the last tracked rotation competing with the global
-//! search's candidates. A step whose observation is too sparse to refine, over the image
+//! search's candidates. Each step says why it lost the track ([`StepOutput::lost`]), and
+//! [`Tracker::track_stats`] counts the losses by [`LossReason`] and the candidates each check
+//! rejected. A step whose observation is too sparse to refine, over the image
 //! ([`MIN_EVENT_PIXELS`]) or around the predicted object
 //! ([`MIN_OBJECT_EVENT_PIXELS_PER_CIRCUMFERENCE_PX`]), holds the prediction, the measured motion
 //! fading by [`HOLD_MOTION_DECAY`] per held step. The prediction carries the translation velocity
@@ -264,6 +266,70 @@ pub struct StepOutput {
     pub initialised: bool,
     /// RPF's result when it ran on this step.
     pub rpf: Option<RpfResult>,
+    /// Why this step declared the track lost (`None`: it did not).
+    pub lost: Option<LossReason>,
+}
+
+/// Why a track was declared lost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LossReason {
+    /// The refined centre moved farther than [`TrackerConfig::lost_max_jump_m`] in one step.
+    Jump,
+    /// [`LOST_AFTER_STEPS`] refined steps in a row left the observation unexplained.
+    Unexplained,
+    /// The pose was not finite, or its centre lay nearer than RPF's nearest hypothesis (a
+    /// refinement drifting through the camera).
+    Implausible,
+}
+
+/// What the lost-track detection and the (re-)initialisation did since the tracker was built:
+/// how often each [`LossReason`] ended a track, and what became of the initialisation's candidate
+/// centres. For the summary of a run ("why did it lose the object, and why did it not find it
+/// again?"); the tracker's output does not depend on it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TrackStats {
+    /// Tracks lost by [`LossReason::Jump`].
+    pub lost_jump: u32,
+    /// Tracks lost by [`LossReason::Unexplained`].
+    pub lost_unexplained: u32,
+    /// Tracks lost by [`LossReason::Implausible`].
+    pub lost_implausible: u32,
+    /// Candidate centres an initial search ran at (M3D's, the last tracked centre, an RGB
+    /// pair's proposals).
+    pub init_candidates: u32,
+    /// Candidates whose best pose was invalid, cost more than [`INIT_MAX_COST_FRACTION`] of the
+    /// truncation, or projected too small ([`INIT_MIN_PROJECTED_TRUNCATIONS`]).
+    pub init_rejected_fit: u32,
+    /// Candidates whose pose fitted the left eye but that the right eye disagreed with
+    /// ([`M3D_INIT_MAX_RIGHT_COST_PX`], [`PROPOSAL_MAX_RIGHT_COST_PX`]).
+    pub init_rejected_right_eye: u32,
+}
+
+impl TrackStats {
+    /// Tracks lost, for any reason.
+    pub const fn losses(&self) -> u32 {
+        self.lost_jump
+            .saturating_add(self.lost_unexplained)
+            .saturating_add(self.lost_implausible)
+    }
+}
+
+impl core::fmt::Display for TrackStats {
+    /// One line for a run's summary: losses by reason, then the initialisation's candidates.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "losses: {} (jump {}, unexplained {}, implausible {}); initialisation candidates: \
+             {} tried, {} fitted poorly, {} rejected by the right eye",
+            self.losses(),
+            self.lost_jump,
+            self.lost_unexplained,
+            self.lost_implausible,
+            self.init_candidates,
+            self.init_rejected_fit,
+            self.init_rejected_right_eye
+        )
+    }
 }
 
 /// Consecutive unexplained steps after which the track is declared lost.
@@ -424,6 +490,10 @@ pub struct Tracker {
     centre_behind_surface_m: f64,
     /// Steps searched since the track was lost.
     lost_steps: u32,
+    /// See [`Tracker::track_stats`].
+    stats: TrackStats,
+    /// The reason of a loss on the current step (see [`StepOutput::lost`]).
+    lost_now: Option<LossReason>,
 }
 
 impl Tracker {
@@ -494,6 +564,8 @@ impl Tracker {
             challengers: Challengers::new(mesh),
             pending_turn: None,
             lost_steps: 0,
+            stats: TrackStats::default(),
+            lost_now: None,
             proposer: Proposer::new(ProposalConfig::default(), calib),
             centre_behind_surface_m: m3d_config.centre_depth_offset_m,
         })
@@ -517,6 +589,11 @@ impl Tracker {
     /// How many times the tracker (re-)initialised.
     pub const fn reinit_count(&self) -> u32 {
         self.reinit_count
+    }
+
+    /// Losses by reason and the initialisation's rejected candidates since construction.
+    pub const fn track_stats(&self) -> &TrackStats {
+        &self.stats
     }
 
     /// The left event camera's measured background activity, Hz: isolated event pixels outside the
@@ -543,6 +620,7 @@ impl Tracker {
         // The object-frame turn of a challenger that replaced this step's refined pose.
         let mut turned: Option<UnitQuaternion<f64>> = None;
         let degrade = self.degrade_next.take();
+        self.lost_now = None;
 
         // Events and M3D. M3D also runs while searching, whatever the modules: it gives the centre
         // the initialisation starts from.
@@ -748,6 +826,7 @@ impl Tracker {
                 let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
                 let mut found = None;
                 for (i, &c) in init_candidates.iter().enumerate() {
+                    self.stats.init_candidates = self.stats.init_candidates.saturating_add(1);
                     let mut r = self.init.initialise_with_prior(&self.obs, c, prior);
                     let proposed = i > 0 || init_centre.is_none();
                     if proposed && have_right && r.valid {
@@ -770,6 +849,8 @@ impl Tracker {
                         && r.score > -max_cost
                         && self.wide_enough_to_initialise(&r.pose.translation.vector))
                     {
+                        self.stats.init_rejected_fit =
+                            self.stats.init_rejected_fit.saturating_add(1);
                         continue;
                     }
                     // Turned back before the right eye judges a proposal: its check is of the
@@ -790,6 +871,8 @@ impl Tracker {
                     let checked =
                         proposed || (have_right && self.obs_right.edge_count() >= MIN_INIT_EDGES);
                     if checked && !(have_right && self.right_eye_cost(&pose) <= max_right_px) {
+                        self.stats.init_rejected_right_eye =
+                            self.stats.init_rejected_right_eye.saturating_add(1);
                         continue;
                     }
                     found = Some(pose);
@@ -961,6 +1044,7 @@ impl Tracker {
             m3d: out_m3d,
             initialised,
             rpf: rpf_out,
+            lost: self.lost_now,
         }
     }
 
@@ -1103,10 +1187,15 @@ impl Tracker {
         // A pose whose centre is not in front of the camera by the object's radius is none: a
         // frame-to-frame refinement can otherwise drift through the camera in small steps.
         if !r.pose.translation.vector.iter().all(|c| c.is_finite())
-            || jump > self.config.lost_max_jump_m
             || r.pose.translation.z < self.ray_near_m
         {
-            self.lose();
+            self.lose(LossReason::Implausible);
+            return;
+        }
+        // No object moves this far in one step: the refinement or the ray search settled on
+        // something else (or the track was already off, and this is its correction).
+        if jump > self.config.lost_max_jump_m {
+            self.lose(LossReason::Jump);
             return;
         }
         if refined {
@@ -1115,7 +1204,7 @@ impl Tracker {
                     > LOST_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
             self.unexplained = if unexplained { self.unexplained + 1 } else { 0 };
             if self.unexplained >= LOST_AFTER_STEPS {
-                self.lose();
+                self.lose(LossReason::Unexplained);
                 return;
             }
             self.confidence = r.confidence.max(if unexplained {
@@ -1270,7 +1359,14 @@ impl Tracker {
             .map_or(f64::from(self.config.stereo_depth.truncation_px), f64::from)
     }
 
-    fn lose(&mut self) {
+    fn lose(&mut self, reason: LossReason) {
+        self.lost_now = Some(reason);
+        let count = match reason {
+            LossReason::Jump => &mut self.stats.lost_jump,
+            LossReason::Unexplained => &mut self.stats.lost_unexplained,
+            LossReason::Implausible => &mut self.stats.lost_implausible,
+        };
+        *count = count.saturating_add(1);
         self.pending_turn = None;
         self.state = TrackState::Searching;
         self.lost_steps = 0;
@@ -1562,10 +1658,12 @@ mod test {
                     Translation3::new(0.025, -0.012, 0.46),
                     UnitQuaternion::from_euler_angles(0.45, -0.55, 0.35),
                 );
-                t.lose();
+                t.lose(LossReason::Unexplained);
             }
             let out = t.step(&input, &mut posestreamer_hal::ManualClock::new(0, 1));
             assert!(out.m3d.centre_cam_m.is_none());
+            // The loss was the step before's: this step's output does not repeat it.
+            assert_eq!(out.lost, None);
             (out, t.pose)
         };
         // Never tracked: without a centre there is nowhere to start.
@@ -1704,6 +1802,42 @@ mod test {
         // The object's whole outline with the same bar: refined.
         assert!(outline.len() > 200, "{} outline pixels", outline.len());
         assert!(run(outline.len()));
+    }
+
+    #[test]
+    fn a_loss_says_why() {
+        let at = |z: f64| Isometry3::translation(0.0, 0.0, z);
+        let refined = |pose: Isometry3<f64>| RpfResult {
+            pose,
+            ..hold(pose.translation.vector, pose.rotation)
+        };
+        // A jump over the limit in one step.
+        let mut t = tracking_at(at(0.45));
+        let far = 0.45 + 1.5 * t.config.lost_max_jump_m;
+        t.update_track(&refined(at(far)), true, None);
+        assert_eq!(t.state, TrackState::Searching);
+        assert_eq!(t.lost_now, Some(LossReason::Jump));
+        // Through the camera in steps under the jump limit.
+        let mut t = tracking_at(at(0.03));
+        t.update_track(&refined(at(0.01)), true, None);
+        assert_eq!(t.lost_now, Some(LossReason::Implausible));
+        // Unexplained steps: the loss comes on the last of them, not before.
+        let mut t = tracking_at(at(0.45));
+        let unexplained = RpfResult {
+            valid: false,
+            ..refined(at(0.45))
+        };
+        for _ in 1..LOST_AFTER_STEPS {
+            t.update_track(&unexplained, true, None);
+            assert_eq!((t.state, t.lost_now), (TrackState::Tracking, None));
+        }
+        t.update_track(&unexplained, true, None);
+        assert_eq!(t.lost_now, Some(LossReason::Unexplained));
+        let e = t.track_stats();
+        assert_eq!((e.losses(), e.lost_unexplained), (1, 1));
+        assert!(e
+            .to_string()
+            .starts_with("losses: 1 (jump 0, unexplained 1, implausible 0)"));
     }
 
     #[test]
