@@ -492,8 +492,6 @@ pub struct Tracker {
     lost_steps: u32,
     /// See [`Tracker::track_stats`].
     stats: TrackStats,
-    /// The reason of a loss on the current step (see [`StepOutput::lost`]).
-    lost_now: Option<LossReason>,
 }
 
 impl Tracker {
@@ -565,7 +563,6 @@ impl Tracker {
             pending_turn: None,
             lost_steps: 0,
             stats: TrackStats::default(),
-            lost_now: None,
             proposer: Proposer::new(ProposalConfig::default(), calib),
             centre_behind_surface_m: m3d_config.centre_depth_offset_m,
         })
@@ -620,7 +617,6 @@ impl Tracker {
         // The object-frame turn of a challenger that replaced this step's refined pose.
         let mut turned: Option<UnitQuaternion<f64>> = None;
         let degrade = self.degrade_next.take();
-        self.lost_now = None;
 
         // Events and M3D. M3D also runs while searching, whatever the modules: it gives the centre
         // the initialisation starts from.
@@ -1005,9 +1001,7 @@ impl Tracker {
             Some(rpf_out.unwrap_or_else(|| hold(predicted_centre, pivot)))
         };
 
-        if let Some(r) = result {
-            self.update_track(&r, rpf_out.is_some(), turned);
-        }
+        let lost = result.and_then(|r| self.update_track(&r, rpf_out.is_some(), turned));
         if self.state == TrackState::Tracking && !initialised {
             flags.insert(PoseFlags::TRACKING);
         }
@@ -1044,7 +1038,7 @@ impl Tracker {
             m3d: out_m3d,
             initialised,
             rpf: rpf_out,
-            lost: self.lost_now,
+            lost,
         }
     }
 
@@ -1176,7 +1170,13 @@ impl Tracker {
     /// Takes the step's refined (or held) pose, updates the motion model, the AMQ and the lost test.
     /// `turned`: the object-frame turn by which a challenger replaced the refined pose; the last
     /// pose and the history turn with it, so that the rate and the pivot stay those of one object.
-    fn update_track(&mut self, r: &RpfResult, refined: bool, turned: Option<UnitQuaternion<f64>>) {
+    /// Returns why it declared the track lost, if it did.
+    fn update_track(
+        &mut self,
+        r: &RpfResult,
+        refined: bool,
+        turned: Option<UnitQuaternion<f64>>,
+    ) -> Option<LossReason> {
         let refined_before = core::mem::replace(&mut self.refined_last, refined);
         self.refined_run = if refined { self.refined_run + 1 } else { 0 };
         if let Some(turn) = turned {
@@ -1189,14 +1189,12 @@ impl Tracker {
         if !r.pose.translation.vector.iter().all(|c| c.is_finite())
             || r.pose.translation.z < self.ray_near_m
         {
-            self.lose(LossReason::Implausible);
-            return;
+            return Some(self.lose(LossReason::Implausible));
         }
         // No object moves this far in one step: the refinement or the ray search settled on
         // something else (or the track was already off, and this is its correction).
         if jump > self.config.lost_max_jump_m {
-            self.lose(LossReason::Jump);
-            return;
+            return Some(self.lose(LossReason::Jump));
         }
         if refined {
             let unexplained = !r.valid
@@ -1204,8 +1202,7 @@ impl Tracker {
                     > LOST_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
             self.unexplained = if unexplained { self.unexplained + 1 } else { 0 };
             if self.unexplained >= LOST_AFTER_STEPS {
-                self.lose(LossReason::Unexplained);
-                return;
+                return Some(self.lose(LossReason::Unexplained));
             }
             self.confidence = r.confidence.max(if unexplained {
                 0.0
@@ -1228,6 +1225,7 @@ impl Tracker {
             self.rate = UnitQuaternion::identity().slerp(&self.rate, HOLD_MOTION_DECAY);
         }
         self.pose = r.pose;
+        None
     }
 
     /// A refined pose's score as both eyes judge it: the left eye's score less the right eye's
@@ -1359,8 +1357,8 @@ impl Tracker {
             .map_or(f64::from(self.config.stereo_depth.truncation_px), f64::from)
     }
 
-    fn lose(&mut self, reason: LossReason) {
-        self.lost_now = Some(reason);
+    /// Declares the track lost for `reason` (counted in [`Tracker::track_stats`]); returns it.
+    fn lose(&mut self, reason: LossReason) -> LossReason {
         let count = match reason {
             LossReason::Jump => &mut self.stats.lost_jump,
             LossReason::Unexplained => &mut self.stats.lost_unexplained,
@@ -1375,6 +1373,7 @@ impl Tracker {
         self.confidence = 0.0;
         self.amq.clear();
         self.refined_run = 0;
+        reason
     }
 }
 
@@ -1580,12 +1579,16 @@ mod test {
     /// A tracking tracker at `pose`, fed one refined result at `next`: is it still tracking?
     fn tracks_after(pose: Isometry3<f64>, next: Isometry3<f64>) -> bool {
         let mut t = tracking_at(pose);
-        let r = RpfResult {
-            pose: next,
-            ..hold(next.translation.vector, next.rotation)
-        };
-        t.update_track(&r, true, None);
+        t.update_track(&refined_at(next), true, None);
         t.state == TrackState::Tracking
+    }
+
+    /// A valid refined result at `pose`.
+    fn refined_at(pose: Isometry3<f64>) -> RpfResult {
+        RpfResult {
+            pose,
+            ..hold(pose.translation.vector, pose.rotation)
+        }
     }
 
     #[test]
@@ -1807,32 +1810,28 @@ mod test {
     #[test]
     fn a_loss_says_why() {
         let at = |z: f64| Isometry3::translation(0.0, 0.0, z);
-        let refined = |pose: Isometry3<f64>| RpfResult {
-            pose,
-            ..hold(pose.translation.vector, pose.rotation)
-        };
         // A jump over the limit in one step.
         let mut t = tracking_at(at(0.45));
         let far = 0.45 + 1.5 * t.config.lost_max_jump_m;
-        t.update_track(&refined(at(far)), true, None);
+        let lost = t.update_track(&refined_at(at(far)), true, None);
         assert_eq!(t.state, TrackState::Searching);
-        assert_eq!(t.lost_now, Some(LossReason::Jump));
+        assert_eq!(lost, Some(LossReason::Jump));
         // Through the camera in steps under the jump limit.
         let mut t = tracking_at(at(0.03));
-        t.update_track(&refined(at(0.01)), true, None);
-        assert_eq!(t.lost_now, Some(LossReason::Implausible));
+        let lost = t.update_track(&refined_at(at(0.01)), true, None);
+        assert_eq!(lost, Some(LossReason::Implausible));
         // Unexplained steps: the loss comes on the last of them, not before.
         let mut t = tracking_at(at(0.45));
         let unexplained = RpfResult {
             valid: false,
-            ..refined(at(0.45))
+            ..refined_at(at(0.45))
         };
         for _ in 1..LOST_AFTER_STEPS {
-            t.update_track(&unexplained, true, None);
-            assert_eq!((t.state, t.lost_now), (TrackState::Tracking, None));
+            let lost = t.update_track(&unexplained, true, None);
+            assert_eq!((t.state, lost), (TrackState::Tracking, None));
         }
-        t.update_track(&unexplained, true, None);
-        assert_eq!(t.lost_now, Some(LossReason::Unexplained));
+        let lost = t.update_track(&unexplained, true, None);
+        assert_eq!(lost, Some(LossReason::Unexplained));
         let e = t.track_stats();
         assert_eq!((e.losses(), e.lost_unexplained), (1, 1));
         assert!(e
