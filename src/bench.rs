@@ -9,7 +9,7 @@ use posestreamer_drivers::mesh::MeshData;
 use posestreamer_hal::{PoseFlags, PoseSample, StereoCalib};
 use posestreamer_sim::{SceneKind, SimConfig, SimRig};
 use posestreamer_tracker::budget::{Stage, STAGE_COUNT};
-use posestreamer_tracker::pipeline::TrackerConfig;
+use posestreamer_tracker::pipeline::{TrackStats, TrackerConfig};
 use posestreamer_tracker::symmetry::Symmetry;
 
 use crate::metrics::{score_at_frames, EvalInput, EvalReport, Model, TimedPose};
@@ -123,6 +123,8 @@ pub struct RunResult {
     pub all_us: Vec<u32>,
     /// Re-initialisations after the first.
     pub reinits: u32,
+    /// The tracker's losses by reason and its initialisation's candidates ([`TrackStats`]).
+    pub track_stats: TrackStats,
     /// Steps with any budget overrun.
     pub overruns: u64,
 }
@@ -219,6 +221,7 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
         lost_us,
         all_us,
         reinits: tracker.reinit_count().saturating_sub(1),
+        track_stats: *tracker.track_stats(),
         overruns: tracker.overruns().any,
     })
 }

@@ -52,12 +52,42 @@ fn quick_bench_meets_its_floors() {
         (20..=30).contains(&with_pair),
         "{with_pair} tracking steps with an RGB pair in 1 s of 30 Hz frames"
     );
+    // The loss counts are the tracker's own: each re-initialisation after the first ends a loss,
+    // the first initialisation searched at one candidate at least, and no more steps searched
+    // than ran.
+    let track = &json["table2"][0]["ours_track"];
+    let count = |key: &str| {
+        track[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("ours_track has no count {key:?}: {track}"))
+    };
+    let reinits = json["table2"][0]["ours_reinits"].as_u64().unwrap();
+    assert!(
+        reinits <= count("losses"),
+        "{reinits} re-initialisations after {track}"
+    );
+    assert_eq!(
+        count("losses"),
+        count("lost_jump") + count("lost_unexplained") + count("lost_implausible")
+    );
+    assert!(count("init_candidates") >= 1, "{track}");
+    assert!(
+        count("init_rejected_fit") + count("init_rejected_right_eye") < count("init_candidates"),
+        "every candidate rejected, yet the scene was tracked: {track}"
+    );
+    // Floor: scene a searches at its start only (a few steps of 500).
+    assert!(
+        count("searching_steps") * 20 < count("steps"),
+        "searching on 5 % of the steps or more: {track}"
+    );
     // The report has every table the quick run promises, and the plots are real PNGs.
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
     for needle in [
         "Table II",
         "| a | Baseline |",
         "| a | PoseStreamer |",
+        "Track losses",
+        "| Scene | steps searching % | losses |",
         "Runtime",
         "Steps/s",
     ] {

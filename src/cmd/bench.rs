@@ -196,6 +196,14 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         );
         md.push_str(&per_seed_table(&scenes, seeds.clone()));
     }
+    let losses: Vec<table::TrackLosses> = scenes.iter().map(track_losses).collect();
+    let _ = writeln!(
+        md,
+        "\n## Track losses (PoseStreamer, a scene's seeds together)\n\nWhy the tracker lost the \
+         object, and what became of the candidate centres its initialisation searched at \
+         (`Tracker::track_stats`); steps searching include each seed's start.\n"
+    );
+    md.push_str(&table::track_losses(&losses));
 
     let mut json_ablations = serde_json::Map::new();
     if !args.quick {
@@ -315,12 +323,23 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         "quick": args.quick,
         "headline": headline,
         "sequences": scenes.iter().flat_map(|sc| sc.sequences.iter().map(|s| json!({"name": sc.name, "seed": s.seed, "bins": s.bins, "generation_s": s.generation_s}))).collect::<Vec<_>>(),
-        "table2": scenes.iter().zip(pooled_ours.iter().zip(&pooled_base)).map(|(sc, (o, b))| json!({
+        "table2": scenes.iter().zip(pooled_ours.iter().zip(&pooled_base)).zip(&losses).map(|((sc, (o, b)), l)| json!({
             "sequence": sc.name,
             "ours": report_json(&o.report),
             "baseline": report_json(&b.report),
             "ours_steps_per_s": o.steps_per_s,
-            "ours_reinits": sc.ours.iter().map(|r| r.reinits).sum::<u32>(),
+            "ours_reinits": l.reinits,
+            "ours_track": {
+                "steps": l.steps,
+                "searching_steps": l.searching_steps,
+                "losses": l.stats.losses(),
+                "lost_jump": l.stats.lost_jump,
+                "lost_unexplained": l.stats.lost_unexplained,
+                "lost_implausible": l.stats.lost_implausible,
+                "init_candidates": l.stats.init_candidates,
+                "init_rejected_fit": l.stats.init_rejected_fit,
+                "init_rejected_right_eye": l.stats.init_rejected_right_eye,
+            },
             "ours_add_s_pct_per_seed": sc.ours.iter().map(|r| r.report.overall.add_or_s_pct).collect::<Vec<_>>(),
         })).collect::<Vec<_>>(),
         "ablations": json_ablations,
@@ -521,6 +540,18 @@ impl Pooled {
             report,
             steps_per_s: if secs > 0.0 { steps as f64 / secs } else { 0.0 },
         })
+    }
+}
+
+/// PoseStreamer's losses and initialisation candidates on `scene`, its seeds together.
+fn track_losses(scene: &SceneRuns) -> table::TrackLosses {
+    let runs = &scene.ours;
+    table::TrackLosses {
+        sequence: scene.name.clone(),
+        steps: runs.iter().map(|r| r.steps).sum(),
+        searching_steps: runs.iter().map(|r| r.lost_us.len() as u64).sum(),
+        reinits: runs.iter().map(|r| r.reinits).sum(),
+        stats: runs.iter().map(|r| r.track_stats).sum(),
     }
 }
 

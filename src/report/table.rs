@@ -5,6 +5,8 @@
 
 use std::fmt::Write;
 
+use posestreamer_tracker::pipeline::TrackStats;
+
 use crate::metrics::{BinMetrics, EvalReport};
 
 /// Formats `v` with `decimals` decimals, or `–` when it is not finite.
@@ -357,6 +359,58 @@ pub fn sequence_timing(rows: &[SequenceTiming]) -> String {
     s
 }
 
+/// One row of the track-loss table: what the tracker lost and found again on one scene.
+pub struct TrackLosses {
+    /// Scene name.
+    pub sequence: String,
+    /// Steps run, all seeds.
+    pub steps: u64,
+    /// Steps spent searching (flagged lost, initialisation steps excluded), all seeds.
+    pub searching_steps: u64,
+    /// Re-initialisations after each seed's first.
+    pub reinits: u32,
+    /// Losses by reason and initialisation candidates, all seeds.
+    pub stats: TrackStats,
+}
+
+/// The track-loss table: searching share, losses by reason, and what became of the
+/// initialisation's candidate centres.
+pub fn track_losses(rows: &[TrackLosses]) -> String {
+    let mut s = header(&[
+        "Scene",
+        "steps searching %",
+        "losses",
+        "jump",
+        "unexplained",
+        "implausible",
+        "re-initialisations",
+        "candidates tried",
+        "fitted poorly",
+        "rejected by the right eye",
+    ]);
+    for r in rows {
+        let st = &r.stats;
+        let searching_pct = if r.steps > 0 {
+            100.0 * r.searching_steps as f64 / r.steps as f64
+        } else {
+            f64::NAN
+        };
+        s.push_str(&row(&[
+            r.sequence.clone(),
+            num(searching_pct, 1),
+            st.losses().to_string(),
+            st.lost_jump.to_string(),
+            st.lost_unexplained.to_string(),
+            st.lost_implausible.to_string(),
+            r.reinits.to_string(),
+            st.init_candidates.to_string(),
+            st.init_rejected_fit.to_string(),
+            st.init_rejected_right_eye.to_string(),
+        ]));
+    }
+    s
+}
+
 /// The p-th percentile (0..=100, nearest rank) of `samples`; NaN when empty.
 pub fn percentile(samples: &[f64], p: f64) -> f64 {
     let mut v: Vec<f64> = samples.iter().copied().filter(|x| !x.is_nan()).collect();
@@ -393,6 +447,28 @@ mod test {
         assert_eq!(lines.len(), 4);
         assert_eq!(lines[2], "| a | 612 | 1600.0 | 2000.0 | 1.25 |");
         assert_eq!(lines[3], "| c | 400 | 2000.0 | 6000.0 | 3.00 |");
+    }
+
+    #[test]
+    fn track_losses_sums_the_reasons_and_gives_the_searching_share() {
+        let rows = [TrackLosses {
+            sequence: "c".into(),
+            steps: 2000,
+            searching_steps: 250,
+            reinits: 4,
+            stats: TrackStats {
+                lost_jump: 3,
+                lost_unexplained: 1,
+                lost_implausible: 0,
+                init_candidates: 40,
+                init_rejected_fit: 30,
+                init_rejected_right_eye: 5,
+            },
+        }];
+        let t = track_losses(&rows);
+        let lines: Vec<&str> = t.lines().collect();
+        assert_eq!(lines.len(), 3);
+        assert_eq!(lines[2], "| c | 12.5 | 4 | 3 | 1 | 0 | 4 | 40 | 30 | 5 |");
     }
 
     #[test]

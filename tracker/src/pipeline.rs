@@ -314,6 +314,32 @@ impl TrackStats {
     }
 }
 
+/// Field by field, saturating: the counts of several runs together (a benchmark's seeds).
+impl core::ops::Add for TrackStats {
+    type Output = Self;
+
+    fn add(self, other: Self) -> Self {
+        Self {
+            lost_jump: self.lost_jump.saturating_add(other.lost_jump),
+            lost_unexplained: self.lost_unexplained.saturating_add(other.lost_unexplained),
+            lost_implausible: self.lost_implausible.saturating_add(other.lost_implausible),
+            init_candidates: self.init_candidates.saturating_add(other.init_candidates),
+            init_rejected_fit: self
+                .init_rejected_fit
+                .saturating_add(other.init_rejected_fit),
+            init_rejected_right_eye: self
+                .init_rejected_right_eye
+                .saturating_add(other.init_rejected_right_eye),
+        }
+    }
+}
+
+impl core::iter::Sum for TrackStats {
+    fn sum<I: Iterator<Item = Self>>(iter: I) -> Self {
+        iter.fold(Self::default(), |a, b| a + b)
+    }
+}
+
 impl core::fmt::Display for TrackStats {
     /// One line for a run's summary: losses by reason, then the initialisation's candidates.
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
@@ -1837,6 +1863,40 @@ mod test {
         assert!(e
             .to_string()
             .starts_with("losses: 1 (jump 0, unexplained 1, implausible 0)"));
+    }
+
+    #[test]
+    fn track_stats_add_field_by_field_and_saturate() {
+        let one = TrackStats {
+            lost_jump: 1,
+            lost_unexplained: 2,
+            lost_implausible: 3,
+            init_candidates: 4,
+            init_rejected_fit: 5,
+            init_rejected_right_eye: 6,
+        };
+        let two: TrackStats = [one, one].into_iter().sum();
+        assert_eq!(
+            two,
+            TrackStats {
+                lost_jump: 2,
+                lost_unexplained: 4,
+                lost_implausible: 6,
+                init_candidates: 8,
+                init_rejected_fit: 10,
+                init_rejected_right_eye: 12,
+            }
+        );
+        assert_eq!(two.losses(), 12);
+        let full = TrackStats {
+            init_candidates: u32::MAX,
+            ..one
+        };
+        assert_eq!((full + one).init_candidates, u32::MAX);
+        assert_eq!(
+            core::iter::empty::<TrackStats>().sum::<TrackStats>(),
+            TrackStats::default()
+        );
     }
 
     #[test]
