@@ -314,6 +314,11 @@ impl TrackStats {
     }
 }
 
+/// Counts one more of a [`TrackStats`] count (saturating: a count never wraps to 0).
+fn tally(count: &mut u32) {
+    *count = count.saturating_add(1);
+}
+
 /// Field by field, saturating: the counts of several runs together (a benchmark's seeds).
 impl core::ops::Add for TrackStats {
     type Output = Self;
@@ -848,7 +853,7 @@ impl Tracker {
                 let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
                 let mut found = None;
                 for (i, &c) in init_candidates.iter().enumerate() {
-                    self.stats.init_candidates = self.stats.init_candidates.saturating_add(1);
+                    tally(&mut self.stats.init_candidates);
                     let mut r = self.init.initialise_with_prior(&self.obs, c, prior);
                     let proposed = i > 0 || init_centre.is_none();
                     if proposed && have_right && r.valid {
@@ -871,8 +876,7 @@ impl Tracker {
                         && r.score > -max_cost
                         && self.wide_enough_to_initialise(&r.pose.translation.vector))
                     {
-                        self.stats.init_rejected_fit =
-                            self.stats.init_rejected_fit.saturating_add(1);
+                        tally(&mut self.stats.init_rejected_fit);
                         continue;
                     }
                     // Turned back before the right eye judges a proposal: its check is of the
@@ -893,8 +897,7 @@ impl Tracker {
                     let checked =
                         proposed || (have_right && self.obs_right.edge_count() >= MIN_INIT_EDGES);
                     if checked && !(have_right && self.right_eye_cost(&pose) <= max_right_px) {
-                        self.stats.init_rejected_right_eye =
-                            self.stats.init_rejected_right_eye.saturating_add(1);
+                        tally(&mut self.stats.init_rejected_right_eye);
                         continue;
                     }
                     found = Some(pose);
@@ -1385,12 +1388,11 @@ impl Tracker {
 
     /// Declares the track lost for `reason` (counted in [`Tracker::track_stats`]); returns it.
     fn lose(&mut self, reason: LossReason) -> LossReason {
-        let count = match reason {
+        tally(match reason {
             LossReason::Jump => &mut self.stats.lost_jump,
             LossReason::Unexplained => &mut self.stats.lost_unexplained,
             LossReason::Implausible => &mut self.stats.lost_implausible,
-        };
-        *count = count.saturating_add(1);
+        });
         self.pending_turn = None;
         self.state = TrackState::Searching;
         self.lost_steps = 0;
