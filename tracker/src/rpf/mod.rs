@@ -176,6 +176,11 @@ pub struct RpfConfig {
     pub stereo_sample_spacing_px: f32,
     /// See [`RpfConfig::stereo_sample_spacing_px`].
     pub stereo_mask_scale: u32,
+    /// Scale σ of the stereo gate, pixels (0 = off; see [`refine::RightView::gate_px`]): in a
+    /// stereo refinement an eye's match counts with weight 1 / (1 + (d / σ)²), d being the other
+    /// eye's distance at the same model point, so that an edge only one eye sees at that depth
+    /// (clutter, a wrong pose's look-alike) pulls little.
+    pub stereo_gate_px: f32,
 }
 
 impl Default for RpfConfig {
@@ -209,6 +214,7 @@ impl Default for RpfConfig {
             stereo_weight: 1.0,
             stereo_sample_spacing_px: 4.0,
             stereo_mask_scale: 4,
+            stereo_gate_px: 2.0,
         }
     }
 }
@@ -441,6 +447,7 @@ impl<S: Scorer> Rpf<S> {
                 baseline: self.baseline,
                 weight: self.config.stereo_weight,
                 roi_px: self.config.roi_px,
+                gate_px: self.config.stereo_gate_px,
             });
         refine::refine(
             &mut self.raster,

@@ -11,15 +11,22 @@
 //! (stereo refinement): the disparity constrains the depth, which one eye reads only from the
 //! object's apparent size.
 //!
+//! The stereo gate ([`RightView::gate_px`]) weighs each eye's model sample by how well the other
+//! eye matches the same model point: an edge that only one eye sees where the model puts it
+//! (clutter at another depth, the look-alike outline of a wrong pose) then pulls little. An eye that explains little of the model as a whole (occluded, say) gates nothing: its
+//! distances say nothing about the other eye's matches.
+//!
 //! Update on the left, about the object's centre: `R ← exp(ω) R`, `t ← t + v` (camera frame), so
 //! rotation and translation stay decoupled. Each iteration renders once; the iteration count is
 //! capped by the caller.
+
+use core::cell::Cell;
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
 use super::observation::Observation;
 use crate::model::Mesh;
-use crate::raster::{Camera, Passes, Rasterizer, RenderTarget};
+use crate::raster::{Camera, EdgeSample, Passes, Rasterizer, RenderTarget};
 
 /// Huber threshold of the refinement residuals, pixels.
 pub const HUBER_PX: f32 = 2.0;
@@ -27,6 +34,53 @@ pub const HUBER_PX: f32 = 2.0;
 const LM_LAMBDA_INITIAL: f64 = 1e-3;
 /// Steps smaller than this (radians / metres, max-norm) end the refinement.
 const LM_MIN_STEP: f64 = 1e-7;
+/// An eye whose mean residual at the refinement's start is at most this, pixels, gates the
+/// other eye fully (see [`RightView::gate_px`]); between this and [`GATE_OFF_PX`], in proportion.
+/// Gating every sample fully lost scene c 6–7 points ADD(S) on two A/B sets of eight sequences:
+/// a board hides part of the cube in one eye, whose distances then discount the other eye's
+/// good matches. With this rule scene c moved −0.3, −3.2, −2.7 and +5.2 points on four sets (56
+/// sequences; −0.2 pooled), within its noise.
+const GATE_FULL_PX: f64 = 1.0;
+/// An eye whose mean residual at the refinement's start is at least this, pixels, gates nothing.
+const GATE_OFF_PX: f64 = 2.5;
+
+/// How far [`GATE_FULL_PX`] … [`GATE_OFF_PX`] lets an eye with mean residual `px` gate the other:
+/// 1 fully, 0 not at all.
+fn gate_strength(px: f64) -> f32 {
+    ((GATE_OFF_PX - px) / (GATE_OFF_PX - GATE_FULL_PX)).clamp(0.0, 1.0) as f32
+}
+
+/// The other eye's view of the model samples, for the stereo gate (see [`RightView::gate_px`]).
+#[derive(Clone, Copy)]
+struct Gate<'a> {
+    /// The other eye's observation.
+    other: &'a Observation,
+    /// Added to a sample's camera point, metres: the same point in the other camera's frame.
+    offset: Vector3<f32>,
+    /// σ, pixels.
+    sigma_px: f32,
+    /// 0 (no gate) … 1 (see [`gate_strength`]).
+    strength: f32,
+}
+
+impl Gate<'_> {
+    /// The weight of a sample at camera point `p`: 1 − s · (1 − 1 / (1 + (d / σ)²)), d being the
+    /// other eye's distance there (truncated at `truncation_px`; the truncation where it reads
+    /// nothing).
+    fn weight(&self, camera: &Camera, p: Vector3<f32>, truncation_px: f32) -> f32 {
+        let q = p + self.offset;
+        if q.z <= 0.0 || self.strength <= 0.0 {
+            return 1.0;
+        }
+        let [u, v] = camera.project([q.x, q.y, q.z]);
+        let d = self
+            .other
+            .sample_bilinear(u, v)
+            .map_or(truncation_px, |(d, _)| d.min(truncation_px));
+        let x = d / self.sigma_px;
+        1.0 - self.strength * (1.0 - 1.0 / (1.0 + x * x))
+    }
+}
 
 /// Result of [`refine`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -155,6 +209,72 @@ fn mirror_upper(h: &mut Matrix6<f64>) {
     }
 }
 
+/// The samples' total weight: 1 per silhouette sample, `crease_weight` per crease sample.
+fn sample_weight_sum(raster: &Rasterizer, crease_weight: f64) -> f64 {
+    raster
+        .samples()
+        .iter()
+        .map(|s| if s.silhouette { 1.0 } else { crease_weight })
+        .sum()
+}
+
+/// A model sample's distance in `obs` and its gradient (pixels): at the sample, or for a crease
+/// with `spread` > 0 the mean of the two distances `±` the spread along its normal (see
+/// [`RefineParams::crease_spread_px`]); sub-pixel or bilinear (`subpixel`). `None` off the
+/// observation.
+fn sample_distance(
+    obs: &Observation,
+    s: &EdgeSample,
+    spread: f32,
+    subpixel: bool,
+) -> Option<(f32, [f32; 2])> {
+    let at = |u: f32, v: f32| {
+        if subpixel {
+            obs.sample(u, v)
+        } else {
+            obs.sample_bilinear(u, v)
+        }
+    };
+    let (u, v) = (s.uv[0], s.uv[1]);
+    if s.silhouette || spread == 0.0 {
+        return at(u, v);
+    }
+    let [nx, ny] = s.normal;
+    let (d1, g1) = at(u + spread * nx, v + spread * ny)?;
+    let (d2, g2) = at(u - spread * nx, v - spread * ny)?;
+    Some((
+        0.5 * (d1 + d2),
+        [0.5 * (g1[0] + g2[0]), 0.5 * (g1[1] + g2[1])],
+    ))
+}
+
+/// The mean truncated distance of the samples of the render `raster` holds, pixels (the
+/// [`System::mean_residual`] of [`normal_equations`] without the rest of its work).
+fn mean_residual(
+    raster: &Rasterizer,
+    obs: &Observation,
+    params: &RefineParams,
+    subpixel: bool,
+) -> f64 {
+    let truncation_px = params.truncation_px;
+    let crease_weight = f64::from(params.crease_weight.max(0.0));
+    let spread = params.crease_spread_px.max(0.0);
+    let weight_sum = sample_weight_sum(raster, crease_weight);
+    if weight_sum <= 0.0 {
+        return f64::from(truncation_px);
+    }
+    let resid: f64 = raster
+        .samples()
+        .iter()
+        .map(|s| {
+            let w = if s.silhouette { 1.0 } else { crease_weight };
+            let d = sample_distance(obs, s, spread, subpixel).map_or(truncation_px, |(d, _)| d);
+            w * f64::from(d.min(truncation_px))
+        })
+        .sum();
+    resid / weight_sum
+}
+
 /// The normal equations at `pose` from the render that `raster` and `target` hold of it.
 #[allow(clippy::too_many_arguments)]
 fn normal_equations(
@@ -166,6 +286,7 @@ fn normal_equations(
     pose: &Isometry3<f64>,
     params: &RefineParams,
     subpixel: bool,
+    gate: Option<Gate<'_>>,
 ) -> System {
     let truncation_px = params.truncation_px;
     let r = pose.rotation.to_rotation_matrix().matrix().cast::<f32>();
@@ -177,18 +298,7 @@ fn normal_equations(
     let n = raster.samples().len();
     let crease_weight = f64::from(params.crease_weight.max(0.0));
     let spread = params.crease_spread_px.max(0.0);
-    let at = |u: f32, v: f32| {
-        if subpixel {
-            obs.sample(u, v)
-        } else {
-            obs.sample_bilinear(u, v)
-        }
-    };
-    let weight_sum: f64 = raster
-        .samples()
-        .iter()
-        .map(|s| if s.silhouette { 1.0 } else { crease_weight })
-        .sum();
+    let weight_sum = sample_weight_sum(raster, crease_weight);
     let inv_n = if weight_sum > 0.0 {
         1.0 / weight_sum
     } else {
@@ -198,32 +308,23 @@ fn normal_equations(
         let w = if s.silhouette { 1.0 } else { crease_weight };
         let q = r * Vector3::new(s.p_obj[0], s.p_obj[1], s.p_obj[2]);
         let p = q + t;
-        let sampled = if s.silhouette || spread == 0.0 {
-            at(s.uv[0], s.uv[1])
-        } else {
-            let [nx, ny] = s.normal;
-            let (u, v) = (s.uv[0], s.uv[1]);
-            match (
-                at(u + spread * nx, v + spread * ny),
-                at(u - spread * nx, v - spread * ny),
-            ) {
-                (Some((d1, g1)), Some((d2, g2))) => Some((
-                    0.5 * (d1 + d2),
-                    [0.5 * (g1[0] + g2[0]), 0.5 * (g1[1] + g2[1])],
-                )),
-                _ => None,
-            }
-        };
-        let Some((d, g)) = sampled else {
+        let Some((d, g)) = sample_distance(obs, s, spread, subpixel) else {
             cost += w * huber(truncation_px, HUBER_PX);
             resid += w * f64::from(truncation_px);
             continue;
         };
         let dc = d.min(truncation_px);
-        cost += w * huber(dc, HUBER_PX);
         resid += w * f64::from(dc);
-        if d < truncation_px && w > 0.0 {
-            accumulate(&mut h, &mut b, camera, q, p, g, d, w * inv_n);
+        if d >= truncation_px {
+            cost += w * huber(truncation_px, HUBER_PX);
+            continue;
+        }
+        // A gated-off match costs what no match costs: moving the other eye's edges away from
+        // a sample must not make it cheaper.
+        let gw = gate.map_or(1.0, |gt| f64::from(gt.weight(camera, p, truncation_px)));
+        cost += w * (gw * huber(dc, HUBER_PX) + (1.0 - gw) * huber(truncation_px, HUBER_PX));
+        if w > 0.0 {
+            accumulate(&mut h, &mut b, camera, q, p, g, d, w * gw * inv_n);
         }
     }
     let model_cost = if weight_sum <= 0.0 {
@@ -302,6 +403,14 @@ pub struct RightView<'a> {
     pub weight: f64,
     /// Side of the right render region, pixels.
     pub roi_px: u32,
+    /// Scale σ of the stereo gate, pixels (0 = off; see the module docs): a sample's weight is
+    /// 1 / (1 + (d / σ)²), d being the other eye's distance at the same model point, with the
+    /// strength that the other eye's mean residual at the start allows (full at ≤
+    /// [`GATE_FULL_PX`], none at ≥ [`GATE_OFF_PX`]). The strengths hold for the whole
+    /// refinement, so that its costs stay comparable. Measured on the A/B sequences (σ = 2 px
+    /// against off): objects of scenes a and b +0.7 / +1.0 points ADD(S) on two sets, Switch
+    /// 152 → 140 and 135 → 107; scene c within its noise.
+    pub gate_px: f32,
 }
 
 /// The two eyes' normal equations at one pose: the left eye's and, with a [`RightView`], the right
@@ -327,8 +436,40 @@ impl StereoSystem {
     }
 }
 
+/// What the stereo gates of a refinement are made of (see [`RightView::gate_px`]).
+#[derive(Clone, Copy)]
+struct GateSource<'a> {
+    left: &'a Observation,
+    right: &'a Observation,
+    /// The right camera's centre in the left camera frame, metres.
+    baseline: Vector3<f32>,
+    sigma_px: f32,
+}
+
+impl<'a> GateSource<'a> {
+    /// The gates of the left and the right eye's samples, with `strength` (see
+    /// [`gate_strength`]): the left eye's samples are gated by the right eye's observation and
+    /// the other way round; a zero strength gives no gate.
+    fn gates(&self, strength: [f32; 2]) -> [Option<Gate<'a>>; 2] {
+        let gate = |other, offset, strength: f32| {
+            (strength > 0.0).then_some(Gate {
+                other,
+                offset,
+                sigma_px: self.sigma_px,
+                strength,
+            })
+        };
+        [
+            gate(self.right, -self.baseline, strength[0]),
+            gate(self.left, self.baseline, strength[1]),
+        ]
+    }
+}
+
 /// Renders at `pose` and builds the normal equations: the left eye's, and the right eye's model →
-/// observation residuals when given.
+/// observation residuals when given, gated as `gates` says (see [`GateSource::gates`]) with
+/// `strength` (left, right); an unset `strength` is set from this render's residuals first (the
+/// refinement's start, see [`RightView::gate_px`]).
 #[allow(clippy::too_many_arguments)]
 fn linearise_stereo(
     raster: &mut Rasterizer,
@@ -341,12 +482,11 @@ fn linearise_stereo(
     params: &RefineParams,
     subpixel: bool,
     right: &mut Option<RightView<'_>>,
+    gates: Option<GateSource<'_>>,
+    strength: &Cell<Option<[f32; 2]>>,
 ) -> StereoSystem {
     raster.render(mesh, pose, camera, target, params.passes);
-    let left = normal_equations(
-        raster, target, camera, obs, obs_points, pose, params, subpixel,
-    );
-    let mut sys = StereoSystem { left, right: None };
+    let mut right_pose = None;
     if let Some(rv) = right.as_mut() {
         let t_r = pose.translation.vector - rv.baseline;
         if t_r.z > 0.0
@@ -358,23 +498,43 @@ fn linearise_stereo(
             let pose_r = Isometry3::from_parts(Translation3::from(t_r), pose.rotation);
             rv.raster
                 .render(mesh, &pose_r, camera, rv.target, params.passes);
-            let r = normal_equations(
-                rv.raster,
-                rv.target,
-                camera,
-                rv.obs,
-                &[],
-                &pose_r,
-                params,
-                false,
-            );
-            sys.right = Some(System {
-                h: r.h * rv.weight,
-                b: r.b * rv.weight,
-                cost: r.cost * rv.weight,
-                ..r
-            });
+            right_pose = Some(pose_r);
         }
+    }
+    let s = strength.get().unwrap_or_else(|| {
+        let s = match (right.as_ref(), right_pose, gates) {
+            (Some(rv), Some(_), Some(_)) => [
+                gate_strength(mean_residual(rv.raster, rv.obs, params, false)),
+                gate_strength(mean_residual(raster, obs, params, subpixel)),
+            ],
+            _ => [0.0; 2],
+        };
+        strength.set(Some(s));
+        s
+    });
+    let [gate_left, gate_right] = gates.map_or([None, None], |g| g.gates(s));
+    let left = normal_equations(
+        raster, target, camera, obs, obs_points, pose, params, subpixel, gate_left,
+    );
+    let mut sys = StereoSystem { left, right: None };
+    if let (Some(rv), Some(pose_r)) = (right.as_mut(), right_pose) {
+        let r = normal_equations(
+            rv.raster,
+            rv.target,
+            camera,
+            rv.obs,
+            &[],
+            &pose_r,
+            params,
+            false,
+            gate_right,
+        );
+        sys.right = Some(System {
+            h: r.h * rv.weight,
+            b: r.b * rv.weight,
+            cost: r.cost * rv.weight,
+            ..r
+        });
     }
     sys
 }
@@ -423,11 +583,33 @@ pub fn refine(
     }
     let iterations = params.iterations;
     let mut pose = pose;
+    let gate_source = right
+        .as_ref()
+        .filter(|rv| rv.gate_px > 0.0)
+        .map(|rv| GateSource {
+            left: obs,
+            right: rv.obs,
+            baseline: rv.baseline.cast::<f32>(),
+            sigma_px: rv.gate_px,
+        });
+    // The gates' strengths come from the start's residuals, see `RightView::gate_px`.
+    let strength = Cell::new(None);
     // Everything but the pose and the stage is the same for every render of this refinement.
     let mut lin =
         |raster: &mut Rasterizer, target: &mut RenderTarget, p: &Isometry3<f64>, subpixel: bool| {
             linearise_stereo(
-                raster, target, mesh, camera, obs, obs_points, p, params, subpixel, &mut right,
+                raster,
+                target,
+                mesh,
+                camera,
+                obs,
+                obs_points,
+                p,
+                params,
+                subpixel,
+                &mut right,
+                gate_source,
+                &strength,
             )
         };
     let mut cur = lin(raster, target, &pose, false);
@@ -446,8 +628,13 @@ pub fn refine(
             if rendered {
                 // The rasterizers still hold `pose`: only the left eye's residuals change (the
                 // right eye's are never sub-pixel), and they are rebuilt without rendering.
-                cur.left =
-                    normal_equations(raster, target, camera, obs, obs_points, &pose, params, true);
+                let [gate_left, _] = match (gate_source, strength.get()) {
+                    (Some(g), Some(s)) => g.gates(s),
+                    _ => [None, None],
+                };
+                cur.left = normal_equations(
+                    raster, target, camera, obs, obs_points, &pose, params, true, gate_left,
+                );
             } else {
                 cur = lin(raster, target, &pose, true);
                 rendered = true;
@@ -502,5 +689,73 @@ pub fn refine(
         mean_residual_px: cur.mean_residual,
         iterations: done,
         rendered,
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    #[test]
+    fn an_eye_gates_fully_when_it_fits_and_not_at_all_when_it_sees_nothing() {
+        assert_eq!(gate_strength(0.3), 1.0);
+        assert_eq!(gate_strength(GATE_FULL_PX), 1.0);
+        assert!((gate_strength(0.5 * (GATE_FULL_PX + GATE_OFF_PX)) - 0.5).abs() < 1e-6);
+        assert_eq!(gate_strength(GATE_OFF_PX), 0.0);
+        assert_eq!(gate_strength(8.0), 0.0);
+    }
+
+    #[test]
+    fn a_gate_weighs_a_match_by_the_other_eyes_distance_at_the_same_point() {
+        let calib = posestreamer_sim::DEFAULT_CALIB;
+        let (w, h) = (calib.width, calib.height);
+        // The other eye sees one vertical edge, at column 100.
+        let mut edges = alloc::vec![0u8; (w * h) as usize];
+        for y in 0..h as usize {
+            edges[y * w as usize + 100] = 1;
+        }
+        let mut other = Observation::new(w, h);
+        other.set_from_edges(&edges, w, h).unwrap();
+        let camera = Camera::from_calib(&calib);
+        let z = 0.5f32;
+        // The camera point that projects to column `u`, row 130, with the other eye 0.1 m
+        // aside: the offset moves it there.
+        let offset = Vector3::new(-0.1f32, 0.0, 0.0);
+        let at = |u: f32| {
+            let x = (u - calib.cx as f32) * z / calib.fx as f32;
+            let y = (130.0 - calib.cy as f32) * z / calib.fy as f32;
+            Vector3::new(x, y, z) - offset
+        };
+        let gate = |strength| Gate {
+            other: &other,
+            offset,
+            sigma_px: 2.0,
+            strength,
+        };
+        let weight = |u: f32, strength: f32| gate(strength).weight(&camera, at(u), 8.0);
+        assert!(
+            (weight(100.0, 1.0) - 1.0).abs() < 1e-3,
+            "{}",
+            weight(100.0, 1.0)
+        );
+        // 4 px from the other eye's edge: 1 / (1 + (4 / 2)²).
+        assert!(
+            (weight(104.0, 1.0) - 0.2).abs() < 1e-3,
+            "{}",
+            weight(104.0, 1.0)
+        );
+        // Beyond the truncation: as unmatched as it gets.
+        assert!(
+            (weight(150.0, 1.0) - 1.0 / 17.0).abs() < 1e-3,
+            "{}",
+            weight(150.0, 1.0)
+        );
+        // Half strength: half the discount; none: no gate.
+        assert!(
+            (weight(104.0, 0.5) - 0.6).abs() < 1e-3,
+            "{}",
+            weight(104.0, 0.5)
+        );
+        assert_eq!(weight(150.0, 0.0), 1.0);
     }
 }

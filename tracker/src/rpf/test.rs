@@ -147,6 +147,7 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
                 baseline: rpf.baseline,
                 weight: 1.0,
                 roi_px: rpf.config.roi_px,
+                gate_px: rpf.config.stereo_gate_px,
             };
             let spare = with_spare.then_some(refine::Spare {
                 raster: &mut rpf.spare_raster,
@@ -297,5 +298,61 @@ fn a_stereo_refinement_moves_the_depth_towards_what_the_right_eye_sees() {
     assert_eq!(
         Rpf::new(off, CALIB, &mesh).step_stereo(&left, Some(&right), c, truth.rotation),
         Rpf::new(off, CALIB, &mesh).step(&left, c, truth.rotation)
+    );
+}
+
+#[test]
+fn with_the_stereo_gate_an_eye_the_other_does_not_confirm_pulls_less() {
+    // The left eye sees the cube 9 mm to the side of where the right eye sees it. From the right
+    // eye's pose, both eyes pull; with the gate, the left eye's matches, which the right eye does
+    // not see at the same model points, weigh less. Measured: 5.57 mm towards the left eye's view
+    // without the gate, 4.18 mm with it (σ = 2 px).
+    let mesh = Mesh::cube(0.057);
+    let truth = true_pose();
+    let c = truth.translation.vector;
+    let right_obs = right_eye_observation(&mesh, &truth);
+    let aside = Isometry3::from_parts(
+        Translation3::from(c + Vector3::new(0.009, 0.0, 0.0)),
+        truth.rotation,
+    );
+    let left_obs = synthetic_observation(&mesh, &aside);
+    let pulled_mm = |gate_px: f32| {
+        let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
+        let roi = rpf.camera.region_around(&c, rpf.config.roi_px);
+        assert!(score::aim(
+            &mut rpf.target,
+            &mut rpf.scorer,
+            &mut rpf.obs_points,
+            &left_obs,
+            roi
+        ));
+        let right = refine::RightView {
+            raster: &mut rpf.right_raster,
+            target: &mut rpf.right_target,
+            obs: &right_obs,
+            baseline: rpf.baseline,
+            weight: 1.0,
+            roi_px: rpf.config.roi_px,
+            gate_px,
+        };
+        let r = refine::refine(
+            &mut rpf.raster,
+            &mut rpf.target,
+            &rpf.mesh,
+            &rpf.camera,
+            &left_obs,
+            &rpf.obs_points,
+            truth,
+            &refine::RefineParams::default(),
+            Some(right),
+            None,
+        );
+        (r.pose.translation.vector.x - c.x) * 1000.0
+    };
+    let (off, on) = (pulled_mm(0.0), pulled_mm(2.0));
+    assert!(off > 3.0, "without the gate: {off} mm");
+    assert!(
+        on > 0.0 && on < off - 0.8,
+        "with the gate: {on} mm, without: {off} mm"
     );
 }
