@@ -13,8 +13,9 @@
 //!
 //! The stereo gate ([`RightView::gate_px`]) weighs each eye's model sample by how well the other
 //! eye matches the same model point: an edge that only one eye sees where the model puts it
-//! (clutter at another depth, the look-alike outline of a wrong pose) then pulls little. An eye that explains little of the model as a whole (occluded, say) gates nothing: its
-//! distances say nothing about the other eye's matches.
+//! (clutter at another depth, the look-alike outline of a wrong pose) then pulls little. An eye
+//! that explains little of the model as a whole (occluded, say) gates nothing: its distances say
+//! nothing about the other eye's matches.
 //!
 //! Update on the left, about the object's centre: `R ← exp(ω) R`, `t ← t + v` (camera frame), so
 //! rotation and translation stay decoupled. Each iteration renders once; the iteration count is
