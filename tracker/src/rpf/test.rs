@@ -30,6 +30,59 @@ pub(crate) fn true_pose() -> Isometry3<f64> {
     )
 }
 
+/// An RPF whose render target is aimed at `obs` around `centre` (left camera frame, metres), as a
+/// step aims it before refining.
+fn aimed_rpf(mesh: &Mesh, obs: &Observation, centre: &Vector3<f64>) -> Rpf<ChamferScorer> {
+    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, mesh);
+    let roi = rpf.camera.region_around(centre, rpf.config.roi_px);
+    assert!(score::aim(
+        &mut rpf.target,
+        &mut rpf.scorer,
+        &mut rpf.obs_points,
+        obs,
+        roi
+    ));
+    rpf
+}
+
+/// `rpf`'s refinement of `start` on `left` with the right eye's `right` (stereo gate `gate_px`),
+/// its candidates rendered into the spare target when `with_spare`.
+fn refine_both_eyes(
+    rpf: &mut Rpf<ChamferScorer>,
+    left: &Observation,
+    right: &Observation,
+    start: Isometry3<f64>,
+    params: &refine::RefineParams,
+    gate_px: f32,
+    with_spare: bool,
+) -> refine::Refined {
+    let right = refine::RightView {
+        raster: &mut rpf.right_raster,
+        target: &mut rpf.right_target,
+        obs: right,
+        baseline: rpf.baseline,
+        weight: 1.0,
+        roi_px: rpf.config.roi_px,
+        gate_px,
+    };
+    let spare = with_spare.then_some(refine::Spare {
+        raster: &mut rpf.spare_raster,
+        target: &mut rpf.spare_target,
+    });
+    refine::refine(
+        &mut rpf.raster,
+        &mut rpf.target,
+        &rpf.mesh,
+        &rpf.camera,
+        left,
+        &rpf.obs_points,
+        start,
+        params,
+        Some(right),
+        spare,
+    )
+}
+
 #[test]
 fn recovers_depth_from_a_centre_moved_along_the_ray() {
     let mesh = Mesh::cube(0.057);
@@ -117,16 +170,8 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
     let truth = true_pose();
     let obs = synthetic_observation(&mesh, &truth);
     let right_obs = right_eye_observation(&mesh, &truth);
-    let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
     let c = truth.translation.vector;
-    let roi = rpf.camera.region_around(&c, rpf.config.roi_px);
-    assert!(score::aim(
-        &mut rpf.target,
-        &mut rpf.scorer,
-        &mut rpf.obs_points,
-        &obs,
-        roi
-    ));
+    let mut rpf = aimed_rpf(&mesh, &obs, &c);
     let (mut held, mut not_held) = (0, 0);
     for k in 0..8u32 {
         let d = 0.02 * f64::from(k);
@@ -140,31 +185,8 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
             ..refine::RefineParams::default()
         };
         let run = |rpf: &mut Rpf<ChamferScorer>, with_spare: bool| {
-            let right = refine::RightView {
-                raster: &mut rpf.right_raster,
-                target: &mut rpf.right_target,
-                obs: &right_obs,
-                baseline: rpf.baseline,
-                weight: 1.0,
-                roi_px: rpf.config.roi_px,
-                gate_px: rpf.config.stereo_gate_px,
-            };
-            let spare = with_spare.then_some(refine::Spare {
-                raster: &mut rpf.spare_raster,
-                target: &mut rpf.spare_target,
-            });
-            let r = refine::refine(
-                &mut rpf.raster,
-                &mut rpf.target,
-                &rpf.mesh,
-                &rpf.camera,
-                &obs,
-                &rpf.obs_points,
-                start,
-                &params,
-                Some(right),
-                spare,
-            );
+            let gate_px = rpf.config.stereo_gate_px;
+            let r = refine_both_eyes(rpf, &obs, &right_obs, start, &params, gate_px, with_spare);
             let reused = rpf.score_refined(&obs, &r);
             let fresh = rpf.score_pose(&obs, &r.pose);
             if r.rendered {
@@ -317,35 +339,10 @@ fn with_the_stereo_gate_an_eye_the_other_does_not_confirm_pulls_less() {
     );
     let left_obs = synthetic_observation(&mesh, &aside);
     let pulled_mm = |gate_px: f32| {
-        let mut rpf = Rpf::new(RpfConfig::default(), CALIB, &mesh);
-        let roi = rpf.camera.region_around(&c, rpf.config.roi_px);
-        assert!(score::aim(
-            &mut rpf.target,
-            &mut rpf.scorer,
-            &mut rpf.obs_points,
-            &left_obs,
-            roi
-        ));
-        let right = refine::RightView {
-            raster: &mut rpf.right_raster,
-            target: &mut rpf.right_target,
-            obs: &right_obs,
-            baseline: rpf.baseline,
-            weight: 1.0,
-            roi_px: rpf.config.roi_px,
-            gate_px,
-        };
-        let r = refine::refine(
-            &mut rpf.raster,
-            &mut rpf.target,
-            &rpf.mesh,
-            &rpf.camera,
-            &left_obs,
-            &rpf.obs_points,
-            truth,
-            &refine::RefineParams::default(),
-            Some(right),
-            None,
+        let mut rpf = aimed_rpf(&mesh, &left_obs, &c);
+        let params = refine::RefineParams::default();
+        let r = refine_both_eyes(
+            &mut rpf, &left_obs, &right_obs, truth, &params, gate_px, false,
         );
         (r.pose.translation.vector.x - c.x) * 1000.0
     };
