@@ -70,7 +70,7 @@ impl Gate<'_> {
     /// nothing).
     fn weight(&self, camera: &Camera, p: Vector3<f32>, truncation_px: f32) -> f32 {
         let q = p + self.offset;
-        if q.z <= 0.0 || self.strength <= 0.0 {
+        if q.z <= 0.0 {
             return 1.0;
         }
         let [u, v] = camera.project([q.x, q.y, q.z]);
@@ -468,11 +468,11 @@ impl<'a> GateSource<'a> {
 }
 
 /// Renders at `pose` and builds the normal equations: the left eye's, and the right eye's model →
-/// observation residuals when given, gated as `gates` says (see [`GateSource::gates`]) with
-/// `strength` (left, right); an unset `strength` is set from this render's residuals first (the
-/// refinement's start, see [`RightView::gate_px`]).
+/// observation residuals when given, gated by `gates` (left, right). Unset `gates` are made from
+/// `source` with the strengths this render's residuals allow: the refinement's start (see
+/// [`RightView::gate_px`]).
 #[allow(clippy::too_many_arguments)]
-fn linearise_stereo(
+fn linearise_stereo<'a>(
     raster: &mut Rasterizer,
     target: &mut RenderTarget,
     mesh: &Mesh,
@@ -483,8 +483,8 @@ fn linearise_stereo(
     params: &RefineParams,
     subpixel: bool,
     right: &mut Option<RightView<'_>>,
-    gates: Option<GateSource<'_>>,
-    strength: &Cell<Option<[f32; 2]>>,
+    source: Option<GateSource<'a>>,
+    gates: &Cell<Option<[Option<Gate<'a>>; 2]>>,
 ) -> StereoSystem {
     raster.render(mesh, pose, camera, target, params.passes);
     let mut right_pose = None;
@@ -502,18 +502,17 @@ fn linearise_stereo(
             right_pose = Some(pose_r);
         }
     }
-    let s = strength.get().unwrap_or_else(|| {
-        let s = match (right.as_ref(), right_pose, gates) {
-            (Some(rv), Some(_), Some(_)) => [
+    let [gate_left, gate_right] = gates.get().unwrap_or_else(|| {
+        let g = match (right.as_ref(), right_pose, source) {
+            (Some(rv), Some(_), Some(source)) => source.gates([
                 gate_strength(mean_residual(rv.raster, rv.obs, params, false)),
                 gate_strength(mean_residual(raster, obs, params, subpixel)),
-            ],
-            _ => [0.0; 2],
+            ]),
+            _ => [None, None],
         };
-        strength.set(Some(s));
-        s
+        gates.set(Some(g));
+        g
     });
-    let [gate_left, gate_right] = gates.map_or([None, None], |g| g.gates(s));
     let left = normal_equations(
         raster, target, camera, obs, obs_points, pose, params, subpixel, gate_left,
     );
@@ -593,8 +592,8 @@ pub fn refine(
             baseline: rv.baseline.cast::<f32>(),
             sigma_px: rv.gate_px,
         });
-    // The gates' strengths come from the start's residuals, see `RightView::gate_px`.
-    let strength = Cell::new(None);
+    // Made at the start, from its residuals (see `RightView::gate_px`).
+    let gates = Cell::new(None);
     // Everything but the pose and the stage is the same for every render of this refinement.
     let mut lin =
         |raster: &mut Rasterizer, target: &mut RenderTarget, p: &Isometry3<f64>, subpixel: bool| {
@@ -610,7 +609,7 @@ pub fn refine(
                 subpixel,
                 &mut right,
                 gate_source,
-                &strength,
+                &gates,
             )
         };
     let mut cur = lin(raster, target, &pose, false);
@@ -629,10 +628,7 @@ pub fn refine(
             if rendered {
                 // The rasterizers still hold `pose`: only the left eye's residuals change (the
                 // right eye's are never sub-pixel), and they are rebuilt without rendering.
-                let [gate_left, _] = match (gate_source, strength.get()) {
-                    (Some(g), Some(s)) => g.gates(s),
-                    _ => [None, None],
-                };
+                let gate_left = gates.get().and_then(|[left, _]| left);
                 cur.left = normal_equations(
                     raster, target, camera, obs, obs_points, &pose, params, true, gate_left,
                 );
@@ -733,30 +729,20 @@ mod test {
             sigma_px: 2.0,
             strength,
         };
-        let weight = |u: f32, strength: f32| gate(strength).weight(&camera, at(u), 8.0);
-        assert!(
-            (weight(100.0, 1.0) - 1.0).abs() < 1e-3,
-            "{}",
-            weight(100.0, 1.0)
-        );
+        let weighs = |u: f32, strength: f32, want: f32| {
+            let w = gate(strength).weight(&camera, at(u), 8.0);
+            assert!(
+                (w - want).abs() < 1e-3,
+                "column {u}, strength {strength}: {w}, want {want}"
+            );
+        };
+        weighs(100.0, 1.0, 1.0);
         // 4 px from the other eye's edge: 1 / (1 + (4 / 2)²).
-        assert!(
-            (weight(104.0, 1.0) - 0.2).abs() < 1e-3,
-            "{}",
-            weight(104.0, 1.0)
-        );
+        weighs(104.0, 1.0, 0.2);
         // Beyond the truncation: as unmatched as it gets.
-        assert!(
-            (weight(150.0, 1.0) - 1.0 / 17.0).abs() < 1e-3,
-            "{}",
-            weight(150.0, 1.0)
-        );
+        weighs(150.0, 1.0, 1.0 / 17.0);
         // Half strength: half the discount; none: no gate.
-        assert!(
-            (weight(104.0, 0.5) - 0.6).abs() < 1e-3,
-            "{}",
-            weight(104.0, 0.5)
-        );
-        assert_eq!(weight(150.0, 0.0), 1.0);
+        weighs(104.0, 0.5, 0.6);
+        assert_eq!(gate(0.0).weight(&camera, at(150.0), 8.0), 1.0);
     }
 }
