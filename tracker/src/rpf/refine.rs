@@ -276,7 +276,9 @@ fn mean_residual(
     resid / weight_sum
 }
 
-/// The normal equations at `pose` from the render that `raster` and `target` hold of it.
+/// The normal equations at `pose` from the render that `raster` and `target` hold of it; without
+/// `linearise` only the cost and the mean residual (`h` and `b` stay zero), for a candidate that
+/// is only compared.
 #[allow(clippy::too_many_arguments)]
 fn normal_equations(
     raster: &Rasterizer,
@@ -288,6 +290,7 @@ fn normal_equations(
     params: &RefineParams,
     subpixel: bool,
     gate: Option<Gate<'_>>,
+    linearise: bool,
 ) -> System {
     let truncation_px = params.truncation_px;
     let r = pose.rotation.to_rotation_matrix().matrix().cast::<f32>();
@@ -324,7 +327,7 @@ fn normal_equations(
         // a sample must not make it cheaper.
         let gw = gate.map_or(1.0, |gt| f64::from(gt.weight(camera, p, truncation_px)));
         cost += w * (gw * huber(dc, HUBER_PX) + (1.0 - gw) * huber(truncation_px, HUBER_PX));
-        if w > 0.0 {
+        if linearise && w > 0.0 {
             accumulate(&mut h, &mut b, camera, q, p, g, d, w * gw * inv_n);
         }
     }
@@ -361,7 +364,7 @@ fn normal_equations(
         let d = libm::sqrtf(best.0);
         let dc = d.min(obs_trunc);
         obs_cost += huber(dc, HUBER_PX);
-        if d < obs_trunc && d > 1e-3 {
+        if linearise && d < obs_trunc && d > 1e-3 {
             let sg = segs[best.1];
             let u = best.2;
             let po = [
@@ -470,7 +473,7 @@ impl<'a> GateSource<'a> {
 /// Renders at `pose` and builds the normal equations: the left eye's, and the right eye's model →
 /// observation residuals when given, gated by `gates` (left, right). Unset `gates` are made from
 /// `source` with the strengths this render's residuals allow: the refinement's start (see
-/// [`RightView::gate_px`]).
+/// [`RightView::gate_px`]). Without `linearise`, the costs only (see [`normal_equations`]).
 #[allow(clippy::too_many_arguments)]
 fn linearise_stereo<'a>(
     raster: &mut Rasterizer,
@@ -485,6 +488,7 @@ fn linearise_stereo<'a>(
     right: &mut Option<RightView<'_>>,
     source: Option<GateSource<'a>>,
     gates: &Cell<Option<[Option<Gate<'a>>; 2]>>,
+    linearise: bool,
 ) -> StereoSystem {
     raster.render(mesh, pose, camera, target, params.passes);
     let mut right_pose = None;
@@ -514,7 +518,7 @@ fn linearise_stereo<'a>(
         g
     });
     let left = normal_equations(
-        raster, target, camera, obs, obs_points, pose, params, subpixel, gate_left,
+        raster, target, camera, obs, obs_points, pose, params, subpixel, gate_left, linearise,
     );
     let mut sys = StereoSystem { left, right: None };
     if let (Some(rv), Some(pose_r)) = (right.as_mut(), right_pose) {
@@ -528,6 +532,7 @@ fn linearise_stereo<'a>(
             params,
             false,
             gate_right,
+            linearise,
         );
         sys.right = Some(System {
             h: r.h * rv.weight,
@@ -595,8 +600,11 @@ pub fn refine(
     // Made at the start, from its residuals (see `RightView::gate_px`).
     let gates = Cell::new(None);
     // Everything but the pose and the stage is the same for every render of this refinement.
-    let mut lin =
-        |raster: &mut Rasterizer, target: &mut RenderTarget, p: &Isometry3<f64>, subpixel: bool| {
+    let mut lin = |raster: &mut Rasterizer,
+                   target: &mut RenderTarget,
+                   p: &Isometry3<f64>,
+                   subpixel: bool,
+                   linearise: bool| {
             linearise_stereo(
                 raster,
                 target,
@@ -610,9 +618,10 @@ pub fn refine(
                 &mut right,
                 gate_source,
                 &gates,
+                linearise,
             )
         };
-    let mut cur = lin(raster, target, &pose, false);
+    let mut cur = lin(raster, target, &pose, false, true);
     let mut lambda = LM_LAMBDA_INITIAL;
     let mut done = 0;
     let mut rendered = true;
@@ -630,10 +639,10 @@ pub fn refine(
                 // right eye's are never sub-pixel), and they are rebuilt without rendering.
                 let gate_left = gates.get().and_then(|[left, _]| left);
                 cur.left = normal_equations(
-                    raster, target, camera, obs, obs_points, &pose, params, true, gate_left,
+                    raster, target, camera, obs, obs_points, &pose, params, true, gate_left, true,
                 );
             } else {
-                cur = lin(raster, target, &pose, true);
+                cur = lin(raster, target, &pose, true, true);
                 rendered = true;
             }
             lambda = LM_LAMBDA_INITIAL;
@@ -658,9 +667,11 @@ pub fn refine(
         }
         let cand_pose = apply(&pose, &delta);
         let stage = it >= switch_at;
+        // The last candidate is only compared: its normal equations would never be solved.
+        let last = it + 1 == iterations || delta.amax() < LM_MIN_STEP;
         let cand = match spare.as_mut() {
-            Some(sp) => lin(sp.raster, sp.target, &cand_pose, stage),
-            None => lin(raster, target, &cand_pose, stage),
+            Some(sp) => lin(sp.raster, sp.target, &cand_pose, stage, !last),
+            None => lin(raster, target, &cand_pose, stage, !last),
         };
         let kept = cand.joint().cost < sys.cost;
         rendered = kept || spare.is_some();
@@ -675,7 +686,7 @@ pub fn refine(
         } else {
             lambda *= 8.0;
         }
-        if delta.amax() < LM_MIN_STEP {
+        if last {
             break;
         }
     }
