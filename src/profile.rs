@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 pub const DEFAULT_PROFILE_TOML: &str = include_str!("../firmware-config/boards/sim-default.toml");
 /// The name the default profile is reported under in messages.
 pub const DEFAULT_PROFILE_NAME: &str = "firmware-config/boards/sim-default.toml";
+/// Most moving occluders `sim.occluders` may ask for (scene c has 2).
+pub const MAX_SIM_OCCLUDERS: u32 = 8;
 
 /// Why a profile was rejected; every variant names the file and, where there is one, the key.
 #[derive(Debug, thiserror::Error)]
@@ -163,6 +165,9 @@ pub struct Sim {
     /// parallel to the image, so the object stays at one depth (every built-in scene does); 90
     /// swings towards and away from the camera.
     pub pendulum_azimuth_deg: f64,
+    /// Scene c only: moving occluders (boards sweeping between the camera and the object).
+    /// 0 keeps scene c's other damage (noise, salt and pepper, pixel replacement) without them.
+    pub occluders: u32,
 }
 
 impl Default for Sim {
@@ -175,6 +180,7 @@ impl Default for Sim {
             refractory_us: 500,
             noise_rate_hz: 0.1,
             pendulum_azimuth_deg: 0.0,
+            occluders: 2,
         }
     }
 }
@@ -558,6 +564,7 @@ impl Profile {
             sim.pendulum_azimuth_deg,
             -90.0..=90.0,
         )?;
+        v.int("sim.occluders", sim.occluders, 0..=MAX_SIM_OCCLUDERS)?;
 
         let c = &self.calibration;
         v.int("calibration.width", c.width, 16..=8192)?;

@@ -39,6 +39,9 @@ pub fn sim_config(
     if let MotionParams::Pendulum(p) = &mut cfg.motion {
         p.swing_azimuth_rad = profile.sim.pendulum_azimuth_deg.to_radians();
     }
+    if let Some(d) = &mut cfg.damage {
+        d.occluders = profile.sim.occluders;
+    }
     cfg.validate()?;
     Ok(cfg)
 }
@@ -182,5 +185,22 @@ mod test {
         // front of it.
         let (lo, hi) = pendulum_depth_range(60.0);
         assert!(lo < 0.34 && hi > 0.58, "depth {lo}..{hi} m at azimuth 60°");
+    }
+
+    #[test]
+    fn the_profile_sets_scene_cs_occluders() {
+        let occluders = |n: u32, scene: &str| {
+            let mut p = Profile::default();
+            p.sim.occluders = n;
+            sim_config(&p, Some(scene), Some(3), 1.0)
+                .expect("valid profile")
+                .damage
+                .map(|d| d.occluders)
+        };
+        assert_eq!(occluders(2, "c"), Some(2));
+        assert_eq!(occluders(0, "c"), Some(0));
+        assert_eq!(occluders(5, "c"), Some(5));
+        // Scenes a and b have no damage to set.
+        assert_eq!(occluders(0, "a"), None);
     }
 }

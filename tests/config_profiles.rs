@@ -75,6 +75,11 @@ fn out_of_range_names_file_key_value_and_range() {
     );
     let msg = reject(&broken("lk_window_px = 21", "lk_window_px = 20"));
     assert!(msg.contains("tracker.lk_window_px = 20"), "{msg}");
+    let msg = reject(&broken("occluders = 2", "occluders = 9"));
+    assert!(
+        msg.contains("sim.occluders = 9 is out of range 0..=8"),
+        "{msg}"
+    );
 }
 
 #[test]
