@@ -605,22 +605,22 @@ pub fn refine(
                    p: &Isometry3<f64>,
                    subpixel: bool,
                    linearise: bool| {
-            linearise_stereo(
-                raster,
-                target,
-                mesh,
-                camera,
-                obs,
-                obs_points,
-                p,
-                params,
-                subpixel,
-                &mut right,
-                gate_source,
-                &gates,
-                linearise,
-            )
-        };
+        linearise_stereo(
+            raster,
+            target,
+            mesh,
+            camera,
+            obs,
+            obs_points,
+            p,
+            params,
+            subpixel,
+            &mut right,
+            gate_source,
+            &gates,
+            linearise,
+        )
+    };
     let mut cur = lin(raster, target, &pose, false, true);
     let mut lambda = LM_LAMBDA_INITIAL;
     let mut done = 0;
