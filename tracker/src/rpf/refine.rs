@@ -705,6 +705,42 @@ mod test {
     use super::*;
 
     #[test]
+    fn a_candidate_only_compared_costs_what_a_linearised_one_costs() {
+        use crate::rpf::test::{synthetic_observation, true_pose, CALIB};
+        let mesh = Mesh::cube(0.057);
+        let truth = true_pose();
+        let obs = synthetic_observation(&mesh, &truth);
+        let camera = Camera::from_calib(&CALIB);
+        // Off the truth, so that both terms have residuals: model → observation and the
+        // observed edges the mask leaves unexplained.
+        let pose = Isometry3::from_parts(
+            Translation3::from(truth.translation.vector + Vector3::new(0.004, -0.003, 0.01)),
+            UnitQuaternion::from_euler_angles(0.05, 0.0, -0.04) * truth.rotation,
+        );
+        let roi = camera.region_around(&pose.translation.vector, 96);
+        let mut target = RenderTarget::with_scale(96, 96, 2);
+        target.set_roi(roi).unwrap();
+        let mut points = alloc::vec::Vec::with_capacity(96 * 96);
+        crate::rpf::score::collect_edge_points(&obs, roi, &mut points);
+        let mut raster = Rasterizer::new(&mesh, 256);
+        raster.render(&mesh, &pose, &camera, &mut target, Passes::SCORE);
+        let params = RefineParams::default();
+        for subpixel in [false, true] {
+            let system = |linearise| {
+                normal_equations(
+                    &raster, &target, &camera, &obs, &points, &pose, &params, subpixel, None,
+                    linearise,
+                )
+            };
+            let (full, only) = (system(true), system(false));
+            assert!(full.mean_residual > 0.3 && full.h.norm() > 0.0);
+            let bits = |s: &System| (s.cost.to_bits(), s.mean_residual.to_bits(), s.n);
+            assert_eq!(bits(&only), bits(&full), "subpixel {subpixel}");
+            assert!(only.h.iter().chain(only.b.iter()).all(|&x| x == 0.0));
+        }
+    }
+
+    #[test]
     fn an_eye_gates_fully_when_it_fits_and_not_at_all_when_it_sees_nothing() {
         assert_eq!(gate_strength(0.3), 1.0);
         assert_eq!(gate_strength(GATE_FULL_PX), 1.0);
