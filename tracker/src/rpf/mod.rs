@@ -179,7 +179,8 @@ pub struct RpfConfig {
     /// Scale σ of the stereo gate, pixels (0 = off; see [`refine::RightView::gate_px`]): in a
     /// stereo refinement an eye's match counts with weight 1 / (1 + (d / σ)²), d being the other
     /// eye's distance at the same model point, so that an edge only one eye sees at that depth
-    /// (clutter, a wrong pose's look-alike) pulls little.
+    /// (clutter, a wrong pose's look-alike) pulls little, and a match one eye misses where the
+    /// other sees it (hidden in that eye by something nearer) pulls nothing.
     pub stereo_gate_px: f32,
 }
 

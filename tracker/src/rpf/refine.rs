@@ -15,7 +15,8 @@
 //! eye matches the same model point: an edge that only one eye sees where the model puts it
 //! (clutter at another depth, the look-alike outline of a wrong pose) then pulls little. An eye
 //! that explains little of the model as a whole (occluded, say) gates nothing: its distances say
-//! nothing about the other eye's matches.
+//! nothing about the other eye's matches. Whatever the strength, a sample that its own eye misses
+//! but the other eye sees is hidden in its eye (see [`HIDDEN_OWN_PX`]): it pulls nothing.
 //!
 //! Update on the left, about the object's centre: `R ← exp(ω) R`, `t ← t + v` (camera frame), so
 //! rotation and translation stay decoupled. Each iteration renders once; the iteration count is
@@ -45,6 +46,17 @@ const GATE_FULL_PX: f64 = 1.0;
 /// An eye whose mean residual at the refinement's start is at least this, pixels, gates nothing.
 const GATE_OFF_PX: f64 = 2.5;
 
+/// A sample whose own distance exceeds this, pixels, while the other eye's at the same model point
+/// is below [`HIDDEN_OTHER_PX`], is hidden in its own eye: something nearer covers it there and
+/// not in the other eye, a disparity apart. It costs what an unmatched sample costs, so the
+/// occluder's edges near it cannot pull the fit into the part that stays visible. Measured in
+/// scene c (two boards between camera and cube): ADD(S) +1.8 points pooled over 56 A/B sequences
+/// and +4.7 on 32 new ones (seeds 601–632), Switch lower on all five sets; the objects of
+/// scenes a and b −0.8, +0.1, +0.9 on three sets.
+const HIDDEN_OWN_PX: f32 = 2.0;
+/// See [`HIDDEN_OWN_PX`]: the other eye sees the sample within this, pixels.
+const HIDDEN_OTHER_PX: f32 = 1.5;
+
 /// How far [`GATE_FULL_PX`] … [`GATE_OFF_PX`] lets an eye with mean residual `px` gate the other:
 /// 1 fully, 0 not at all.
 fn gate_strength(px: f64) -> f32 {
@@ -60,15 +72,16 @@ struct Gate<'a> {
     offset: Vector3<f32>,
     /// σ, pixels.
     sigma_px: f32,
-    /// 0 (no gate) … 1 (see [`gate_strength`]).
+    /// 0 (no discount, only [`HIDDEN_OWN_PX`]'s rule) … 1 (see [`gate_strength`]).
     strength: f32,
 }
 
 impl Gate<'_> {
-    /// The weight of a sample at camera point `p`: 1 − s · (1 − 1 / (1 + (d / σ)²)), d being the
-    /// other eye's distance there (truncated at `truncation_px`; the truncation where it reads
+    /// The weight of a sample at camera point `p` whose own distance is `own_px`: 0 when hidden
+    /// in its eye ([`HIDDEN_OWN_PX`]), else 1 − s · (1 − 1 / (1 + (d / σ)²)), d being the other
+    /// eye's distance there (truncated at `truncation_px`; the truncation where it reads
     /// nothing).
-    fn weight(&self, camera: &Camera, p: Vector3<f32>, truncation_px: f32) -> f32 {
+    fn weight(&self, camera: &Camera, p: Vector3<f32>, own_px: f32, truncation_px: f32) -> f32 {
         let q = p + self.offset;
         if q.z <= 0.0 {
             return 1.0;
@@ -78,6 +91,9 @@ impl Gate<'_> {
             .other
             .sample_bilinear(u, v)
             .map_or(truncation_px, |(d, _)| d.min(truncation_px));
+        if own_px > HIDDEN_OWN_PX && d < HIDDEN_OTHER_PX {
+            return 0.0;
+        }
         let x = d / self.sigma_px;
         1.0 - self.strength * (1.0 - 1.0 / (1.0 + x * x))
     }
@@ -325,7 +341,7 @@ fn normal_equations(
         }
         // A gated-off match costs what no match costs: moving the other eye's edges away from
         // a sample must not make it cheaper.
-        let gw = gate.map_or(1.0, |gt| f64::from(gt.weight(camera, p, truncation_px)));
+        let gw = gate.map_or(1.0, |gt| f64::from(gt.weight(camera, p, d, truncation_px)));
         cost += w * (gw * huber(dc, HUBER_PX) + (1.0 - gw) * huber(truncation_px, HUBER_PX));
         if linearise && w > 0.0 {
             accumulate(&mut h, &mut b, camera, q, p, g, d, w * gw * inv_n);
@@ -413,7 +429,8 @@ pub struct RightView<'a> {
     /// [`GATE_FULL_PX`], none at ≥ [`GATE_OFF_PX`]). The strengths hold for the whole
     /// refinement, so that its costs stay comparable. Measured on the A/B sequences (σ = 2 px
     /// against off): objects of scenes a and b +0.7 / +1.0 points ADD(S) on two sets, Switch
-    /// 152 → 140 and 135 → 107; scene c within its noise.
+    /// 152 → 140 and 135 → 107; scene c within its noise. The gate also hides a sample that its
+    /// own eye misses and the other sees ([`HIDDEN_OWN_PX`]); 0 turns that off too.
     pub gate_px: f32,
 }
 
@@ -453,19 +470,17 @@ struct GateSource<'a> {
 impl<'a> GateSource<'a> {
     /// The gates of the left and the right eye's samples, with `strength` (see
     /// [`gate_strength`]): the left eye's samples are gated by the right eye's observation and
-    /// the other way round; a zero strength gives no gate.
+    /// the other way round. A zero strength still hides ([`HIDDEN_OWN_PX`]).
     fn gates(&self, strength: [f32; 2]) -> [Option<Gate<'a>>; 2] {
-        let gate = |other, offset, strength: f32| {
-            (strength > 0.0).then_some(Gate {
-                other,
-                offset,
-                sigma_px: self.sigma_px,
-                strength,
-            })
+        let gate = |other, offset, strength| Gate {
+            other,
+            offset,
+            sigma_px: self.sigma_px,
+            strength,
         };
         [
-            gate(self.right, -self.baseline, strength[0]),
-            gate(self.left, self.baseline, strength[1]),
+            Some(gate(self.right, -self.baseline, strength[0])),
+            Some(gate(self.left, self.baseline, strength[1])),
         ]
     }
 }
@@ -776,13 +791,15 @@ mod test {
             sigma_px: 2.0,
             strength,
         };
-        let weighs = |u: f32, strength: f32, want: f32| {
-            let w = gate(strength).weight(&camera, at(u), 8.0);
+        // This eye matched the sample (own distance 0) unless said otherwise.
+        let weighs_missed = |u: f32, strength: f32, own: f32, want: f32| {
+            let w = gate(strength).weight(&camera, at(u), own, 8.0);
             assert!(
                 (w - want).abs() < 1e-3,
-                "column {u}, strength {strength}: {w}, want {want}"
+                "column {u}, strength {strength}, own {own}: {w}, want {want}"
             );
         };
+        let weighs = |u: f32, strength: f32, want: f32| weighs_missed(u, strength, 0.0, want);
         weighs(100.0, 1.0, 1.0);
         // 4 px from the other eye's edge: 1 / (1 + (4 / 2)²).
         weighs(104.0, 1.0, 0.2);
@@ -790,6 +807,12 @@ mod test {
         weighs(150.0, 1.0, 1.0 / 17.0);
         // Half strength: half the discount; none: no gate.
         weighs(104.0, 0.5, 0.6);
-        assert_eq!(gate(0.0).weight(&camera, at(150.0), 8.0), 1.0);
+        assert_eq!(gate(0.0).weight(&camera, at(150.0), 0.0, 8.0), 1.0);
+        // Missed by its own eye (3 px) where the other eye sees it: hidden, at any strength.
+        weighs_missed(100.0, 1.0, 3.0, 0.0);
+        weighs_missed(101.0, 0.0, 3.0, 0.0);
+        // Not hidden: the other eye does not see it either (4 px), or its own eye is close (1 px).
+        weighs_missed(104.0, 1.0, 3.0, 0.2);
+        weighs_missed(100.0, 0.0, 1.0, 1.0);
     }
 }

@@ -328,7 +328,7 @@ fn with_the_stereo_gate_an_eye_the_other_does_not_confirm_pulls_less() {
     // The left eye sees the cube 9 mm to the side of where the right eye sees it. From the right
     // eye's pose, both eyes pull; with the gate, the left eye's matches, which the right eye does
     // not see at the same model points, weigh less. Measured: 5.57 mm towards the left eye's view
-    // without the gate, 4.18 mm with it (σ = 2 px).
+    // without the gate, 4.01 mm with it (σ = 2 px).
     let mesh = Mesh::cube(0.057);
     let truth = true_pose();
     let c = truth.translation.vector;
@@ -351,5 +351,45 @@ fn with_the_stereo_gate_an_eye_the_other_does_not_confirm_pulls_less() {
     assert!(
         on > 0.0 && on < off - 0.8,
         "with the gate: {on} mm, without: {off} mm"
+    );
+}
+
+#[test]
+fn a_sample_hidden_in_one_eye_but_seen_by_the_other_pulls_nothing() {
+    // A board nearer than the cube covers a band of the left view over the cube's left side: the
+    // cube's edges there are gone, the board's two long edges run down the band's sides. The
+    // right eye, a disparity away, sees the whole cube. From the truth, the left eye's samples
+    // in the band find the board's edge inside the cube and pull the fit there; hidden in the
+    // left eye and seen by the right, they pull nothing. Measured: 1.97 mm off without the gate,
+    // 1.73 mm with the gate but not the hidden rule, 0.99 mm with both.
+    let mesh = Mesh::cube(0.057);
+    let truth = true_pose();
+    let right_obs = right_eye_observation(&mesh, &truth);
+    let w = CALIB.width as usize;
+    let mut edges = render_whole_image(&mesh, &truth).edges().to_vec();
+    let (x0, x1) = (146, 176);
+    for row in edges.chunks_mut(w) {
+        row[x0..=x1].fill(0);
+        row[x0] = 1;
+        row[x1] = 1;
+    }
+    let mut left_obs = Observation::new(CALIB.width, CALIB.height);
+    left_obs
+        .set_from_edges(&edges, CALIB.width, CALIB.height)
+        .unwrap();
+    let c = truth.translation.vector;
+    let off_mm = |gate_px: f32| {
+        let mut rpf = aimed_rpf(&mesh, &left_obs, &c);
+        let params = refine::RefineParams::default();
+        let r = refine_both_eyes(
+            &mut rpf, &left_obs, &right_obs, truth, &params, gate_px, false,
+        );
+        (r.pose.translation.vector - c).norm() * 1000.0
+    };
+    let (off, on) = (off_mm(0.0), off_mm(2.0));
+    assert!(off > 1.0, "without the gate: {off} mm off");
+    assert!(
+        on < 0.6 * off,
+        "with the gate: {on} mm off, without: {off} mm"
     );
 }
