@@ -471,7 +471,7 @@ impl<'a> GateSource<'a> {
     /// The gates of the left and the right eye's samples, with `strength` (see
     /// [`gate_strength`]): the left eye's samples are gated by the right eye's observation and
     /// the other way round. A zero strength still hides ([`HIDDEN_OWN_PX`]).
-    fn gates(&self, strength: [f32; 2]) -> [Option<Gate<'a>>; 2] {
+    fn gates(&self, strength: [f32; 2]) -> [Gate<'a>; 2] {
         let gate = |other, offset, strength| Gate {
             other,
             offset,
@@ -479,8 +479,8 @@ impl<'a> GateSource<'a> {
             strength,
         };
         [
-            Some(gate(self.right, -self.baseline, strength[0])),
-            Some(gate(self.left, self.baseline, strength[1])),
+            gate(self.right, -self.baseline, strength[0]),
+            gate(self.left, self.baseline, strength[1]),
         ]
     }
 }
@@ -523,10 +523,12 @@ fn linearise_stereo<'a>(
     }
     let [gate_left, gate_right] = gates.get().unwrap_or_else(|| {
         let g = match (right.as_ref(), right_pose, source) {
-            (Some(rv), Some(_), Some(source)) => source.gates([
-                gate_strength(mean_residual(rv.raster, rv.obs, params, false)),
-                gate_strength(mean_residual(raster, obs, params, subpixel)),
-            ]),
+            (Some(rv), Some(_), Some(source)) => source
+                .gates([
+                    gate_strength(mean_residual(rv.raster, rv.obs, params, false)),
+                    gate_strength(mean_residual(raster, obs, params, subpixel)),
+                ])
+                .map(Some),
             _ => [None, None],
         };
         gates.set(Some(g));

@@ -16,10 +16,13 @@ pub(crate) fn render_whole_image(mesh: &Mesh, pose: &Isometry3<f64>) -> RenderTa
 
 /// The edge map of `mesh` at `pose` over the whole image.
 pub(crate) fn synthetic_observation(mesh: &Mesh, pose: &Isometry3<f64>) -> Observation {
-    let t = render_whole_image(mesh, pose);
+    observation_of(render_whole_image(mesh, pose).edges())
+}
+
+/// The observation of a whole-image edge map (non-zero = edge).
+fn observation_of(edges: &[u8]) -> Observation {
     let mut o = Observation::new(CALIB.width, CALIB.height);
-    o.set_from_edges(t.edges(), CALIB.width, CALIB.height)
-        .unwrap();
+    o.set_from_edges(edges, CALIB.width, CALIB.height).unwrap();
     o
 }
 
@@ -323,6 +326,19 @@ fn a_stereo_refinement_moves_the_depth_towards_what_the_right_eye_sees() {
     );
 }
 
+/// The stereo refinement from [`true_pose`] on `left` and `right` with stereo gate `gate_px`.
+fn refined_from_truth(
+    mesh: &Mesh,
+    left: &Observation,
+    right: &Observation,
+    gate_px: f32,
+) -> Isometry3<f64> {
+    let truth = true_pose();
+    let mut rpf = aimed_rpf(mesh, left, &truth.translation.vector);
+    let params = refine::RefineParams::default();
+    refine_both_eyes(&mut rpf, left, right, truth, &params, gate_px, false).pose
+}
+
 #[test]
 fn with_the_stereo_gate_an_eye_the_other_does_not_confirm_pulls_less() {
     // The left eye sees the cube 9 mm to the side of where the right eye sees it. From the right
@@ -339,12 +355,8 @@ fn with_the_stereo_gate_an_eye_the_other_does_not_confirm_pulls_less() {
     );
     let left_obs = synthetic_observation(&mesh, &aside);
     let pulled_mm = |gate_px: f32| {
-        let mut rpf = aimed_rpf(&mesh, &left_obs, &c);
-        let params = refine::RefineParams::default();
-        let r = refine_both_eyes(
-            &mut rpf, &left_obs, &right_obs, truth, &params, gate_px, false,
-        );
-        (r.pose.translation.vector.x - c.x) * 1000.0
+        let pose = refined_from_truth(&mesh, &left_obs, &right_obs, gate_px);
+        (pose.translation.vector.x - c.x) * 1000.0
     };
     let (off, on) = (pulled_mm(0.0), pulled_mm(2.0));
     assert!(off > 3.0, "without the gate: {off} mm");
@@ -373,18 +385,11 @@ fn a_sample_hidden_in_one_eye_but_seen_by_the_other_pulls_nothing() {
         row[x0] = 1;
         row[x1] = 1;
     }
-    let mut left_obs = Observation::new(CALIB.width, CALIB.height);
-    left_obs
-        .set_from_edges(&edges, CALIB.width, CALIB.height)
-        .unwrap();
+    let left_obs = observation_of(&edges);
     let c = truth.translation.vector;
     let off_mm = |gate_px: f32| {
-        let mut rpf = aimed_rpf(&mesh, &left_obs, &c);
-        let params = refine::RefineParams::default();
-        let r = refine_both_eyes(
-            &mut rpf, &left_obs, &right_obs, truth, &params, gate_px, false,
-        );
-        (r.pose.translation.vector - c).norm() * 1000.0
+        let pose = refined_from_truth(&mesh, &left_obs, &right_obs, gate_px);
+        (pose.translation.vector - c).norm() * 1000.0
     };
     let (off, on) = (off_mm(0.0), off_mm(2.0));
     assert!(off > 1.0, "without the gate: {off} mm off");
