@@ -93,6 +93,16 @@ fn quick_bench_meets_its_floors() {
     ] {
         assert!(md.contains(needle), "bench.md lacks {needle:?}");
     }
+    // Timings only compare on one machine: the report names the CPU and the architecture.
+    let machine = json["runtime"]["machine"].as_str().unwrap();
+    assert!(
+        machine.ends_with(std::env::consts::ARCH),
+        "runtime.machine {machine:?} does not name the architecture"
+    );
+    assert!(
+        md.contains(&format!("Machine: {machine}.")),
+        "bench.md does not name the machine {machine:?}"
+    );
     for png in ["add_s_per_bin.png", "error_over_time_a.png"] {
         let bytes = std::fs::read(out.join(png)).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{png} is not a PNG");

@@ -263,7 +263,10 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     // Runtime over every PoseStreamer run.
     let all_ours = || scenes.iter().flat_map(|s| &s.ours);
     let runtime = runtime_summary(all_ours());
+    let machine = machine_description();
     let _ = writeln!(md, "\n## Runtime (one core, PoseStreamer, all sequences)\n");
+    // Timings only compare on the same machine: name it.
+    let _ = writeln!(md, "Machine: {machine}.\n");
     if args.timing_runs > 1 {
         let _ = writeln!(
             md,
@@ -349,6 +352,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             "stages": runtime.stages.iter().map(|s| json!({"stage": s.stage, "steps": s.steps, "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})).collect::<Vec<_>>(),
             "per_sequence": per_scene.iter().map(|s| json!({"sequence": s.sequence, "steps_per_s": s.steps_per_s, "p50_us": s.p50_us, "p99_us": s.p99_us})).collect::<Vec<_>>(),
             "timing_runs": args.timing_runs,
+            "machine": machine,
             "budgets_us": {"stages": ours_cfg.budgets.stage_us, "step": ours_cfg.budgets.step_us},
             "overrun_steps": over.any,
             "overrun_stage_steps": over.stage,
@@ -797,6 +801,22 @@ fn write_plots(
     let pix = plot::render_bar_plot(&bars, 800, 400).map_err(|e| e.to_string())?;
     plot::save_png(&pix, &file).map_err(|e| format!("{}: {e}", file.display()))?;
     Ok(())
+}
+
+/// The CPU the timings ran on (the first `model name` of `/proc/cpuinfo` where there is one), its
+/// logical CPU count and the architecture.
+fn machine_description() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .filter_map(|l| l.split_once(':'))
+                .find(|(key, _)| key.trim() == "model name")
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cpus = std::thread::available_parallelism().map_or(0, usize::from);
+    format!("{model}, {cpus} logical CPUs, {}", std::env::consts::ARCH)
 }
 
 fn objects_dir() -> PathBuf {

@@ -194,6 +194,26 @@ impl TrackerConfig {
     }
 }
 
+impl TrackerConfig {
+    /// How far from an edge any stage still tells distances apart, pixels: the largest
+    /// truncation of the scores, refinements, initialisation and depth search, plus twice the
+    /// largest crease spread (a crease sample reads that far to each side). The observations'
+    /// distance transforms are capped beyond it ([`Observation::set_distance_cap`]), which
+    /// changes no pose.
+    fn observation_reach_px(&self) -> f32 {
+        let truncation = [
+            self.rpf.truncation_px,
+            self.rpf.refine_truncation_px,
+            self.init.truncation_px,
+            self.stereo_depth.truncation_px,
+        ]
+        .into_iter()
+        .fold(0.0f32, f32::max);
+        let spread = self.rpf.crease_spread_px.max(self.init.crease_spread_px);
+        truncation + 2.0 * spread.max(0.0)
+    }
+}
+
 impl Default for TrackerConfig {
     fn default() -> Self {
         Self {
@@ -559,8 +579,11 @@ impl Tracker {
             mesh,
         );
         let init = Initialiser::new(config.init, calib, mesh);
-        let obs = Observation::new(calib.width, calib.height);
-        let obs_right = Observation::distance_only(calib.width, calib.height);
+        let mut obs = Observation::new(calib.width, calib.height);
+        let mut obs_right = Observation::distance_only(calib.width, calib.height);
+        let cap_px = config.observation_reach_px() + REGION_MARGIN_PX as f32;
+        obs.set_distance_cap(cap_px);
+        obs_right.set_distance_cap(cap_px);
         let stereo = StereoDepth::new(config.stereo_depth, calib, mesh);
         Ok(Self {
             config,
@@ -1500,6 +1523,32 @@ mod test {
             );
             assert!(min - lo < 1e-6 && hi - max < 1e-6, "{lo} {min} {max} {hi}");
         }
+    }
+
+    #[test]
+    fn the_distance_cap_reaches_past_every_stages_truncation_and_crease_spread() {
+        let base = TrackerConfig::default();
+        assert_eq!(
+            base.observation_reach_px(),
+            8.0,
+            "the defaults: truncation 8, no spread"
+        );
+        let widened: [fn(&mut TrackerConfig); 4] = [
+            |c| c.rpf.truncation_px = 30.0,
+            |c| c.rpf.refine_truncation_px = 30.0,
+            |c| c.init.truncation_px = 30.0,
+            |c| c.stereo_depth.truncation_px = 30.0,
+        ];
+        for widen in widened {
+            let mut c = base;
+            widen(&mut c);
+            assert_eq!(c.observation_reach_px(), 30.0);
+        }
+        let mut c = base;
+        c.rpf.crease_spread_px = 1.5;
+        assert_eq!(c.observation_reach_px(), 11.0);
+        c.init.crease_spread_px = 2.5;
+        assert_eq!(c.observation_reach_px(), 13.0);
     }
 
     #[test]

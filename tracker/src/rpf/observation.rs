@@ -11,6 +11,8 @@
 //! `m` pixels from the region's border every distance below `m` equals the whole-image one: a
 //! consumer that truncates at `τ` and reads no farther out than its own render region sees the
 //! whole-image result when the region is its render region grown by [`REGION_MARGIN_PX`] + `τ`.
+//! The distances are capped in the same spirit ([`Observation::set_distance_cap`]): exact below the
+//! cap, at least the cap beyond it, which is all a consumer truncating below the cap can tell.
 
 use alloc::vec::Vec;
 use core::fmt;
@@ -275,6 +277,9 @@ pub struct Observation {
     keep_nearest: bool,
     /// The edges sit on pixel centres (events, given edges): zero sub-pixel offsets.
     centred_edges: bool,
+    /// Squared distance from which the row pass no longer looks for an edge, px² (see
+    /// [`Observation::set_distance_cap`]).
+    cap_sq: f32,
     /// A pixel with `|count| >= event_min_count` events is an edge.
     pub event_min_count: i16,
     /// Gradient threshold for frame edges, see [`DEFAULT_FRAME_EDGE_THRESHOLD`].
@@ -314,6 +319,7 @@ impl Observation {
             edges_rect: Rect::EMPTY,
             nonzero_rect: Rect::EMPTY,
             centred_edges: true,
+            cap_sq: FAR_SQ,
             event_min_count: DEFAULT_EVENT_MIN_COUNT,
             keep_nearest: true,
             frame_edge_threshold: DEFAULT_FRAME_EDGE_THRESHOLD,
@@ -329,6 +335,21 @@ impl Observation {
             keep_nearest: false,
             ..Self::new(width, height)
         }
+    }
+
+    /// Caps the distance transform at `cap_px`: a distance below it stays exact (bit for bit), a
+    /// pixel at least that far from every edge reads at least `cap_px` (often [`DT_NO_EDGE_PX`],
+    /// and [`Observation::sample`] may find no edge there). A consumer that truncates at `τ` and
+    /// reads within `h` of a point (a crease spread) sees the uncapped result when the cap is at
+    /// least `τ + h +` [`REGION_MARGIN_PX`]. The row pass then skips every column whose nearest
+    /// edge is that far: most of a region lies far from the object's edges. Infinite (the
+    /// default), non-finite or not positive: no cap.
+    pub fn set_distance_cap(&mut self, cap_px: f32) {
+        self.cap_sq = if cap_px.is_finite() && cap_px > 0.0 {
+            (cap_px * cap_px).min(FAR_SQ)
+        } else {
+            FAR_SQ
+        };
     }
 
     /// Image width, pixels.
@@ -979,6 +1000,7 @@ impl Observation {
                 &self.near_row[row],
                 w,
                 r.x0,
+                self.cap_sq,
                 &mut self.envelope,
             );
         }
@@ -1199,7 +1221,10 @@ struct Parabola {
 /// pixel's distance (capped at [`DT_NO_EDGE_PX`]), and with `NEAREST` `nearest` its nearest edge
 /// pixel (`near_row`: each column's nearest edge row; `w`, `x0`: the image width and the row's
 /// first column, for the pixel index; `u32::MAX` for none). Each envelope parabola's pixels are
-/// written as one run, so the per-pixel work has no search and no index test.
+/// written as one run, so the per-pixel work has no search and no index test. Samples at or
+/// beyond `cap_sq` (px², see [`Observation::set_distance_cap`]) are left out: no pixel nearer
+/// than the cap has its nearest edge there.
+#[allow(clippy::too_many_arguments)]
 fn edt_row<const NEAREST: bool>(
     f: &[f32],
     dt: &mut [f32],
@@ -1207,12 +1232,13 @@ fn edt_row<const NEAREST: bool>(
     near_row: &[i32],
     w: usize,
     x0: usize,
+    cap_sq: f32,
     envelope: &mut [Parabola],
 ) {
     // `k` parabolas in the envelope so far.
     let mut k = 0usize;
     for (q, &fq) in f.iter().enumerate() {
-        if fq >= FAR_SQ {
+        if fq >= cap_sq {
             continue;
         }
         let qf = q as f32;
@@ -1453,6 +1479,65 @@ mod test {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_capped_distance_transform_is_exact_below_the_cap_and_at_least_it_beyond() {
+        // Random maps, whole image and region, distance-only and with nearest edges: below the
+        // cap every distance is bit for bit the uncapped one and the nearest edge the same
+        // distance away; from the cap on, the distance is at least the cap.
+        let (w, h) = (53u32, 37u32);
+        let cap = 4.5f32;
+        let mut rng = crate::rng::Rng::new(23);
+        let region = Some(Roi {
+            x0: 4,
+            y0: 6,
+            width: 40,
+            height: 25,
+        });
+        let mut far = 0;
+        for density in [0.0, 0.002, 0.01, 0.05, 0.3] {
+            let edges: alloc::vec::Vec<u8> = (0..w * h)
+                .map(|_| u8::from(rng.uniform() < density))
+                .collect();
+            for roi in [None, region] {
+                for nearest in [true, false] {
+                    let make = |capped: bool| {
+                        let mut o = if nearest {
+                            Observation::new(w, h)
+                        } else {
+                            Observation::distance_only(w, h)
+                        };
+                        if capped {
+                            o.set_distance_cap(cap);
+                        }
+                        o.set_region(roi);
+                        o.set_from_edges(&edges, w, h).unwrap();
+                        o
+                    };
+                    let (exact, capped) = (make(false), make(true));
+                    for y in 0..h as i32 {
+                        for x in 0..w as i32 {
+                            let want = exact.distance_at(x, y).unwrap();
+                            let got = capped.distance_at(x, y).unwrap();
+                            let at = format!("{density} {roi:?} {nearest} {x},{y}");
+                            if want < cap {
+                                assert_eq!(got.to_bits(), want.to_bits(), "{at}");
+                                let (p, q) = (x as f32, y as f32);
+                                assert_eq!(capped.sample(p, q), exact.sample(p, q), "{at}");
+                            } else {
+                                assert!(got >= cap, "{at}: {got} below the cap");
+                                far += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            far > 1000,
+            "only {far} pixels beyond the cap: the test tests nothing"
+        );
     }
 
     #[test]
