@@ -302,7 +302,7 @@ pub struct Tracker {
     pub amq_alpha: f64,
     /// AMQ blend mode.
     pub amq_blend: AmqBlend,
-    /// RPF depth hypotheses per step.
+    /// RPF depth hypotheses per step (default: the tracker's, `TRACKING_RAY_HYPOTHESES`).
     pub rpf_hypotheses: u32,
     /// RPF sampling distribution.
     pub rpf_distribution: RpfDistribution,
@@ -350,7 +350,7 @@ impl Default for Tracker {
             amq_len: 4,
             amq_alpha: 0.5,
             amq_blend: AmqBlend::Manifold,
-            rpf_hypotheses: 64,
+            rpf_hypotheses: posestreamer_tracker::pipeline::TRACKING_RAY_HYPOTHESES as u32,
             rpf_distribution: RpfDistribution::Uniform,
             rpf_roi_px: 96,
             rpf_refine_iterations: 8,

@@ -68,7 +68,7 @@ fn out_of_range_names_file_key_value_and_range() {
         msg,
         "firmware-config/boards/x.toml: tracker.amq_len = 99 is out of range 0..=8"
     );
-    let msg = reject(&broken("rpf_hypotheses = 64", "rpf_hypotheses = 0"));
+    let msg = reject(&broken("rpf_hypotheses = 16", "rpf_hypotheses = 0"));
     assert!(
         msg.contains("tracker.rpf_hypotheses = 0 is out of range 1..=256"),
         "{msg}"

@@ -214,11 +214,22 @@ impl TrackerConfig {
     }
 }
 
+/// The tracker's RPF depth hypotheses per ray search, where the paper draws 64: the search runs
+/// only when a refinement from the prediction fails (in the benchmark, under scene c's
+/// occluders), and the refinement of the best hypothesis decides the outcome, not their density.
+/// On 48 scene c sequences ADD(S)@0.1d measured 67.0 % with 64, 67.3 % with 32, 68.1 % with 16
+/// and 68.0 % with 8 (the other scenes never search); 16 runs 7 % fewer instructions per step
+/// than 64 on a scene c sequence.
+pub const TRACKING_RAY_HYPOTHESES: usize = 16;
+
 impl Default for TrackerConfig {
     fn default() -> Self {
         Self {
             m3d: M3dConfig::default(),
-            rpf: RpfConfig::default(),
+            rpf: RpfConfig {
+                hypotheses: TRACKING_RAY_HYPOTHESES,
+                ..RpfConfig::default()
+            },
             stereo_depth: StereoDepthConfig::default(),
             init: InitConfig::default(),
             amq_len: 4,

@@ -102,7 +102,9 @@ pub const MAX_HYPOTHESES: usize = 1024;
 /// Configuration of the filter (the `[tracker] rpf_*` keys; others have defaults here).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RpfConfig {
-    /// Depth hypotheses per step (`rpf_hypotheses`, 1..=[`MAX_HYPOTHESES`]).
+    /// Depth hypotheses per step (`rpf_hypotheses`, 1..=[`MAX_HYPOTHESES`]). 64 by default, as the
+    /// paper draws; the tracker draws fewer
+    /// ([`crate::pipeline::TRACKING_RAY_HYPOTHESES`]).
     pub hypotheses: usize,
     /// Offset distribution (`rpf_distribution`).
     pub distribution: Distribution,
