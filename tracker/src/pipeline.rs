@@ -192,9 +192,7 @@ impl TrackerConfig {
                 .count() as u32,
         }
     }
-}
 
-impl TrackerConfig {
     /// How far from an edge any stage still tells distances apart, pixels: the largest
     /// truncation of the scores, refinements, initialisation and depth search, plus twice the
     /// largest crease spread (a crease sample reads that far to each side). The observations'
