@@ -343,7 +343,8 @@ fn normal_equations(
         // a sample must not make it cheaper.
         let gw = gate.map_or(1.0, |gt| f64::from(gt.weight(camera, p, d, truncation_px)));
         cost += w * (gw * huber(dc, HUBER_PX) + (1.0 - gw) * huber(truncation_px, HUBER_PX));
-        if linearise && w > 0.0 {
+        // A hidden sample (weight 0) adds nothing to the system: its Jacobian is not built.
+        if linearise && w * gw > 0.0 {
             accumulate(&mut h, &mut b, camera, q, p, g, d, w * gw * inv_n);
         }
     }
@@ -723,29 +724,32 @@ mod test {
 
     #[test]
     fn a_candidate_only_compared_costs_what_a_linearised_one_costs() {
-        use crate::rpf::test::{synthetic_observation, true_pose, CALIB};
+        use crate::rpf::test::{aimed_rpf, synthetic_observation, true_pose};
         let mesh = Mesh::cube(0.057);
         let truth = true_pose();
         let obs = synthetic_observation(&mesh, &truth);
-        let camera = Camera::from_calib(&CALIB);
         // Off the truth, so that both terms have residuals: model → observation and the
         // observed edges the mask leaves unexplained.
         let pose = Isometry3::from_parts(
             Translation3::from(truth.translation.vector + Vector3::new(0.004, -0.003, 0.01)),
             UnitQuaternion::from_euler_angles(0.05, 0.0, -0.04) * truth.rotation,
         );
-        let roi = camera.region_around(&pose.translation.vector, 96);
-        let mut target = RenderTarget::with_scale(96, 96, 2);
-        target.set_roi(roi).unwrap();
-        let mut points = alloc::vec::Vec::with_capacity(96 * 96);
-        crate::rpf::score::collect_edge_points(&obs, roi, &mut points);
-        let mut raster = Rasterizer::new(&mesh, 256);
-        raster.render(&mesh, &pose, &camera, &mut target, Passes::SCORE);
+        let mut rpf = aimed_rpf(&mesh, &obs, &pose.translation.vector);
+        rpf.raster
+            .render(&mesh, &pose, &rpf.camera, &mut rpf.target, Passes::SCORE);
         let params = RefineParams::default();
         for subpixel in [false, true] {
             let system = |linearise| {
                 normal_equations(
-                    &raster, &target, &camera, &obs, &points, &pose, &params, subpixel, None,
+                    &rpf.raster,
+                    &rpf.target,
+                    &rpf.camera,
+                    &obs,
+                    &rpf.obs_points,
+                    &pose,
+                    &params,
+                    subpixel,
+                    None,
                     linearise,
                 )
             };

@@ -35,7 +35,11 @@ pub(crate) fn true_pose() -> Isometry3<f64> {
 
 /// An RPF whose render target is aimed at `obs` around `centre` (left camera frame, metres), as a
 /// step aims it before refining.
-fn aimed_rpf(mesh: &Mesh, obs: &Observation, centre: &Vector3<f64>) -> Rpf<ChamferScorer> {
+pub(crate) fn aimed_rpf(
+    mesh: &Mesh,
+    obs: &Observation,
+    centre: &Vector3<f64>,
+) -> Rpf<ChamferScorer> {
     let mut rpf = Rpf::new(RpfConfig::default(), CALIB, mesh);
     let roi = rpf.camera.region_around(centre, rpf.config.roi_px);
     assert!(score::aim(
