@@ -406,9 +406,8 @@ pub const MIN_OBSERVED_EDGES: usize = 24;
 ///
 /// A plain object on a background of its own grey fits worse: a still wedge's best initial poses
 /// at the true centre cost 4.4–5.0 px in its first frames, and 0.5 × 8 = 4 px rejected them (the
-/// track started 0.10–0.41 s late on 12 of 34 L-block and wedge A/B sequences; with this rule on
-/// 9, two of which, looked at, found no rotation near the truth yet). Over 39 A/B sequences of
-/// scenes a and b (cube, L-block, wedge; seeds 201–217), ADD(S)@0.1d 95.28 → 96.05 %
+/// track started 0.17–0.41 s late on 10 of 34 L-block and wedge A/B sequences). Over 39 A/B
+/// sequences of scenes a and b (cube, L-block, wedge; seeds 201–217), ADD(S)@0.1d 95.28 → 96.05 %
 /// with 0.6 and the right eye's check of a weak fit, the cube unchanged; scene c (48 sequences)
 /// 68.06 → 68.26 %. 0.7 measured 96.30 % and 67.76 %. Without the check, 0.6 measured the same on
 /// scenes a and b and 67.86 % on scene c; 0.7 lost 3.2 points on one scene c set of eight.
