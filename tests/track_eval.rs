@@ -189,28 +189,6 @@ fn a_still_low_contrast_object_is_found_on_the_first_rgb_pair() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The wedge of scene a, seed 201, is grey on a grey background too, and its left eye fits even
-/// the best initial poses at the true centre weakly: 4.4–5.0 px mean distance of 8 in its first
-/// frames. With such poses rejected outright (above 4 px) the first pose came at 0.22 s; a weak fit
-/// is now kept when the right eye confirms it as closely as it must a stereo proposal's.
-#[test]
-fn a_weak_initial_fit_that_the_right_eye_confirms_starts_the_track() {
-    let (dir, first, q) = first_pose("weak-fit", "wedge", "201");
-    assert!(first.t_us <= 4000, "first pose at {} µs", first.t_us);
-    let e_cm = translation_error_cm(&first.pose, &q.pose);
-    let angle_deg = rotation_error_deg(
-        &first.pose.rotation,
-        &q.pose.rotation,
-        &SymmetryGroup::new(Symmetry::None),
-    );
-    // Measured 0.04 cm and 0.4° (before: no pose at all in the 0.1 s).
-    assert!(
-        e_cm < 0.5 && angle_deg < 10.0,
-        "first pose {e_cm:.2} cm, {angle_deg:.1}° from the truth"
-    );
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
 /// Scene c, seed 2: the cube stands still while two bars move in front of it. M3D follows the
 /// bars, and a pose found at M3D's centre was accepted there without the right eye's check (the
 /// first pose, at 20 ms, lay 18 cm from the cube, the worst 21 cm); meanwhile the retry wait

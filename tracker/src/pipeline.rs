@@ -53,8 +53,7 @@
 //! M3D's centre; an initial pose found at a proposal is refined with both eyes and kept only when
 //! the right eye agrees with it ([`PROPOSAL_MAX_RIGHT_COST_PX`]; without the right eye's
 //! observation, never; one found at M3D's centre, when the right eye is observed, to a looser
-//! [`M3D_INIT_MAX_RIGHT_COST_PX`], unless it fits the left eye only weakly,
-//! [`INIT_FIRM_COST_FRACTION`]). No candidate counts where the object would project too small
+//! [`M3D_INIT_MAX_RIGHT_COST_PX`]). No candidate counts where the object would project too small
 //! for the chamfer to tell it from texture ([`INIT_MIN_PROJECTED_TRUNCATIONS`]). A track whose
 //! refined pose stays unexplained by the observation, or whose centre jumps implausibly, is
 //! declared lost and re-initialised from the next centre (for [`REINIT_AT_LAST_STEPS`] steps, its
@@ -331,8 +330,7 @@ pub struct TrackStats {
     /// truncation, or projected too small ([`INIT_MIN_PROJECTED_TRUNCATIONS`]).
     pub init_rejected_fit: u32,
     /// Candidates whose pose fitted the left eye but that the right eye disagreed with
-    /// ([`M3D_INIT_MAX_RIGHT_COST_PX`], [`PROPOSAL_MAX_RIGHT_COST_PX`]; a weak fit, see
-    /// [`INIT_FIRM_COST_FRACTION`], without the right eye's observation too).
+    /// ([`M3D_INIT_MAX_RIGHT_COST_PX`], [`PROPOSAL_MAX_RIGHT_COST_PX`]).
     pub init_rejected_right_eye: u32,
 }
 
@@ -401,23 +399,8 @@ pub const LOST_RESIDUAL_FRACTION: f64 = 0.6;
 /// Fewest observed edge pixels for RPF to run; below, the pose is held (nothing to compare with).
 pub const MIN_OBSERVED_EDGES: usize = 24;
 /// The initial search's best pose is accepted when its cost (−score) is below this share of the
-/// chamfer truncation (good fits measure 0.5–2 px of 8, fits to nothing ≈ 8). One above
-/// [`INIT_FIRM_COST_FRACTION`] is a weak fit, which the right eye must confirm.
-///
-/// A plain object on a background of its own grey fits worse: a still wedge's best initial poses
-/// at the true centre cost 4.4–5.0 px in its first frames, and 0.5 × 8 = 4 px rejected them (the
-/// track started 0.17–0.41 s late on 10 of 34 L-block and wedge A/B sequences). Over 39 A/B
-/// sequences of scenes a and b (cube, L-block, wedge; seeds 201–217), ADD(S)@0.1d 95.28 → 96.05 %
-/// with 0.6 and the right eye's check of a weak fit, the cube unchanged; scene c (48 sequences)
-/// 68.06 → 68.26 %. 0.7 measured 96.30 % and 67.76 %. Without the check, 0.6 measured the same on
-/// scenes a and b and 67.86 % on scene c; 0.7 lost 3.2 points on one scene c set of eight.
-pub const INIT_MAX_COST_FRACTION: f64 = 0.6;
-/// An initial pose costing more than this share of the chamfer truncation (and less than
-/// [`INIT_MAX_COST_FRACTION`]) is a weak fit: wherever it was found, it is kept only when the right
-/// eye agrees as closely as it must with a stereo proposal ([`PROPOSAL_MAX_RIGHT_COST_PX`]), and
-/// never without the right eye's observation: a pose the left eye explains this poorly needs the
-/// other view's word, as one found by depth alone does.
-pub const INIT_FIRM_COST_FRACTION: f64 = 0.5;
+/// chamfer truncation (good fits measure 0.5–2 px of 8, fits to nothing ≈ 8).
+pub const INIT_MAX_COST_FRACTION: f64 = 0.5;
 /// The ray search runs when the refined pose's residual exceeds this share of the lost threshold.
 pub const RAY_SEARCH_RESIDUAL_FRACTION: f64 = 0.5;
 /// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
@@ -899,8 +882,7 @@ impl Tracker {
                 let prior = (self.reinit_count > 0).then_some(self.pose.rotation);
                 // An initial pose that leaves the observation unexplained (a centre on the
                 // background, say) is no pose: the next candidate is tried, then the search goes on.
-                let truncation_px = f64::from(self.config.init.truncation_px);
-                let max_cost = INIT_MAX_COST_FRACTION * truncation_px;
+                let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
                 let mut found = None;
                 for (i, &c) in init_candidates.iter().enumerate() {
                     tally(&mut self.stats.init_candidates);
@@ -937,17 +919,15 @@ impl Tracker {
                     } else {
                         pose
                     };
-                    let weak = r.score <= -INIT_FIRM_COST_FRACTION * truncation_px;
-                    let max_right_px = if proposed || weak {
+                    let max_right_px = if proposed {
                         PROPOSAL_MAX_RIGHT_COST_PX
                     } else {
                         M3D_INIT_MAX_RIGHT_COST_PX
                     };
-                    // A proposal and a weak fit need the right eye; M3D's centre (found by motion)
-                    // only where the right eye observed edges at all.
-                    let checked = proposed
-                        || weak
-                        || (have_right && self.obs_right.edge_count() >= MIN_INIT_EDGES);
+                    // A proposal needs the right eye; M3D's centre (found by motion) only where
+                    // the right eye observed edges at all.
+                    let checked =
+                        proposed || (have_right && self.obs_right.edge_count() >= MIN_INIT_EDGES);
                     if checked && !(have_right && self.right_eye_cost(&pose) <= max_right_px) {
                         tally(&mut self.stats.init_rejected_right_eye);
                         continue;
