@@ -34,6 +34,10 @@ pub const ADD_DIAMETER_FRACTION: f64 = 0.1;
 pub const PROJ_THRESHOLD_PX: f64 = 5.0;
 /// A pair of consecutive poses whose relative rotation is off by more than this is a switch, degrees.
 pub const SWITCH_THRESHOLD_DEG: f64 = 30.0;
+/// An ADD(S) miss whose rotation error (modulo symmetry) exceeds this is counted as a rotation
+/// miss (a wrong or turned pose), any other as a position miss (the rotation holds, the centre is
+/// off), degrees. What fails tells where to look: a late start, a flip or a depth blip.
+pub const MISS_ROTATION_DEG: f64 = 15.0;
 /// An estimate is matched to a frame at time t when its timestamp is ≤ t + this, µs.
 pub const MATCH_TOLERANCE_US: u64 = 1_000;
 /// Half of the time step of the central difference that measures the true projected speed, µs.
@@ -436,6 +440,12 @@ pub struct BinMetrics {
     pub count: usize,
     /// Instants without an estimate (counted as failures in the percentages, left out of the means).
     pub missing: usize,
+    /// Instants with an estimate that fails ADD(S)@0.1d with a rotation error above
+    /// [`MISS_ROTATION_DEG`].
+    pub missed_rotation: usize,
+    /// Instants with an estimate that fails ADD(S)@0.1d with a rotation error within
+    /// [`MISS_ROTATION_DEG`]: the position is off.
+    pub missed_position: usize,
     /// ADD@0.1d, % of instants.
     pub add_pct: f64,
     /// ADD-S@0.1d, % of instants.
@@ -466,6 +476,7 @@ impl BinMetrics {
         let limit = ADD_DIAMETER_FRACTION * diameter_m;
         let (mut count, mut missing, mut add_ok, mut adds_ok, mut proj_ok, mut switch) =
             (0usize, 0usize, 0usize, 0usize, 0usize, 0usize);
+        let (mut missed_rotation, mut missed_position) = (0usize, 0usize);
         let mut ep = Vec::new();
         let mut er = Vec::new();
         for f in frames {
@@ -476,6 +487,14 @@ impl BinMetrics {
             }
             add_ok += usize::from(f.add_m < limit);
             adds_ok += usize::from(f.add_s_m < limit);
+            let passed = if symmetric { f.add_s_m } else { f.add_m } < limit;
+            if !passed {
+                if f.er_deg > MISS_ROTATION_DEG {
+                    missed_rotation += 1;
+                } else {
+                    missed_position += 1;
+                }
+            }
             proj_ok += usize::from(f.proj_px < PROJ_THRESHOLD_PX);
             switch += usize::from(f.is_switch());
             ep.push(f.ep_cm);
@@ -493,6 +512,8 @@ impl BinMetrics {
         Self {
             count,
             missing,
+            missed_rotation,
+            missed_position,
             add_pct: pct(add_ok),
             add_s_pct: pct(adds_ok),
             add_or_s_pct: pct(if symmetric { adds_ok } else { add_ok }),

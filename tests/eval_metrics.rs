@@ -315,6 +315,48 @@ fn estimate_matching_uses_the_latest_within_one_millisecond() {
     assert_eq!(r.outside_truth, 1);
 }
 
+/// Each ADD(S) miss is counted once, by what failed: no estimate, the rotation (beyond
+/// `MISS_ROTATION_DEG`, modulo symmetry), or else the position.
+#[test]
+fn misses_are_counted_by_what_failed() {
+    let m = cube();
+    let gt = static_truth(4, UnitQuaternion::identity());
+    let at = |t_us, p| TimedPose { t_us, pose: p };
+    let est = vec![
+        // 33 ms: turned 30° about z (ADD beyond the 1.7 cm limit).
+        at(33_000, pose([0.0, 0.0, 1.0], rot([0.0, 0.0, 1.0], 30.0))),
+        // 66 ms: 5 cm to the side, not turned.
+        at(66_000, pose([0.05, 0.0, 1.0], UnitQuaternion::identity())),
+        // 99 ms: turned 90° about z, a symmetry of the cube.
+        at(99_000, pose([0.0, 0.0, 1.0], rot([0.0, 0.0, 1.0], 90.0))),
+        // 132 ms: 10° off and 0.5 cm to the side: within both limits.
+        at(132_000, pose([0.005, 0.0, 1.0], rot([1.0, 0.0, 0.0], 10.0))),
+    ];
+    let frames = [0, 33_000, 66_000, 99_000, 132_000];
+    // Frame 0 has no estimate yet.
+    let plain = scored(&m, &gt, &est, &frames, Symmetry::None).overall;
+    assert_eq!(
+        (plain.missing, plain.missed_rotation, plain.missed_position),
+        (1, 2, 1)
+    );
+    assert!((plain.add_or_s_pct - 20.0).abs() < 1e-9);
+    // The table says the same.
+    let table =
+        posestreamer::report::table::eval_table(&scored(&m, &gt, &est, &frames, Symmetry::None));
+    assert!(
+        table.contains("| ADD(S) miss, e_r > 15° | 2 | 0 | 0 | 0 | 2 |"),
+        "{table}"
+    );
+    // As a cube, the quarter turn is no error at all, and ADD-S (a closest-point distance) passes
+    // the 30° turn (its rotation error stays 30°): two misses left.
+    let cube = scored(&m, &gt, &est, &frames, Symmetry::Cube).overall;
+    assert_eq!(
+        (cube.missing, cube.missed_rotation, cube.missed_position),
+        (1, 0, 1)
+    );
+    assert!((cube.add_or_s_pct - 60.0).abs() < 1e-9);
+}
+
 #[test]
 fn all_mode_scores_every_estimate_against_interpolated_truth() {
     // Truth moves 1 cm along x per 10 ms; estimates at 5 ms offsets sit exactly on the interpolation.

@@ -7,7 +7,7 @@ use std::fmt::Write;
 
 use posestreamer_tracker::pipeline::TrackStats;
 
-use crate::metrics::{BinMetrics, EvalReport};
+use crate::metrics::{BinMetrics, EvalReport, MISS_ROTATION_DEG};
 
 /// Formats `v` with `decimals` decimals, or `–` when it is not finite.
 pub fn num(v: f64, decimals: usize) -> String {
@@ -64,6 +64,14 @@ pub fn eval_table(r: &EvalReport) -> String {
     };
     s.push_str(&line("instants", &|b| b.count.to_string()));
     s.push_str(&line("no estimate", &|b| b.missing.to_string()));
+    s.push_str(&line(
+        &format!("ADD(S) miss, e_r > {MISS_ROTATION_DEG}°"),
+        &|b| b.missed_rotation.to_string(),
+    ));
+    s.push_str(&line(
+        &format!("ADD(S) miss, e_r ≤ {MISS_ROTATION_DEG}°"),
+        &|b| b.missed_position.to_string(),
+    ));
     s.push_str(&line("ADD(S)@0.1d %", &|b| num(b.add_or_s_pct, 1)));
     s.push_str(&line("ADD@0.1d %", &|b| num(b.add_pct, 1)));
     s.push_str(&line("ADD-S@0.1d %", &|b| num(b.add_s_pct, 1)));
