@@ -36,7 +36,8 @@ pub const PROJ_THRESHOLD_PX: f64 = 5.0;
 pub const SWITCH_THRESHOLD_DEG: f64 = 30.0;
 /// An ADD(S) miss whose rotation error (modulo symmetry) exceeds this is counted as a rotation
 /// miss (a wrong or turned pose), any other as a position miss (the rotation holds, the centre is
-/// off), degrees. What fails tells where to look: a late start, a flip or a depth blip.
+/// off), degrees. With the instants without an estimate (a late start), what failed tells where
+/// to look: a turned pose or a centre off, a depth blip say.
 pub const MISS_ROTATION_DEG: f64 = 15.0;
 /// An estimate is matched to a frame at time t when its timestamp is ≤ t + this, µs.
 pub const MATCH_TOLERANCE_US: u64 = 1_000;
@@ -485,9 +486,10 @@ impl BinMetrics {
                 missing += 1;
                 continue;
             }
-            add_ok += usize::from(f.add_m < limit);
-            adds_ok += usize::from(f.add_s_m < limit);
-            let passed = if symmetric { f.add_s_m } else { f.add_m } < limit;
+            let (add_passed, adds_passed) = (f.add_m < limit, f.add_s_m < limit);
+            add_ok += usize::from(add_passed);
+            adds_ok += usize::from(adds_passed);
+            let passed = if symmetric { adds_passed } else { add_passed };
             if !passed {
                 if f.er_deg > MISS_ROTATION_DEG {
                     missed_rotation += 1;
