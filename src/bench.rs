@@ -59,17 +59,21 @@ pub enum BenchError {
     Metrics(String),
 }
 
-/// Generates a sequence of `scene` (optionally with another object than the cube).
+/// Generates a sequence of `scene` seen by cameras `calib` (optionally with another object than
+/// the cube).
 pub fn generate(
     name: &str,
     scene: SceneKind,
     seed: u64,
     seconds: f64,
+    calib: StereoCalib,
     object: Option<(MeshData, Symmetry)>,
     progress: impl FnMut(u64),
 ) -> Result<BenchSequence, BenchError> {
     let t0 = std::time::Instant::now();
-    let mut cfg = SimConfig::new(scene, seed).with_seconds(seconds);
+    let mut cfg = SimConfig::new(scene, seed)
+        .with_seconds(seconds)
+        .with_calib(calib);
     let symmetry = match object {
         Some((mesh, sym)) => {
             cfg = cfg.with_object(mesh);

@@ -80,6 +80,22 @@ fn quick_bench_meets_its_floors() {
         count("searching_steps") * 20 < count("steps"),
         "searching on 5 % of the steps or more: {track}"
     );
+    // The 640×480 run (DESIGN §6's second resolution) tracked at that size: its own row.
+    let vga = &json["runtime"]["vga"];
+    assert_eq!(
+        (vga["width"].as_u64(), vga["height"].as_u64()),
+        (Some(640), Some(480))
+    );
+    let vga_add = vga["add_s_pct"].as_f64().unwrap();
+    let vga_steps = vga["timing"]["steps_per_s"].as_f64().unwrap();
+    assert!(
+        vga_add >= 60.0,
+        "640x480 ADD(S)@0.1d {vga_add:.1} % below the 60 % floor"
+    );
+    assert!(
+        vga_steps >= 25.0,
+        "640x480: {vga_steps:.0} steps/s below the 25 steps/s floor"
+    );
     // The report has every table the quick run promises, and the plots are real PNGs.
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
     for needle in [
@@ -90,6 +106,8 @@ fn quick_bench_meets_its_floors() {
         "| Scene | steps searching % | losses |",
         "Runtime",
         "Steps/s",
+        "## Runtime at 640x480",
+        "| a, 640x480 |",
     ] {
         assert!(md.contains(needle), "bench.md lacks {needle:?}");
     }

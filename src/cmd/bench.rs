@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use posestreamer_drivers::mesh::MeshData;
-use posestreamer_sim::SceneKind;
+use posestreamer_hal::StereoCalib;
+use posestreamer_sim::{SceneKind, DEFAULT_CALIB};
 use posestreamer_tracker::budget::{Budgets, STAGE_COUNT};
 use posestreamer_tracker::pipeline::{Modules, TrackerConfig};
 use posestreamer_tracker::rpf::Distribution;
@@ -22,7 +23,8 @@ use crate::setup::tracker_config;
 /// Arguments of `bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// CI-sized subset: scene a for 1 s, Baseline and PoseStreamer only (under a minute).
+    /// CI-sized subset: scene a for 1 s, Baseline and PoseStreamer only, and PoseStreamer on 0.2 s
+    /// of scene a at 640×480 (under a minute).
     #[arg(long)]
     pub quick: bool,
     /// Seconds simulated per sequence (default 4, quick 1).
@@ -103,6 +105,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
                 spec.scene,
                 seed,
                 seconds,
+                DEFAULT_CALIB,
                 spec.object.clone(),
                 |t| {
                     bar.set_position(t / 1000);
@@ -129,6 +132,32 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             }
         }
     }
+
+    // DESIGN §6 also asks for ≥ 500 steps/s at 640×480: one sequence of scene a there.
+    let vga_seconds = if args.quick {
+        VGA_SECONDS_QUICK
+    } else {
+        VGA_SECONDS
+    };
+    let vga = {
+        let label = format!("a 640x480 seed {}", args.seed);
+        let bar = progress_bar(vga_seconds, &format!("simulating {label}"));
+        let seq = generate(
+            &label,
+            SceneKind::A,
+            args.seed,
+            vga_seconds,
+            VGA_CALIB,
+            None,
+            |t| bar.set_position(t / 1000),
+        )?;
+        bar.finish_and_clear();
+        eprintln!(
+            "sequence {label}: {vga_seconds:.1} s generated in {:.1} s",
+            seq.generation_s
+        );
+        run_logged_timed(&seq, ours_cfg, "PoseStreamer", args.timing_runs)?
+    };
 
     let mut md = String::new();
     let _ = writeln!(
@@ -277,21 +306,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     md.push_str(&table::runtime(&runtime));
     let per_scene: Vec<_> = scenes
         .iter()
-        .zip(&pooled_ours)
-        .map(|(scene, pooled)| {
-            let step: Vec<f64> = scene
-                .ours
-                .iter()
-                .flat_map(|r| &r.step_us)
-                .map(|&v| f64::from(v))
-                .collect();
-            table::SequenceTiming {
-                sequence: scene.name.clone(),
-                steps_per_s: pooled.steps_per_s,
-                p50_us: table::percentile(&step, 50.0),
-                p99_us: table::percentile(&step, 99.0),
-            }
-        })
+        .map(|scene| sequence_timing(&scene.name, &scene.ours))
         .collect();
     let _ = writeln!(
         md,
@@ -300,6 +315,21 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     md.push_str(&table::sequence_timing(&per_scene));
     let over = overrun_share(all_ours(), &ours_cfg.budgets);
     let _ = writeln!(md, "\n{}", over.line(&ours_cfg.budgets));
+    let vga_timing = sequence_timing(
+        &format!("a, {}x{}", VGA_CALIB.width, VGA_CALIB.height),
+        [&vga],
+    );
+    let _ = writeln!(
+        md,
+        "\n## Runtime at {}x{} (DESIGN.md §6: ≥ 500 steps/s)\n\nScene a, seed {}, {vga_seconds} s, the \
+         same profile (the cube projects {:.2} × as wide); ADD(S)@0.1d {:.1} %.\n",
+        VGA_CALIB.width,
+        VGA_CALIB.height,
+        args.seed,
+        VGA_CALIB.fx / DEFAULT_CALIB.fx,
+        vga.report.overall.add_or_s_pct
+    );
+    md.push_str(&table::sequence_timing(std::slice::from_ref(&vga_timing)));
 
     let headline = Headline {
         ours_add_s_pct: pooled_add_s(pooled_ours.iter().map(|p| &p.report), |r| &r.overall),
@@ -350,7 +380,14 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             "steps_per_s": runtime.steps_per_s,
             "init_ms": runtime.init_ms,
             "stages": runtime.stages.iter().map(|s| json!({"stage": s.stage, "steps": s.steps, "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us})).collect::<Vec<_>>(),
-            "per_sequence": per_scene.iter().map(|s| json!({"sequence": s.sequence, "steps_per_s": s.steps_per_s, "p50_us": s.p50_us, "p99_us": s.p99_us})).collect::<Vec<_>>(),
+            "per_sequence": per_scene.iter().map(timing_json).collect::<Vec<_>>(),
+            "vga": {
+                "width": VGA_CALIB.width,
+                "height": VGA_CALIB.height,
+                "seconds": vga_seconds,
+                "add_s_pct": vga.report.overall.add_or_s_pct,
+                "timing": timing_json(&vga_timing),
+            },
             "timing_runs": args.timing_runs,
             "machine": machine,
             "budgets_us": {"stages": ours_cfg.budgets.stage_us, "step": ours_cfg.budgets.step_us},
@@ -375,6 +412,49 @@ struct SceneSpec {
     name: String,
     scene: SceneKind,
     object: Option<(MeshData, Symmetry)>,
+}
+
+/// The cameras of the 640×480 runtime run: the default rig's field of view (its focal length
+/// scaled with the width), centred, the same baseline.
+const VGA_CALIB: StereoCalib = StereoCalib {
+    width: 640,
+    height: 480,
+    fx: 555.0,
+    fy: 555.0,
+    cx: 319.5,
+    cy: 239.5,
+    baseline_m: 0.1,
+};
+
+/// Seconds of the 640×480 run: its generation takes about 50 s per simulated second on a 2-core
+/// host.
+const VGA_SECONDS: f64 = 2.0;
+
+/// Seconds of the 640×480 run with `--quick` (100 steps).
+const VGA_SECONDS_QUICK: f64 = 0.2;
+
+/// Steps/s over all of `runs`' steps, and p50 / p99 of their tracking steps.
+fn sequence_timing<'a>(
+    name: &str,
+    runs: impl IntoIterator<Item = &'a RunResult>,
+) -> table::SequenceTiming {
+    let (mut steps, mut secs, mut step_us) = (0, 0.0, Vec::new());
+    for r in runs {
+        steps += r.steps;
+        secs += r.track_s;
+        step_us.extend(r.step_us.iter().map(|&v| f64::from(v)));
+    }
+    table::SequenceTiming {
+        sequence: name.to_string(),
+        steps_per_s: if secs > 0.0 { steps as f64 / secs } else { 0.0 },
+        p50_us: table::percentile(&step_us, 50.0),
+        p99_us: table::percentile(&step_us, 99.0),
+    }
+}
+
+/// A [`table::SequenceTiming`] row for bench.json.
+fn timing_json(t: &table::SequenceTiming) -> serde_json::Value {
+    json!({"sequence": t.sequence, "steps_per_s": t.steps_per_s, "p50_us": t.p50_us, "p99_us": t.p99_us})
 }
 
 /// Scene a with the cube; unless `quick`, also b, c and scene a with the non-cube objects.
