@@ -229,8 +229,9 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     let _ = writeln!(
         md,
         "\n## Track losses (PoseStreamer, a scene's seeds together)\n\nWhy the tracker lost the \
-         object, and what became of the candidate centres its initialisation searched at \
-         (`Tracker::track_stats`); steps searching include each seed's start.\n"
+         object, what became of the candidate centres its initialisation searched at, and how \
+         often a re-detection replaced a doubtful track (`Tracker::track_stats`); steps \
+         searching include each seed's start.\n"
     );
     md.push_str(&table::track_losses(&losses));
 
@@ -372,6 +373,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
                 "init_candidates": l.stats.init_candidates,
                 "init_rejected_fit": l.stats.init_rejected_fit,
                 "init_rejected_right_eye": l.stats.init_rejected_right_eye,
+                "redetections": l.stats.redetections,
             },
             "ours_add_s_pct_per_seed": sc.ours.iter().map(|r| r.report.overall.add_or_s_pct).collect::<Vec<_>>(),
         })).collect::<Vec<_>>(),

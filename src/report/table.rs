@@ -381,8 +381,8 @@ pub struct TrackLosses {
     pub stats: TrackStats,
 }
 
-/// The track-loss table: searching share, losses by reason, and what became of the
-/// initialisation's candidate centres.
+/// The track-loss table: searching share, losses by reason, what became of the
+/// initialisation's candidate centres, and the tracks a re-detection replaced.
 pub fn track_losses(rows: &[TrackLosses]) -> String {
     let mut s = header(&[
         "Scene",
@@ -395,6 +395,7 @@ pub fn track_losses(rows: &[TrackLosses]) -> String {
         "candidates tried",
         "fitted poorly",
         "rejected by the right eye",
+        "re-detections",
     ]);
     for r in rows {
         let st = &r.stats;
@@ -414,6 +415,7 @@ pub fn track_losses(rows: &[TrackLosses]) -> String {
             st.init_candidates.to_string(),
             st.init_rejected_fit.to_string(),
             st.init_rejected_right_eye.to_string(),
+            st.redetections.to_string(),
         ]));
     }
     s
@@ -471,12 +473,16 @@ mod test {
                 init_candidates: 40,
                 init_rejected_fit: 30,
                 init_rejected_right_eye: 5,
+                redetections: 2,
             },
         }];
         let t = track_losses(&rows);
         let lines: Vec<&str> = t.lines().collect();
         assert_eq!(lines.len(), 3);
-        assert_eq!(lines[2], "| c | 12.5 | 4 | 3 | 1 | 0 | 4 | 40 | 30 | 5 |");
+        assert_eq!(
+            lines[2],
+            "| c | 12.5 | 4 | 3 | 1 | 0 | 4 | 40 | 30 | 5 | 2 |"
+        );
     }
 
     #[test]

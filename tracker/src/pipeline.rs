@@ -14,7 +14,8 @@
 //!    searching or without events (the event centre wins when both exist, it is newer). While
 //!    tracking, M3D's centre only seeds the ray search, which a frame step never runs, so a frame
 //!    step leaves the frame M3D alone: run there, it made the step's M3D up to ten times an event
-//!    step's (the latency tail) and changed no pose;
+//!    step's (the latency tail) and changed no pose (a re-detecting step runs it, for the pair's
+//!    proposals, see below);
 //!    the observation (edges and distance transform) is then computed only in the region where this
 //!    step's renders can land (the projection of the model's bounding sphere about the predicted
 //!    centre, or about the initialisation's centre, grown by the truncation and margins; the ray search
@@ -58,10 +59,16 @@
 //! refined pose stays unexplained by the observation, or whose centre jumps implausibly, is
 //! declared lost and re-initialised from the next centre (for [`REINIT_AT_LAST_STEPS`] steps, its
 //! own last centre when M3D has none), the last tracked rotation competing with the global
-//! search's candidates. Each step says why it lost the track ([`StepOutput::lost`]), and
-//! [`Tracker::track_stats`] counts the losses by [`LossReason`] and the candidates each check
-//! rejected. A step whose observation is too sparse to refine, over the image
-//! ([`MIN_EVENT_PIXELS`]) or around the predicted object
+//! search's candidates. A track that left the object can keep a residual too low for those rules:
+//! one whose last RGB pair's refined pose left a mean residual above
+//! [`REDETECT_RESIDUAL_FRACTION`] of the truncation re-detects on the next pair, running the
+//! initial search at its predicted centre and at the pair's proposals; a pose found there that
+//! the right eye confirms and both eyes judge better than the track by
+//! [`TrackerConfig::challenge_margin_px`] replaces it (flag `REINITIALISED`). Each step says why
+//! it lost the track ([`StepOutput::lost`]), and [`Tracker::track_stats`] counts the losses by
+//! [`LossReason`], the candidates each check rejected and the re-detections. A step whose
+//! observation is too sparse to refine, over the image ([`MIN_EVENT_PIXELS`]) or around the
+//! predicted object
 //! ([`MIN_OBJECT_EVENT_PIXELS_PER_CIRCUMFERENCE_PX`]), holds the prediction, the measured motion
 //! fading by [`HOLD_MOTION_DECAY`] per held step. The prediction carries the translation velocity
 //! smoothed over refined steps ([`VELOCITY_GAIN`]), the rotation rate the AMQ history's mean turn.
@@ -332,6 +339,8 @@ pub struct TrackStats {
     /// Candidates whose pose fitted the left eye but that the right eye disagreed with
     /// ([`M3D_INIT_MAX_RIGHT_COST_PX`], [`PROPOSAL_MAX_RIGHT_COST_PX`]).
     pub init_rejected_right_eye: u32,
+    /// Tracks replaced by a pose a re-detection found ([`REDETECT_RESIDUAL_FRACTION`]).
+    pub redetections: u32,
 }
 
 impl TrackStats {
@@ -364,6 +373,7 @@ impl core::ops::Add for TrackStats {
             init_rejected_right_eye: self
                 .init_rejected_right_eye
                 .saturating_add(other.init_rejected_right_eye),
+            redetections: self.redetections.saturating_add(other.redetections),
         }
     }
 }
@@ -375,19 +385,21 @@ impl core::iter::Sum for TrackStats {
 }
 
 impl core::fmt::Display for TrackStats {
-    /// One line for a run's summary: losses by reason, then the initialisation's candidates.
+    /// One line for a run's summary: losses by reason, then the initialisation's candidates, then
+    /// the re-detections.
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         write!(
             f,
             "losses: {} (jump {}, unexplained {}, implausible {}); initialisation candidates: \
-             {} tried, {} fitted poorly, {} rejected by the right eye",
+             {} tried, {} fitted poorly, {} rejected by the right eye; re-detections: {}",
             self.losses(),
             self.lost_jump,
             self.lost_unexplained,
             self.lost_implausible,
             self.init_candidates,
             self.init_rejected_fit,
-            self.init_rejected_right_eye
+            self.init_rejected_right_eye,
+            self.redetections
         )
     }
 }
@@ -464,6 +476,22 @@ pub const M3D_INIT_MAX_RIGHT_COST_PX: f64 = 4.0;
 /// fits a textured background about as well as the object: a 9 cm wedge placed 2 m deep (15 px)
 /// scored −1.9 px where the true pose scored −3.6 px, and its right eye agreed to 1.6 px.
 pub const INIT_MIN_PROJECTED_TRUNCATIONS: f64 = 2.0;
+
+/// A track whose last RGB pair left a mean residual above this share of the RPF truncation
+/// (2.4 px of 8) looks for the object again on the next pair ([`Tracker::redetect`]). A track that
+/// left the object keeps a residual too low for the loss rules: after an occluder board crossed
+/// the cube of scene c seed 202 the track sat beside it, on the textured background and then on a
+/// board, for 1.6 s. The residual alone cannot tell: above 2.4 px lie 56 % of the wrong frame
+/// steps and 7 % of the right ones (scene c seeds 201–208), so a re-detection must also find a
+/// better pose. Scene c, 48 A/B sequences (seeds 201–248): ADD(S)@0.1d 68.06 → 70.68 %, Switch
+/// 751 → 723 (seed 202 43.3 → 65.8 %, 233 30.8 → 63.3 %, 238 30.0 → 76.7 %; the worst, 201,
+/// 69.2 → 57.5 %: a pose on a board); the cube, L-block and wedge of scenes a and b (76
+/// sequences) byte-identical.
+pub const REDETECT_RESIDUAL_FRACTION: f64 = 0.3;
+/// The right eye's check of a re-detected pose, pixels as [`PROPOSAL_MAX_RIGHT_COST_PX`]. Scene c
+/// seed 201's pose on a board passed at 2.46 px; 1.5 px kept it out, and others too (48 scene c
+/// sequences: 70.30 %, against 70.68 % at 2.5 px).
+pub const REDETECT_MAX_RIGHT_COST_PX: f64 = PROPOSAL_MAX_RIGHT_COST_PX;
 
 /// Share of the translation velocity and rotation rate a held step (no refinement) keeps.
 pub const HOLD_MOTION_DECAY: f64 = 0.5;
@@ -544,6 +572,9 @@ pub struct Tracker {
     /// A turn that won its challenge once and is tried again on the next challenged step (see
     /// [`Tracker::challenge`]).
     pending_turn: Option<UnitQuaternion<f64>>,
+    /// Mean residual of the last RGB pair's refined pose, pixels (0 before any): above
+    /// [`REDETECT_RESIDUAL_FRACTION`] of the truncation, the next pair re-detects.
+    last_pair_residual_px: f64,
     /// Centre proposals from a still RGB pair, while searching.
     proposer: Proposer,
     /// How far the object's centre lies behind its visible surface, metres (M3D's offset).
@@ -624,6 +655,7 @@ impl Tracker {
             event_noise_hz: 0.0,
             challengers: Challengers::new(mesh),
             pending_turn: None,
+            last_pair_residual_px: 0.0,
             lost_steps: 0,
             stats: TrackStats::default(),
             proposer: Proposer::new(ProposalConfig::default(), calib),
@@ -673,6 +705,11 @@ impl Tracker {
         let mut sc = StepClock::start(clock, self.config.budgets);
         let modules = self.config.modules;
         let searching = self.state == TrackState::Searching;
+        // A doubtful track looks for the object again on an RGB pair (see `Tracker::redetect`).
+        let redetect = !searching
+            && input.frames.is_some()
+            && self.last_pair_residual_px
+                > REDETECT_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
         let mut out_m3d = M3dOutput::default();
         let mut flags = PoseFlags::empty();
         let mut initialised = false;
@@ -701,7 +738,8 @@ impl Tracker {
         }
         let mut frames_loaded = false;
         if let Some((left, right)) = &input.frames {
-            if !modules.events || searching {
+            // A re-detection proposes centres from the pair's pyramids, as a search does.
+            if !modules.events || searching || redetect {
                 sc.begin();
                 let f = self.m3d.step_frames(left, right);
                 sc.end(Stage::M3d);
@@ -725,32 +763,38 @@ impl Tracker {
         } else {
             None
         };
-        // While searching, an RGB pair also proposes centres by depth alone (see
+        // While searching (or re-detecting), an RGB pair also proposes centres by depth alone (see
         // `crate::init::proposal`): M3D's centre needs motion, and a still object has none.
         let mut proposals = [Vector3::zeros(); MAX_PROPOSALS];
-        let n_proposals = if searching && frames_loaded && self.config.stereo_proposals {
-            sc.begin();
-            let (left, right) = self.m3d.frame_pyramids();
-            let level = usize::from(left.len() > 1);
-            let n = self.proposer.propose(
-                &left.level(level),
-                &right.level(level),
-                1 << level,
-                self.model_radius_m,
-                (self.config.m3d.depth_min_m, self.config.m3d.depth_max_m),
-                self.centre_behind_surface_m,
-                &mut proposals,
-            );
-            sc.end(Stage::M3d);
-            n
-        } else {
-            0
-        };
+        let n_proposals =
+            if (searching || redetect) && frames_loaded && self.config.stereo_proposals {
+                sc.begin();
+                let (left, right) = self.m3d.frame_pyramids();
+                let level = usize::from(left.len() > 1);
+                let n = self.proposer.propose(
+                    &left.level(level),
+                    &right.level(level),
+                    1 << level,
+                    self.model_radius_m,
+                    (self.config.m3d.depth_min_m, self.config.m3d.depth_max_m),
+                    self.centre_behind_surface_m,
+                    &mut proposals,
+                );
+                sc.end(Stage::M3d);
+                n
+            } else {
+                0
+            };
         // M3D's centre first; then the proposals that are not the same place.
         let mut init_candidates: heapless::Vec<Vector3<f64>, { MAX_PROPOSALS + 1 }> =
             heapless::Vec::new();
         if let Some(c) = init_centre {
             let _ = init_candidates.push(c);
+        }
+        // Where the track is headed first, when it re-detects.
+        let predicted_centre = self.pose.translation.vector + self.velocity;
+        if redetect {
+            let _ = init_candidates.push(predicted_centre);
         }
         for p in &proposals[..n_proposals] {
             if !self.wide_enough_to_initialise(p) {
@@ -761,8 +805,6 @@ impl Tracker {
                 let _ = init_candidates.push(*p);
             }
         }
-        // Where this step's renders can land: the observation is only computed there.
-        let predicted_centre = self.pose.translation.vector + self.velocity;
         let centre_in = if modules.m3d {
             centre.unwrap_or(predicted_centre)
         } else {
@@ -800,8 +842,10 @@ impl Tracker {
         // only detected where asked, so they are also detected over the render square, whose
         // edges the region term reads (event edges cover the whole image); the distance transform
         // covers the model's projection only, as for events.
-        // Renders start at every initialisation candidate while searching, else at the prediction.
-        let (centres, roi_px) = if searching {
+        // Where this step's renders can land: the observation is only computed there. Renders
+        // start at every initialisation candidate while searching or re-detecting, else at the
+        // prediction.
+        let (centres, roi_px) = if searching || redetect {
             (&init_candidates[..], self.config.init.roi_px)
         } else {
             (
@@ -938,16 +982,12 @@ impl Tracker {
                 sc.end(Stage::Rpf);
                 match found {
                     Some(pose) => {
-                        self.pose = pose;
-                        self.rate = UnitQuaternion::identity();
-                        self.velocity = Vector3::zeros();
-                        self.amq.clear();
+                        self.restart_at(pose);
                         self.amq.push(self.pose.rotation);
                         self.state = TrackState::Tracking;
                         self.unexplained = 0;
                         self.confidence = 1.0;
                         self.reinit_count += 1;
-                        self.pending_turn = None;
                         initialised = true;
                         flags.insert(PoseFlags::REINITIALISED);
                     }
@@ -1056,6 +1096,26 @@ impl Tracker {
                 // Depth along the ray from the right eye (the left eye's is biased by inner edges).
                 if let Some(r) = rpf_out.as_mut().filter(|r| have_right && r.valid) {
                     r.pose = self.right_eye_depth(r.pose);
+                }
+                if obs_from_frame {
+                    self.last_pair_residual_px = rpf_out.map_or(0.0, |r| {
+                        if r.valid {
+                            r.mean_residual_px
+                        } else {
+                            f64::INFINITY
+                        }
+                    });
+                    if redetect && have_right && self.obs.edge_count() >= MIN_INIT_EDGES {
+                        if let Some(found) = self.redetect(&init_candidates, rpf_out.as_ref()) {
+                            tally(&mut self.stats.redetections);
+                            flags.insert(PoseFlags::REINITIALISED);
+                            // A fresh start: no challenger's turn applies to it.
+                            turned = None;
+                            self.restart_at(found.pose);
+                            self.last_pair_residual_px = found.mean_residual_px;
+                            rpf_out = Some(found);
+                        }
+                    }
                 }
             }
             sc.end(Stage::Rpf);
@@ -1388,6 +1448,78 @@ impl Tracker {
             }
         }
         best.map(|b| b.pose)
+    }
+
+    /// Looks for the object again around a doubtful track (see [`REDETECT_RESIDUAL_FRACTION`]):
+    /// the initial search at each of `candidates` (the predicted centre, then the RGB pair's
+    /// proposals). A pose found there that fits as firmly as an initial one must, that the right
+    /// eye confirms ([`REDETECT_MAX_RIGHT_COST_PX`]) and that, refined with both eyes, beats the
+    /// `track`'s [`Tracker::judged_score`] by [`TrackerConfig::challenge_margin_px`] is returned
+    /// (refined) to replace the track.
+    ///
+    /// Without it, a track that left the object stayed off until it was lost: in scene c seed 202
+    /// the initial search at the proposals found nothing acceptable while a board covered the cube
+    /// (costs 4.5–6.5 px), then, at 2.80 s, the cube itself (left cost 3.3 px, right 0.7 px; judged
+    /// −2.8 px against the track's −10.4 px), 11 cm from the track.
+    fn redetect(
+        &mut self,
+        candidates: &[Vector3<f64>],
+        track: Option<&RpfResult>,
+    ) -> Option<RpfResult> {
+        let track = track.filter(|r| r.valid);
+        let to_beat = track.map_or(f64::NEG_INFINITY, |r| self.judged_score(r, true));
+        let track_centre =
+            track.map_or(self.pose.translation.vector, |r| r.pose.translation.vector);
+        // An object without symmetry found turned where it is tracked is the challengers' to
+        // judge: they turn a track only when the same turn wins twice, because its look-alikes
+        // fit both eyes about as well. Re-detected there, such turns (104–177°, within 5 cm of
+        // the track) bettered 5 of the 76 A/B sequences of the L-block and the wedge and worsened
+        // 4 (ADD(S) 94.96 → 95.02 %, one bench seed 98.3 → 95.0 %); every scene c re-detection
+        // that helped by more than 5 points moved the track 10–20 cm but one (3 cm, 39°).
+        let has_look_alikes = !self.challengers.turns().is_empty();
+        let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
+        let mut best: Option<(f64, RpfResult)> = None;
+        for &c in candidates {
+            let r = self.init.initialise_with_prior(&self.obs, c, None);
+            if !(r.valid
+                && r.score > -max_cost
+                && self.wide_enough_to_initialise(&r.pose.translation.vector))
+            {
+                continue;
+            }
+            let pose = self.challenge_start(&r.pose, true).unwrap_or(r.pose);
+            let pose = self.right_eye_depth(pose);
+            if self.right_eye_cost(&pose) > REDETECT_MAX_RIGHT_COST_PX {
+                continue;
+            }
+            let found = self.refine_only.step_stereo(
+                &self.obs,
+                Some(&self.obs_right),
+                pose.translation.vector,
+                pose.rotation,
+            );
+            if !found.valid
+                || (has_look_alikes
+                    && (found.pose.translation.vector - track_centre).norm() <= self.model_radius_m)
+            {
+                continue;
+            }
+            let judged = self.judged_score(&found, true);
+            if best.as_ref().map_or(true, |(b, _)| judged > *b) {
+                best = Some((judged, found));
+            }
+        }
+        best.filter(|(judged, _)| *judged > to_beat + self.config.challenge_margin_px)
+            .map(|(_, found)| found)
+    }
+
+    /// Starts the track afresh at `pose`: no motion, no history, no pending turn.
+    fn restart_at(&mut self, pose: Isometry3<f64>) {
+        self.pose = pose;
+        self.rate = UnitQuaternion::identity();
+        self.velocity = Vector3::zeros();
+        self.amq.clear();
+        self.pending_turn = None;
     }
 
     /// `pose` moved along its ray to the depth the right eye's observation singles out, if any.
@@ -1767,6 +1899,85 @@ mod test {
         assert!(e < 2.0 && et < 0.01, "{e}° {et} m");
     }
 
+    #[test]
+    fn a_re_detection_replaces_a_track_beside_the_object_only_where_both_eyes_see_it() {
+        use crate::rpf::test::{right_eye_observation, synthetic_observation};
+        let mesh = Mesh::cube(0.057);
+        let truth = crate::rpf::test::true_pose();
+        let c = truth.translation.vector;
+        let mut t = tracking_at(truth);
+        // Both eyes observe the cube at the truth, as from an RGB pair.
+        t.obs = synthetic_observation(&mesh, &truth);
+        t.obs_right = right_eye_observation(&mesh, &truth);
+        let refined = |t: &mut Tracker, centre: Vector3<f64>| {
+            let right = Some(&t.obs_right);
+            t.refine_only
+                .step_stereo(&t.obs, right, centre, truth.rotation)
+        };
+        // The track 4 cm beside the cube; the candidates are its centre and a proposal 1 cm off.
+        let beside = refined(&mut t, c + Vector3::new(0.04, 0.0, 0.0));
+        let proposal = c + Vector3::new(0.005, 0.0, 0.01);
+        let candidates = [beside.pose.translation.vector, proposal];
+        let found = t
+            .redetect(&candidates, Some(&beside))
+            .expect("the cube re-detected");
+        let group = crate::symmetry::SymmetryGroup::new(mesh.symmetry());
+        let e_r = group
+            .angle(&found.pose.rotation, &truth.rotation)
+            .to_degrees();
+        let e_t = (found.pose.translation.vector - c).norm();
+        assert!(
+            e_r < 2.0 && e_t < 0.005,
+            "re-detected {e_r}° and {e_t} m off"
+        );
+        // A track on the cube is kept: nothing found beats it by the margin.
+        let on = refined(&mut t, c);
+        assert!(t.redetect(&[c, proposal], Some(&on)).is_none());
+        // Nor is a track replaced where the right eye sees nothing of what the left one found.
+        let mut nothing = Observation::distance_only(CALIB.width, CALIB.height);
+        let blank = vec![0u8; CALIB.width as usize * CALIB.height as usize];
+        nothing
+            .set_from_edges(&blank, CALIB.width, CALIB.height)
+            .unwrap();
+        t.obs_right = nothing;
+        assert!(t.redetect(&candidates, Some(&beside)).is_none());
+    }
+
+    #[test]
+    fn a_re_detection_leaves_a_look_alike_turn_to_the_challengers() {
+        let mesh = crate::model::test_meshes::lblock();
+        let truth = crate::rpf::test::true_pose();
+        let c = truth.translation.vector;
+        let (mut t, _) = flipped_l_block(&truth);
+        t.obs_right = crate::rpf::test::right_eye_observation(&mesh, &truth);
+        let refined = |t: &mut Tracker, centre: Vector3<f64>, rotation| {
+            let right = Some(&t.obs_right);
+            let r = t.refine_only.step_stereo(&t.obs, right, centre, rotation);
+            (t.judged_score(&r, true), r)
+        };
+        // The track turned half about a principal axis, at the truth's centre.
+        let turned = truth.rotation * t.challengers.turns()[0].inverse();
+        let (judged, flipped) = refined(&mut t, c, turned);
+        assert!((flipped.pose.translation.vector - c).norm() < t.model_radius_m);
+        let (true_judged, _) = refined(&mut t, c, truth.rotation);
+        assert!(
+            true_judged > judged + t.config.challenge_margin_px,
+            "judged: truth {true_judged}, turned {judged}"
+        );
+        // Turned where it is tracked: not re-detected, though the truth scores better.
+        assert!(t.redetect(&[c], Some(&flipped)).is_none());
+        // The same turn tracked 10 cm away, beyond the model's radius: re-detected.
+        let away = RpfResult {
+            pose: Isometry3::from_parts(
+                Translation3::from(c + Vector3::new(0.1, 0.0, 0.0)),
+                flipped.pose.rotation,
+            ),
+            ..flipped
+        };
+        let found = t.redetect(&[c], Some(&away)).expect("re-detected");
+        assert!((found.pose.translation.vector - c).norm() < 0.005);
+    }
+
     /// An L-block tracker whose track is the truth turned by the inverse of its first challenger
     /// (a half turn), observing `observed`: the tracker and the refined flipped pose.
     fn flipped_l_block(observed: &Isometry3<f64>) -> (Tracker, RpfResult) {
@@ -1934,6 +2145,7 @@ mod test {
             init_candidates: 4,
             init_rejected_fit: 5,
             init_rejected_right_eye: 6,
+            redetections: 7,
         };
         let two: TrackStats = [one, one].into_iter().sum();
         assert_eq!(
@@ -1945,6 +2157,7 @@ mod test {
                 init_candidates: 8,
                 init_rejected_fit: 10,
                 init_rejected_right_eye: 12,
+                redetections: 14,
             }
         );
         assert_eq!(two.losses(), 12);
