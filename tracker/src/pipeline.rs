@@ -79,8 +79,9 @@
 //!
 //! Time: every stage is timed with the caller's clock against the budgets ([`crate::budget`]). With
 //! [`OverrunPolicy::Report`] the poses never depend on timing; with [`OverrunPolicy::Degrade`] a step
-//! that overran makes the next step skip RPF's hypotheses (refinement from the pivot only) and its
-//! challenger and, if the overrun was in RPF, RPF altogether — the output then depends on the clock.
+//! that overran makes the next step skip RPF's hypotheses (refinement from the pivot only), its
+//! challenger and any re-detection and, if the overrun was in RPF, RPF altogether — the output
+//! then depends on the clock.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use posestreamer_hal::{Clock, Event, ImageFrame, PoseFlags, PoseSample, StereoCalib};
@@ -483,15 +484,22 @@ pub const INIT_MIN_PROJECTED_TRUNCATIONS: f64 = 2.0;
 /// the cube of scene c seed 202 the track sat beside it, on the textured background and then on a
 /// board, for 1.6 s. The residual alone cannot tell: above 2.4 px lie 56 % of the wrong frame
 /// steps and 7 % of the right ones (scene c seeds 201–208), so a re-detection must also find a
-/// better pose. Scene c, 48 A/B sequences (seeds 201–248): ADD(S)@0.1d 68.06 → 70.68 %, Switch
-/// 751 → 723 (seed 202 43.3 → 65.8 %, 233 30.8 → 63.3 %, 238 30.0 → 76.7 %; the worst, 201,
-/// 69.2 → 57.5 %: a pose on a board); the cube, L-block and wedge of scenes a and b (76
-/// sequences) byte-identical.
+/// better pose. Scene c, 48 A/B sequences (seeds 201–248): ADD(S)@0.1d 68.06 → 70.14 %, Switch
+/// 751 → 733 (seed 202 43.3 → 63.3 %, 233 30.8 → 60.0 %, 238 30.0 → 76.7 %; the worst, 201,
+/// 69.2 → 57.5 %: a pose on a board), with [`REDETECT_RETRY_PAIRS`] (70.68 % re-detecting on
+/// every doubtful pair); the cube, L-block and wedge of scenes a and b (76 sequences)
+/// byte-identical.
 pub const REDETECT_RESIDUAL_FRACTION: f64 = 0.3;
 /// The right eye's check of a re-detected pose, pixels as [`PROPOSAL_MAX_RIGHT_COST_PX`]. Scene c
 /// seed 201's pose on a board passed at 2.46 px; 1.5 px kept it out, and others too (48 scene c
-/// sequences: 70.30 %, against 70.68 % at 2.5 px).
+/// sequences, re-detecting on every doubtful pair: 70.30 %, against 70.68 % at 2.5 px).
 pub const REDETECT_MAX_RIGHT_COST_PX: f64 = PROPOSAL_MAX_RIGHT_COST_PX;
+/// After a re-detection, this many doubtful RGB pairs pass before the next one. A re-detection
+/// runs the initial search at two to four centres (tens of ms, the step's latency); tried on every
+/// doubtful pair, scene c's bench sequences tried it on up to a third of their pairs, and their
+/// tracking steps' p99 rose 3.1 → 18.5 ms (the bench's tracking steps with an RGB pair, all
+/// scenes: 2.5 → 38 ms).
+pub const REDETECT_RETRY_PAIRS: u32 = 3;
 
 /// Share of the translation velocity and rotation rate a held step (no refinement) keeps.
 pub const HOLD_MOTION_DECAY: f64 = 0.5;
@@ -575,6 +583,8 @@ pub struct Tracker {
     /// Mean residual of the last RGB pair's refined pose, pixels (0 before any): above
     /// [`REDETECT_RESIDUAL_FRACTION`] of the truncation, the next pair re-detects.
     last_pair_residual_px: f64,
+    /// Doubtful RGB pairs to let pass before the next re-detection ([`REDETECT_RETRY_PAIRS`]).
+    redetect_wait: u32,
     /// Centre proposals from a still RGB pair, while searching.
     proposer: Proposer,
     /// How far the object's centre lies behind its visible surface, metres (M3D's offset).
@@ -656,6 +666,7 @@ impl Tracker {
             challengers: Challengers::new(mesh),
             pending_turn: None,
             last_pair_residual_px: 0.0,
+            redetect_wait: 0,
             lost_steps: 0,
             stats: TrackStats::default(),
             proposer: Proposer::new(ProposalConfig::default(), calib),
@@ -705,11 +716,6 @@ impl Tracker {
         let mut sc = StepClock::start(clock, self.config.budgets);
         let modules = self.config.modules;
         let searching = self.state == TrackState::Searching;
-        // A doubtful track looks for the object again on an RGB pair (see `Tracker::redetect`).
-        let redetect = !searching
-            && input.frames.is_some()
-            && self.last_pair_residual_px
-                > REDETECT_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
         let mut out_m3d = M3dOutput::default();
         let mut flags = PoseFlags::empty();
         let mut initialised = false;
@@ -717,6 +723,16 @@ impl Tracker {
         // The object-frame turn of a challenger that replaced this step's refined pose.
         let mut turned: Option<UnitQuaternion<f64>> = None;
         let degrade = self.degrade_next.take();
+        // A doubtful track looks for the object again on an RGB pair (see `Tracker::redetect`),
+        // every `REDETECT_RETRY_PAIRS + 1`-th while it finds nothing; never on a degraded step.
+        let doubtful = !searching
+            && input.frames.is_some()
+            && self.last_pair_residual_px
+                > REDETECT_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
+        let redetect = doubtful && self.redetect_wait == 0 && degrade.is_none();
+        if doubtful && !redetect {
+            self.redetect_wait = self.redetect_wait.saturating_sub(1);
+        }
 
         // Events and M3D. M3D also runs while searching, whatever the modules: it gives the centre
         // the initialisation starts from.
@@ -1106,7 +1122,9 @@ impl Tracker {
                         }
                     });
                     if redetect && have_right && self.obs.edge_count() >= MIN_INIT_EDGES {
-                        if let Some(found) = self.redetect(&init_candidates, rpf_out.as_ref()) {
+                        let found = self.redetect(&init_candidates, rpf_out.as_ref());
+                        self.redetect_wait = REDETECT_RETRY_PAIRS;
+                        if let Some(found) = found {
                             tally(&mut self.stats.redetections);
                             flags.insert(PoseFlags::REINITIALISED);
                             // A fresh start: no challenger's turn applies to it.
@@ -1513,8 +1531,10 @@ impl Tracker {
             .map(|(_, found)| found)
     }
 
-    /// Starts the track afresh at `pose`: no motion, no history, no pending turn.
+    /// Starts the track afresh at `pose`: no motion, no history, no pending turn, no wait for a
+    /// re-detection.
     fn restart_at(&mut self, pose: Isometry3<f64>) {
+        self.redetect_wait = 0;
         self.pose = pose;
         self.rate = UnitQuaternion::identity();
         self.velocity = Vector3::zeros();
