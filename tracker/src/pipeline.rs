@@ -90,7 +90,7 @@ use crate::amq::{Amq, AmqBlend, AmqError};
 use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, StepTiming};
 use crate::challenge::Challengers;
 use crate::init::proposal::{ProposalConfig, Proposer, MAX_PROPOSALS};
-use crate::init::{InitConfig, Initialiser};
+use crate::init::{InitConfig, InitResult, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
 use crate::raster::Roi;
@@ -942,7 +942,6 @@ impl Tracker {
                 let prior = (self.reinit_count > 0).then_some(self.pose.rotation);
                 // An initial pose that leaves the observation unexplained (a centre on the
                 // background, say) is no pose: the next candidate is tried, then the search goes on.
-                let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
                 let mut found = None;
                 for (i, &c) in init_candidates.iter().enumerate() {
                     tally(&mut self.stats.init_candidates);
@@ -964,10 +963,7 @@ impl Tracker {
                             r.score = t.score;
                         }
                     }
-                    if !(r.valid
-                        && r.score > -max_cost
-                        && self.wide_enough_to_initialise(&r.pose.translation.vector))
-                    {
+                    if !self.fits_initially(&r) {
                         tally(&mut self.stats.init_rejected_fit);
                         continue;
                     }
@@ -1495,14 +1491,10 @@ impl Tracker {
         // 4 (ADD(S) 94.96 → 95.02 %, one bench seed 98.3 → 95.0 %); every scene c re-detection
         // that helped by more than 5 points moved the track 10–20 cm but one (3 cm, 39°).
         let has_look_alikes = !self.challengers.turns().is_empty();
-        let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
         let mut best: Option<(f64, RpfResult)> = None;
         for &c in candidates {
             let r = self.init.initialise_with_prior(&self.obs, c, None);
-            if !(r.valid
-                && r.score > -max_cost
-                && self.wide_enough_to_initialise(&r.pose.translation.vector))
-            {
+            if !self.fits_initially(&r) {
                 continue;
             }
             let pose = self.challenge_start(&r.pose, true).unwrap_or(r.pose);
@@ -1529,6 +1521,14 @@ impl Tracker {
         }
         best.filter(|(judged, _)| *judged > to_beat + self.config.challenge_margin_px)
             .map(|(_, found)| found)
+    }
+
+    /// Whether the initial search's result `r` fits as an initial pose must: valid, costing at
+    /// most [`INIT_MAX_COST_FRACTION`] of the truncation, and wide enough for the chamfer
+    /// ([`Tracker::wide_enough_to_initialise`]).
+    fn fits_initially(&self, r: &InitResult) -> bool {
+        let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
+        r.valid && r.score > -max_cost && self.wide_enough_to_initialise(&r.pose.translation.vector)
     }
 
     /// Starts the track afresh at `pose`: no motion, no history, no pending turn, no wait for a
