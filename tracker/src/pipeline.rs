@@ -724,8 +724,11 @@ impl Tracker {
         let mut turned: Option<UnitQuaternion<f64>> = None;
         let degrade = self.degrade_next.take();
         // A doubtful track looks for the object again on an RGB pair (see `Tracker::redetect`),
-        // every `REDETECT_RETRY_PAIRS + 1`-th while it finds nothing; never on a degraded step.
-        let doubtful = !searching
+        // every `REDETECT_RETRY_PAIRS + 1`-th while it finds nothing; never on a degraded step,
+        // and only with the right eye (the Baseline and the ablations without it keep their
+        // observation region, which a re-detecting step widens to the search's).
+        let doubtful = modules.stereo_depth
+            && !searching
             && input.frames.is_some()
             && self.last_pair_residual_px
                 > REDETECT_RESIDUAL_FRACTION * f64::from(self.config.rpf.truncation_px);
