@@ -1489,10 +1489,11 @@ impl Tracker {
             track.map_or(self.pose.translation.vector, |r| r.pose.translation.vector);
         // An object without symmetry found turned where it is tracked is the challengers' to
         // judge: they turn a track only when the same turn wins twice, because its look-alikes
-        // fit both eyes about as well. Re-detected there, such turns (104–177°, within 5 cm of
-        // the track) bettered 5 of the 76 A/B sequences of the L-block and the wedge and worsened
-        // 4 (ADD(S) 94.96 → 95.02 %, one bench seed 98.3 → 95.0 %); every scene c re-detection
-        // that helped by more than 5 points moved the track 10–20 cm but one (3 cm, 39°).
+        // fit both eyes about as well. Re-detected there, such turns (35–177°, within 5 cm of the
+        // track) bettered 4 of the 76 A/B sequences of the cube, L-block and wedge of scenes a and
+        // b and worsened 5 (ADD(S) 94.96 → 95.02 %, one bench seed 98.3 → 95.0 %); every scene c
+        // re-detection that helped by more than 5 points moved the track 10–20 cm but one (3 cm,
+        // 39°).
         let has_look_alikes = !self.challengers.turns().is_empty();
         let mut best: Option<(f64, RpfResult)> = None;
         for &c in candidates {
