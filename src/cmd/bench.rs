@@ -99,19 +99,14 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     for seed in seeds.clone() {
         for (spec, scene) in specs.iter().zip(&mut scenes) {
             let label = format!("{} seed {seed}", spec.name);
-            let bar = progress_bar(seconds, &format!("simulating {label}"));
-            let seq = generate(
+            let seq = generate_shown(
                 &label,
                 spec.scene,
                 seed,
                 seconds,
                 DEFAULT_CALIB,
                 spec.object.clone(),
-                |t| {
-                    bar.set_position(t / 1000);
-                },
             )?;
-            bar.finish_and_clear();
             let info = SequenceInfo::of(&seq, seed);
             eprintln!(
                 "sequence {label}: {seconds:.1} s generated in {:.1} s, {} events, {} frames, bins R/M/F/X {:?}",
@@ -141,17 +136,14 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
     };
     let vga = {
         let label = format!("a 640x480 seed {}", args.seed);
-        let bar = progress_bar(vga_seconds, &format!("simulating {label}"));
-        let seq = generate(
+        let seq = generate_shown(
             &label,
             SceneKind::A,
             args.seed,
             vga_seconds,
             VGA_CALIB,
             None,
-            |t| bar.set_position(t / 1000),
         )?;
-        bar.finish_and_clear();
         eprintln!(
             "sequence {label}: {vga_seconds:.1} s generated in {:.1} s",
             seq.generation_s
@@ -440,17 +432,29 @@ fn sequence_timing<'a>(
     name: &str,
     runs: impl IntoIterator<Item = &'a RunResult>,
 ) -> table::SequenceTiming {
-    let (mut steps, mut secs, mut step_us) = (0, 0.0, Vec::new());
-    for r in runs {
-        steps += r.steps;
-        secs += r.track_s;
-        step_us.extend(r.step_us.iter().map(|&v| f64::from(v)));
-    }
+    let runs: Vec<&RunResult> = runs.into_iter().collect();
+    let step_us: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| &r.step_us)
+        .map(|&v| f64::from(v))
+        .collect();
     table::SequenceTiming {
         sequence: name.to_string(),
-        steps_per_s: if secs > 0.0 { steps as f64 / secs } else { 0.0 },
+        steps_per_s: steps_per_s(runs.iter().copied()),
         p50_us: table::percentile(&step_us, 50.0),
         p99_us: table::percentile(&step_us, 99.0),
+    }
+}
+
+/// Steps per second of tracker time over all of `runs`' steps (0 without any time).
+fn steps_per_s<'a>(runs: impl IntoIterator<Item = &'a RunResult>) -> f64 {
+    let (steps, secs) = runs
+        .into_iter()
+        .fold((0u64, 0.0f64), |(n, s), r| (n + r.steps, s + r.track_s));
+    if secs > 0.0 {
+        steps as f64 / secs
+    } else {
+        0.0
     }
 }
 
@@ -620,11 +624,9 @@ impl Pooled {
     fn of(runs: &[RunResult]) -> Result<Self, CmdError> {
         let report = EvalReport::pooled(runs.iter().map(|r| &r.report))
             .ok_or("bench: no runs to pool, or runs of different objects")?;
-        let steps: u64 = runs.iter().map(|r| r.steps).sum();
-        let secs: f64 = runs.iter().map(|r| r.track_s).sum();
         Ok(Self {
             report,
-            steps_per_s: if secs > 0.0 { steps as f64 / secs } else { 0.0 },
+            steps_per_s: steps_per_s(runs),
         })
     }
 }
@@ -903,6 +905,23 @@ fn machine_description() -> String {
 
 fn objects_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware-config/objects")
+}
+
+/// [`generate`] behind a progress bar named after `label`.
+fn generate_shown(
+    label: &str,
+    scene: SceneKind,
+    seed: u64,
+    seconds: f64,
+    calib: StereoCalib,
+    object: Option<(MeshData, Symmetry)>,
+) -> Result<BenchSequence, CmdError> {
+    let bar = progress_bar(seconds, &format!("simulating {label}"));
+    let seq = generate(label, scene, seed, seconds, calib, object, |t| {
+        bar.set_position(t / 1000);
+    })?;
+    bar.finish_and_clear();
+    Ok(seq)
 }
 
 fn progress_bar(seconds: f64, msg: &str) -> indicatif::ProgressBar {

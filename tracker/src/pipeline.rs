@@ -1113,13 +1113,10 @@ impl Tracker {
                     r.pose = self.right_eye_depth(r.pose);
                 }
                 if obs_from_frame {
-                    self.last_pair_residual_px = rpf_out.map_or(0.0, |r| {
-                        if r.valid {
-                            r.mean_residual_px
-                        } else {
-                            f64::INFINITY
-                        }
-                    });
+                    // An invalid refinement is the most doubtful of all.
+                    self.last_pair_residual_px = rpf_out
+                        .filter(|r| r.valid)
+                        .map_or(f64::INFINITY, |r| r.mean_residual_px);
                     if redetect && have_right && self.obs.edge_count() >= MIN_INIT_EDGES {
                         let found = self.redetect(&init_candidates, rpf_out.as_ref());
                         self.redetect_wait = REDETECT_RETRY_PAIRS;
