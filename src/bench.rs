@@ -131,6 +131,12 @@ pub struct RunResult {
     pub track_stats: TrackStats,
     /// Steps with any budget overrun.
     pub overruns: u64,
+    /// The core's memory: the heap the tracker holds after construction plus the tracker itself,
+    /// bytes; `None` without the counting allocator ([`crate::heap`]).
+    pub core_bytes: Option<u64>,
+    /// Heap allocations inside the tracker's steps (the runner's reads included), summed over
+    /// [`run_timed`]'s runs; `None` without the counting allocator.
+    pub step_allocations: Option<u64>,
 }
 
 impl RunResult {
@@ -156,8 +162,13 @@ pub fn sample_pose(s: &PoseSample) -> Isometry3<f64> {
 
 /// Runs `config` on `seq` and scores it.
 pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, BenchError> {
-    let mut tracker = build_tracker(config, seq.calib, &seq.mesh, seq.symmetry)
-        .map_err(|e| BenchError::Tracker(e.to_string()))?;
+    let (tracker, heap) =
+        crate::heap::measure(|| build_tracker(config, seq.calib, &seq.mesh, seq.symmetry));
+    let mut tracker = tracker.map_err(|e| BenchError::Tracker(e.to_string()))?;
+    // What construction still holds is the tracker's (the mesh it builds from is freed again).
+    let core_bytes =
+        heap.map(|h| h.net_bytes.max(0) as u64 + std::mem::size_of_val(&tracker) as u64);
+    let mut step_allocations = heap.map(|_| 0);
     let (frames, left, right) = seq.recording.sources();
     let events = config.modules.events;
     let mut runner = Runner::new(
@@ -181,7 +192,12 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
     let mut step_had_pair = Vec::new();
     let mut busy_us = 0u64;
     let mut pairs = 0;
-    while let Some(out) = runner.step(&mut tracker, &mut clock)? {
+    loop {
+        let (out, heap) = crate::heap::measure(|| runner.step(&mut tracker, &mut clock));
+        if let (Some(n), Some(h)) = (step_allocations.as_mut(), heap) {
+            *n += h.allocations;
+        }
+        let Some(out) = out? else { break };
         let had_pair = runner.stats().frames > pairs;
         pairs = runner.stats().frames;
         busy_us += u64::from(out.timing.step_us);
@@ -227,6 +243,8 @@ pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, Benc
         reinits: tracker.reinit_count().saturating_sub(1),
         track_stats: *tracker.track_stats(),
         overruns: tracker.overruns().any,
+        core_bytes,
+        step_allocations,
     })
 }
 
@@ -268,6 +286,10 @@ pub fn run_timed(
         min_into(&mut best.init_us, &r.init_us);
         min_into(&mut best.lost_us, &r.lost_us);
         min_into(&mut best.all_us, &r.all_us);
+        best.step_allocations = best
+            .step_allocations
+            .zip(r.step_allocations)
+            .map(|(a, b)| a + b);
     }
     best.track_s = best.all_us.iter().map(|&v| f64::from(v)).sum::<f64>() * 1e-6;
     Ok(best)

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod cli;
 pub mod cmd;
+pub mod heap;
 pub mod metrics;
 pub mod profile;
 pub mod recording;

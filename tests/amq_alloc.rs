@@ -1,7 +1,5 @@
 //! AMQ never allocates: construction, push, pivot and clear over many steps (counting allocator).
 #![allow(clippy::unwrap_used)]
-// A counting global allocator needs `unsafe impl GlobalAlloc`; it only forwards to `System`.
-#![allow(unsafe_code)]
 
 use nalgebra::{UnitQuaternion, Vector3};
 use posestreamer_tracker::amq::{Amq, AmqBlend};

@@ -32,6 +32,17 @@ fn quick_bench_meets_its_floors() {
         steps >= 50.0,
         "{steps:.0} steps/s below the 50 steps/s floor"
     );
+    // The memory figures are the counting allocator's: both cores measured, and the timed steps
+    // allocated nothing (the tracker's guarantee, held here over every run of the bench).
+    let memory = &json["runtime"]["memory"];
+    let core = memory["core_bytes"].as_u64().unwrap();
+    let vga_core = memory["vga_core_bytes"].as_u64().unwrap();
+    assert!(
+        core > 0 && vga_core > core,
+        "core {core} B, 640x480 {vga_core} B"
+    );
+    assert!(memory["steps"].as_u64().unwrap() >= 500);
+    assert_eq!(memory["step_allocations"].as_u64(), Some(0));
     // The tracking steps split into those fed an RGB pair (1 s at 30 Hz: at most 30, one of
     // them the initialisation's) and the events-only ones.
     let stage_steps = |name: &str| {

@@ -1,10 +1,11 @@
 //! The end-to-end tracker's guarantees on a simulated sequence: no heap allocation per step after
-//! construction (counting allocator over ≥ 1000 steps), bit-identical poses for two runs, and lost /
-//! re-initialised / tracking flags that make sense.
+//! construction (counting allocator over ≥ 1000 steps), a core within 16 MiB, bit-identical poses
+//! for two runs, and lost / re-initialised / tracking flags that make sense.
 #![allow(clippy::unwrap_used)]
 
 use std::sync::OnceLock;
 
+use posestreamer::heap;
 use posestreamer::recording::Recording;
 use posestreamer::runner::Runner;
 use posestreamer_hal::{ManualClock, PoseFlags, PoseSample, StereoCalib};
@@ -51,6 +52,39 @@ fn config() -> TrackerConfig {
         },
         ..TrackerConfig::default()
     }
+}
+
+/// DESIGN.md §6's memory bound of the core.
+const CORE_MAX_BYTES: u64 = 16 * 1024 * 1024;
+
+/// The core on the default rig (346×260): the heap the tracker holds after construction, plus
+/// the tracker itself, within [`CORE_MAX_BYTES`]. `bench` reports the figure (and 640×480's).
+#[test]
+fn the_core_fits_in_16_mib_on_the_default_rig() {
+    let f = fixture();
+    // The counter measures: a vector holds its bytes until it is dropped.
+    let (v, used) = heap::measure(|| vec![0u8; 1000]);
+    assert_eq!(used.map(|u| (u.allocations, u.net_bytes)), Some((1, 1000)));
+    assert_eq!(
+        heap::measure(|| drop(v)).1.map(|u| u.net_bytes),
+        Some(-1000)
+    );
+    let (tracker, used) = heap::measure(|| Tracker::new(config(), f.calib, &f.mesh).unwrap());
+    let held = used.unwrap().net_bytes;
+    let core = held as u64 + std::mem::size_of_val(&tracker) as u64;
+    println!(
+        "core {:.2} MiB at {}x{}",
+        core as f64 / (1024.0 * 1024.0),
+        f.calib.width,
+        f.calib.height
+    );
+    // It holds at least both eyes' distance transforms (f32 per pixel): the count is the buffers'.
+    let pixels = u64::from(f.calib.width) * u64::from(f.calib.height);
+    assert!(held as u64 >= 2 * 4 * pixels, "{held} bytes held");
+    assert!(
+        core <= CORE_MAX_BYTES,
+        "core {core} bytes > {CORE_MAX_BYTES}"
+    );
 }
 
 /// Runs the tracker over the fixture; returns every sample and the allocations counted during steps.

@@ -323,6 +323,8 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         vga.report.overall.add_or_s_pct
     );
     md.push_str(&table::sequence_timing(std::slice::from_ref(&vga_timing)));
+    let memory = Memory::of(all_ours(), &vga, args.timing_runs);
+    md.push_str(&memory.section());
 
     let headline = Headline {
         ours_add_s_pct: pooled_add_s(pooled_ours.iter().map(|p| &p.report), |r| &r.overall),
@@ -383,6 +385,12 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
                 "timing": timing_json(&vga_timing),
             },
             "timing_runs": args.timing_runs,
+            "memory": {
+                "core_bytes": memory.core_bytes,
+                "vga_core_bytes": memory.vga_core_bytes,
+                "step_allocations": memory.step_allocations,
+                "steps": memory.steps,
+            },
             "machine": machine,
             "budgets_us": {"stages": ours_cfg.budgets.stage_us, "step": ours_cfg.budgets.step_us},
             "overrun_steps": over.any,
@@ -710,6 +718,68 @@ fn pooled_add_s<'a>(
         0.0
     } else {
         hit / n as f64
+    }
+}
+
+/// The core's memory and the heap allocations of the timed steps (DESIGN.md §6).
+struct Memory {
+    /// The largest core (tracker heap after construction plus the tracker) of the 346×260 runs,
+    /// bytes.
+    core_bytes: Option<u64>,
+    /// The 640×480 run's core, bytes.
+    vga_core_bytes: Option<u64>,
+    /// Heap allocations inside the timed steps of every run counted.
+    step_allocations: Option<u64>,
+    /// Steps those allocations were counted over.
+    steps: u64,
+}
+
+impl Memory {
+    /// Over the PoseStreamer runs `ours` (default rig) and `vga`, each timed `runs` times.
+    fn of<'a>(ours: impl Iterator<Item = &'a RunResult>, vga: &RunResult, runs: u32) -> Self {
+        let mut m = Self {
+            core_bytes: None,
+            vga_core_bytes: vga.core_bytes,
+            step_allocations: vga.step_allocations,
+            steps: vga.steps,
+        };
+        for r in ours {
+            m.core_bytes = m.core_bytes.max(r.core_bytes);
+            m.step_allocations = m
+                .step_allocations
+                .zip(r.step_allocations)
+                .map(|(a, b)| a + b);
+            m.steps += r.steps;
+        }
+        m.steps *= u64::from(runs.max(1));
+        m
+    }
+
+    /// The report's section.
+    fn section(&self) -> String {
+        let mib = |b: Option<u64>| {
+            b.map_or("not measured".to_string(), |b| {
+                format!("{:.2}", b as f64 / (1024.0 * 1024.0))
+            })
+        };
+        let allocations = self
+            .step_allocations
+            .map_or("not counted".to_string(), |n| n.to_string());
+        format!(
+            "\n## Memory (DESIGN.md §6: core ≤ 16 MiB, no heap allocation per step)\n\n\
+             The core: the heap the tracker holds after construction (every buffer is sized there), \
+             plus the tracker itself; PoseStreamer's profile.\n\n\
+             | Cameras | core MiB |\n| --- | --- |\n| {}x{} | {} |\n| {}x{} | {} |\n\n\
+             Heap allocations inside {} timed steps (every PoseStreamer run, the runner's reads \
+             included): {allocations}.\n",
+            DEFAULT_CALIB.width,
+            DEFAULT_CALIB.height,
+            mib(self.core_bytes),
+            VGA_CALIB.width,
+            VGA_CALIB.height,
+            mib(self.vga_core_bytes),
+            self.steps,
+        )
     }
 }
 
