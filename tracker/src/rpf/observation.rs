@@ -246,12 +246,13 @@ pub struct Observation {
     edges: Vec<u8>,
     dt: Vec<f32>,
     edge_count: usize,
-    /// Index of the nearest edge pixel of each pixel (`u32::MAX` when there is none).
+    /// Index of the nearest edge pixel of each pixel (`u32::MAX` when there is none); empty
+    /// without `keep_nearest`.
     nearest: Vec<u32>,
     /// Sub-pixel position of each frame edge pixel relative to its centre, pixels (not read for
-    /// event and given edges, which sit on pixel centres).
+    /// event and given edges, which sit on pixel centres); empty without `keep_nearest`.
     subpixel: Vec<[f32; 2]>,
-    // Scratch, sized at construction.
+    // Scratch, sized at construction (`near_row`: one row without `keep_nearest`).
     near_row: Vec<i32>,
     mag: Vec<f32>,
     sq: Vec<f32>,
@@ -292,17 +293,24 @@ pub struct Observation {
 impl Observation {
     /// Buffers for `width × height` images; starts with no edges.
     pub fn new(width: u32, height: u32) -> Self {
+        Self::with_nearest(width, height, true)
+    }
+
+    /// [`Observation::new`]; without `keep_nearest` the per-pixel nearest edges, their sub-pixel
+    /// offsets and the column pass's edge rows are not kept (one row of scratch for the last).
+    fn with_nearest(width: u32, height: u32, keep_nearest: bool) -> Self {
         let n = width as usize * height as usize;
         let m = width.max(height) as usize + 1;
+        let nearest_n = if keep_nearest { n } else { 0 };
         Self {
             width,
             height,
             edges: alloc::vec![0; n],
             dt: alloc::vec![DT_NO_EDGE_PX; n],
             edge_count: 0,
-            nearest: alloc::vec![u32::MAX; n],
-            subpixel: alloc::vec![[0.0; 2]; n],
-            near_row: alloc::vec![0; n],
+            nearest: alloc::vec![u32::MAX; nearest_n],
+            subpixel: alloc::vec![[0.0; 2]; nearest_n],
+            near_row: alloc::vec![0; if keep_nearest { n } else { width as usize }],
             mag: alloc::vec![0.0; n],
             sq: alloc::vec![0.0; n],
             smooth: alloc::vec![0.0; n],
@@ -321,7 +329,7 @@ impl Observation {
             centred_edges: true,
             cap_sq: FAR_SQ,
             event_min_count: DEFAULT_EVENT_MIN_COUNT,
-            keep_nearest: true,
+            keep_nearest,
             frame_edge_threshold: DEFAULT_FRAME_EDGE_THRESHOLD,
             frame_denoise_above_sigma: DEFAULT_FRAME_DENOISE_ABOVE_SIGMA,
         }
@@ -329,12 +337,10 @@ impl Observation {
 
     /// As [`Observation::new`], keeping only the distance transform: [`Observation::sample`] finds
     /// no edge, [`Observation::sample_bilinear`] and [`Observation::distance_at`] work. Cheaper, for
-    /// a consumer that reads nothing else (the right eye's depth search).
+    /// a consumer that reads nothing else (the right eye's depth search), and 16 bytes a pixel
+    /// smaller (no nearest edges, sub-pixel offsets or column edge rows).
     pub fn distance_only(width: u32, height: u32) -> Self {
-        Self {
-            keep_nearest: false,
-            ..Self::new(width, height)
-        }
+        Self::with_nearest(width, height, false)
     }
 
     /// Caps the distance transform at `cap_px`: a distance below it stays exact (bit for bit), a
@@ -864,7 +870,9 @@ impl Observation {
             // Most pixels are below the threshold: they are cleared a row at a time and only the
             // others are visited (and their gradient direction computed again, the same floats).
             self.edges[row.clone()].fill(0);
-            self.subpixel[row.clone()].fill([0.0; 2]);
+            if self.keep_nearest {
+                self.subpixel[row.clone()].fill([0.0; 2]);
+            }
             for (x, &m) in (edge_rect.x0..).zip(&self.mag[row]) {
                 if m < t {
                     continue;
@@ -892,7 +900,7 @@ impl Observation {
                     let (a, b) = (self.mag[i - across], self.mag[i + across]);
                     // Ties broken towards the lower index so a two-pixel plateau keeps one pixel.
                     edge = m > a && m >= b;
-                    if edge {
+                    if edge && self.keep_nearest {
                         // Peak of the parabola through (−1, a), (0, m), (1, b) along the direction.
                         let den = a - 2.0 * m + b;
                         let delta = if den < 0.0 {
@@ -954,7 +962,12 @@ impl Observation {
             let row = y * w + r.x0;
             let yi = y as i32;
             let edges = &self.edges[row..row + rw];
-            let near = &mut self.near_row[row..row + rw];
+            // Without NEAREST the edge rows are not kept: one row of scratch takes them.
+            let near = if NEAREST {
+                &mut self.near_row[row..row + rw]
+            } else {
+                &mut self.near_row[..rw]
+            };
             let sq = &mut self.sq[row..row + rw];
             for (((l, &e), n), s) in last.iter_mut().zip(edges).zip(near).zip(sq) {
                 let at = if e != 0 { yi } else { *l };
@@ -971,7 +984,11 @@ impl Observation {
             let row = y * w + r.x0;
             let yi = y as i32;
             let edges = &self.edges[row..row + rw];
-            let near = &mut self.near_row[row..row + rw];
+            let near = if NEAREST {
+                &mut self.near_row[row..row + rw]
+            } else {
+                &mut self.near_row[..rw]
+            };
             let sq = &mut self.sq[row..row + rw];
             for (((l, &e), n), s) in last.iter_mut().zip(edges).zip(near).zip(sq) {
                 let at = if e != 0 { yi } else { *l };
@@ -988,16 +1005,16 @@ impl Observation {
         // Rows.
         for y in r.y0..r.y1 {
             let row = y * w + r.x0..y * w + r.x0 + rw;
-            let nearest: &mut [u32] = if NEAREST {
-                &mut self.nearest[row.clone()]
+            let (nearest, near_row): (&mut [u32], &[i32]) = if NEAREST {
+                (&mut self.nearest[row.clone()], &self.near_row[row.clone()])
             } else {
-                &mut []
+                (&mut [], &[])
             };
             edt_row::<NEAREST>(
                 &self.sq[row.clone()],
-                &mut self.dt[row.clone()],
+                &mut self.dt[row],
                 nearest,
-                &self.near_row[row],
+                near_row,
                 w,
                 r.x0,
                 self.cap_sq,
@@ -1010,6 +1027,9 @@ impl Observation {
     /// the pixel `(u, v)` falls in, and the unit direction away from that edge point (pixels);
     /// `None` outside the image or without edges.
     pub fn sample(&self, u: f32, v: f32) -> Option<(f32, [f32; 2])> {
+        if !self.keep_nearest {
+            return None;
+        }
         let (x, y) = (crate::raster::round_px(u), crate::raster::round_px(v));
         if x < 0 || y < 0 || x as u32 >= self.width || y as u32 >= self.height {
             return None;
@@ -1557,6 +1577,21 @@ mod test {
                 full.sample_bilinear(12.3, 8.6),
                 lean.sample_bilinear(12.3, 8.6)
             );
+        }
+        // A frame's edges (whose sub-pixel offsets only the full one keeps): the same edges and
+        // distances, in a region and over the whole image.
+        let mut rng = crate::rng::Rng::new(9);
+        let px: Vec<u8> = (0..w * h).map(|_| (rng.uniform() * 255.0) as u8).collect();
+        let frame = ImageFrame::new(grey_meta(w, h), &px).unwrap();
+        for roi in [Some(Roi::centred(15.0, 9.0, 12)), None] {
+            full.set_region(roi);
+            lean.set_region(roi);
+            full.set_from_frame(&frame).unwrap();
+            lean.set_from_frame(&frame).unwrap();
+            assert!(full.edge_count() > 20, "{} frame edges", full.edge_count());
+            assert_eq!(full.edge_count(), lean.edge_count());
+            assert_eq!(full.distance(), lean.distance());
+            assert!(lean.sample(15.0, 9.0).is_none());
         }
     }
 
