@@ -970,14 +970,9 @@ impl Tracker {
                         tally(&mut self.stats.init_rejected_fit);
                         continue;
                     }
-                    // Turned back before the right eye judges a proposal: its check is of the
+                    // Settled before the right eye judges a proposal: its check is of the
                     // object as it will be tracked.
-                    let pose = self.challenge_start(&r.pose, have_right).unwrap_or(r.pose);
-                    let pose = if have_right {
-                        self.right_eye_depth(pose)
-                    } else {
-                        pose
-                    };
+                    let pose = self.settled_start(&r.pose, have_right);
                     let max_right_px = if proposed {
                         PROPOSAL_MAX_RIGHT_COST_PX
                     } else {
@@ -1498,8 +1493,7 @@ impl Tracker {
             if !self.fits_initially(&r) {
                 continue;
             }
-            let pose = self.challenge_start(&r.pose, true).unwrap_or(r.pose);
-            let pose = self.right_eye_depth(pose);
+            let pose = self.settled_start(&r.pose, true);
             if self.right_eye_cost(&pose) > REDETECT_MAX_RIGHT_COST_PX {
                 continue;
             }
@@ -1522,6 +1516,17 @@ impl Tracker {
         }
         best.filter(|(judged, _)| *judged > to_beat + self.config.challenge_margin_px)
             .map(|(_, found)| found)
+    }
+
+    /// An initial search's `pose` as the track will start from it: turned back by the challengers
+    /// ([`Tracker::challenge_start`]) and, with the right eye, at the depth it singles out.
+    fn settled_start(&mut self, pose: &Isometry3<f64>, have_right: bool) -> Isometry3<f64> {
+        let pose = self.challenge_start(pose, have_right).unwrap_or(*pose);
+        if have_right {
+            self.right_eye_depth(pose)
+        } else {
+            pose
+        }
     }
 
     /// Whether the initial search's result `r` fits as an initial pose must: valid, costing at
