@@ -17,10 +17,11 @@ const EMPTY: u16 = u16::MAX;
 pub struct Detector {
     width: usize,
     height: usize,
+    /// The gradient products of the last three image rows (row `y` at `y % 3`), for the
+    /// full-image pass's 3×3 sums: 36 bytes a column instead of 16 bytes a pixel of full maps.
     gxx: Vec<f32>,
     gxy: Vec<f32>,
     gyy: Vec<f32>,
-    resp: Vec<f32>,
     candidates: Vec<(f32, u32)>,
     cell_best: Vec<(f32, u32)>,
     grid: Vec<[u16; CELL_SLOTS]>,
@@ -43,10 +44,9 @@ impl Detector {
         Self {
             width,
             height,
-            gxx: vec![0.0; n],
-            gxy: vec![0.0; n],
-            gyy: vec![0.0; n],
-            resp: vec![0.0; n],
+            gxx: vec![0.0; 3 * width],
+            gxy: vec![0.0; 3 * width],
+            gyy: vec![0.0; 3 * width],
             candidates: Vec::with_capacity(gw * gh),
             cell_best: vec![(0.0, 0); gw * gh],
             grid: vec![[EMPTY; CELL_SLOTS]; gw * gh],
@@ -92,19 +92,7 @@ impl Detector {
         // Per cell, the strongest pixel; then keep those above the quality level.
         self.cell_best.fill((0.0, 0));
         match sites {
-            None => {
-                self.structure_tensor(img, border);
-                for y in border..h - border {
-                    for x in border..w - border {
-                        let r = self.resp[y * w + x];
-                        let (gx, gy) = self.cell_of([x as f32, y as f32]);
-                        let c = &mut self.cell_best[gy * self.gw + gx];
-                        if r > c.0 {
-                            *c = (r, (y * w + x) as u32);
-                        }
-                    }
-                }
-            }
+            None => self.best_per_cell(img, border),
             Some(sites) => {
                 for &i in sites {
                     let (x, y) = (i as usize % w, i as usize / w);
@@ -167,36 +155,19 @@ impl Detector {
         added
     }
 
-    /// Minimum-eigenvalue response (Sobel gradients, 3×3 box sum) for pixels `border` from the edge.
-    fn structure_tensor(&mut self, img: &GrayView<'_>, border: usize) {
+    /// The full-image pass: each cell's strongest minimum-eigenvalue response (Sobel gradients,
+    /// 3×3 box sum) over the pixels `border` from the edge, row by row.
+    fn best_per_cell(&mut self, img: &GrayView<'_>, border: usize) {
         let (w, h) = (self.width, self.height);
-        let d = img.data;
-        for y in border - 1..h - border + 1 {
-            let (r0, r1, r2) = (
-                &d[(y - 1) * w..y * w],
-                &d[y * w..(y + 1) * w],
-                &d[(y + 1) * w..(y + 2) * w],
-            );
-            for x in border - 1..w - border + 1 {
-                let px = |r: &[u8], i: usize| f32::from(r[i]);
-                let gx = (px(r0, x + 1) - px(r0, x - 1))
-                    + 2.0 * (px(r1, x + 1) - px(r1, x - 1))
-                    + (px(r2, x + 1) - px(r2, x - 1));
-                let gy = (px(r2, x - 1) - px(r0, x - 1))
-                    + 2.0 * (px(r2, x) - px(r0, x))
-                    + (px(r2, x + 1) - px(r0, x + 1));
-                let i = y * w + x;
-                self.gxx[i] = gx * gx;
-                self.gxy[i] = gx * gy;
-                self.gyy[i] = gy * gy;
-            }
-        }
-        self.resp.fill(0.0);
+        self.gradient_products(img, border - 1, border);
+        self.gradient_products(img, border, border);
         for y in border..h - border {
+            self.gradient_products(img, y + 1, border);
+            // The rows y − 1, y, y + 1 in the sums' order (above first).
+            let rows = [(y - 1) % 3, y % 3, (y + 1) % 3].map(|k| k * w);
             for x in border..w - border {
                 let (mut a, mut b, mut c) = (0.0f32, 0.0f32, 0.0f32);
-                for yy in y - 1..=y + 1 {
-                    let i = yy * w;
+                for i in rows {
                     for xx in x - 1..=x + 1 {
                         a += self.gxx[i + xx];
                         b += self.gxy[i + xx];
@@ -204,8 +175,38 @@ impl Detector {
                     }
                 }
                 let disc = libm::sqrtf((a - c) * (a - c) + 4.0 * b * b);
-                self.resp[y * w + x] = 0.5 * (a + c - disc);
+                let r = 0.5 * (a + c - disc);
+                let (gx, gy) = self.cell_of([x as f32, y as f32]);
+                let best = &mut self.cell_best[gy * self.gw + gx];
+                if r > best.0 {
+                    *best = (r, (y * w + x) as u32);
+                }
             }
+        }
+    }
+
+    /// The Sobel gradient products of image row `y` (1 ≤ y < height − 1), for the columns
+    /// `border − 1 ..= width − border`, into the row slot `y % 3`.
+    fn gradient_products(&mut self, img: &GrayView<'_>, y: usize, border: usize) {
+        let w = self.width;
+        let d = img.data;
+        let (r0, r1, r2) = (
+            &d[(y - 1) * w..y * w],
+            &d[y * w..(y + 1) * w],
+            &d[(y + 1) * w..(y + 2) * w],
+        );
+        let slot = (y % 3) * w;
+        for x in border - 1..w - border + 1 {
+            let px = |r: &[u8], i: usize| f32::from(r[i]);
+            let gx = (px(r0, x + 1) - px(r0, x - 1))
+                + 2.0 * (px(r1, x + 1) - px(r1, x - 1))
+                + (px(r2, x + 1) - px(r2, x - 1));
+            let gy = (px(r2, x - 1) - px(r0, x - 1))
+                + 2.0 * (px(r2, x) - px(r0, x))
+                + (px(r2, x + 1) - px(r0, x + 1));
+            self.gxx[slot + x] = gx * gx;
+            self.gxy[slot + x] = gx * gy;
+            self.gyy[slot + x] = gy * gy;
         }
     }
 
@@ -320,5 +321,33 @@ mod test {
         for p in &out2 {
             assert!(out.iter().all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= 5.0));
         }
+    }
+
+    #[test]
+    fn the_full_image_pass_scores_every_pixel_as_a_site_would() {
+        // A textured image: many corners of every strength.
+        let (w, h) = (97usize, 71usize);
+        let mut state = 0x2545_f491_u32;
+        let img: Vec<u8> = (0..w * h)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                (state >> 24) as u8
+            })
+            .collect();
+        let view = GrayView {
+            width: w,
+            height: h,
+            data: &img,
+        };
+        let mut det = Detector::new(w, h, 3.0, 200);
+        let mut full = Vec::with_capacity(200);
+        det.detect(&view, &[], 4, &mut full);
+        let sites: Vec<u32> = (0..(w * h) as u32).collect();
+        let mut at_sites = Vec::with_capacity(200);
+        det.detect_at(&view, Some(&sites), &[], 4, &mut at_sites);
+        assert!(full.len() > 100, "{}", full.len());
+        assert_eq!(full, at_sites);
     }
 }

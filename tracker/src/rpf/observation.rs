@@ -252,11 +252,12 @@ pub struct Observation {
     /// Sub-pixel position of each frame edge pixel relative to its centre, pixels (not read for
     /// event and given edges, which sit on pixel centres); empty without `keep_nearest`.
     subpixel: Vec<[f32; 2]>,
-    // Scratch, sized at construction (`near_row`: one row without `keep_nearest`).
-    near_row: Vec<i32>,
-    mag: Vec<f32>,
+    // Scratch, sized at construction.
+    /// One row of the column pass's nearest edge rows, for the row pass (which overwrites them
+    /// in `nearest`, where the column pass keeps them).
+    near_row: Vec<u32>,
     sq: Vec<f32>,
-    /// Median-filtered luma of a noisy frame (scratch).
+    /// Median-filtered luma of a noisy frame; a clean frame's gradient magnitudes.
     smooth: Vec<f32>,
     /// The last frame's luma noise σ, grey levels (see [`Observation::frame_noise_sigma`]).
     frame_noise: f32,
@@ -296,8 +297,8 @@ impl Observation {
         Self::with_nearest(width, height, true)
     }
 
-    /// [`Observation::new`]; without `keep_nearest` the per-pixel nearest edges, their sub-pixel
-    /// offsets and the column pass's edge rows are not kept (one row of scratch for the last).
+    /// [`Observation::new`]; without `keep_nearest` the per-pixel nearest edges and their
+    /// sub-pixel offsets are not kept.
     fn with_nearest(width: u32, height: u32, keep_nearest: bool) -> Self {
         let n = width as usize * height as usize;
         let m = width.max(height) as usize + 1;
@@ -310,8 +311,7 @@ impl Observation {
             edge_count: 0,
             nearest: alloc::vec![u32::MAX; nearest_n],
             subpixel: alloc::vec![[0.0; 2]; nearest_n],
-            near_row: alloc::vec![0; if keep_nearest { n } else { width as usize }],
-            mag: alloc::vec![0.0; n],
+            near_row: alloc::vec![0; width as usize],
             sq: alloc::vec![0.0; n],
             smooth: alloc::vec![0.0; n],
             frame_noise: 0.0,
@@ -842,8 +842,15 @@ impl Observation {
         if denoise {
             median_3x3(&self.sq, &mut self.smooth, filtered_rect, wu, hu);
         }
-        // Gradient magnitude of the interior pixels of the halo (the image border keeps 0).
-        let l = if denoise { &self.smooth } else { &self.sq };
+        // Gradient magnitude of the interior pixels of the halo (0 on the image border), into
+        // whichever scratch does not hold the luma it reads: the raw luma is not read again
+        // once filtered, and the filtered is not made for a clean frame.
+        let (l, mag) = if denoise {
+            (&self.smooth, &mut self.sq)
+        } else {
+            (&self.sq, &mut self.smooth)
+        };
+        zero_image_border(mag, mag_rect, wu, hu);
         let (x0, x1) = (mag_rect.x0.max(1), mag_rect.x1.min(wu.saturating_sub(1)));
         for y in mag_rect.y0.max(1)..mag_rect.y1.min(hu.saturating_sub(1)) {
             if x0 >= x1 {
@@ -851,7 +858,7 @@ impl Observation {
             }
             // Rows above, at and below, from x0 − 1 to x1 (inclusive): shifted slices instead of
             // indices let the loop run without bounds checks, and vectorise.
-            let out = &mut self.mag[y * wu + x0..y * wu + x1];
+            let out = &mut mag[y * wu + x0..y * wu + x1];
             let n = out.len();
             let row = |yy: usize, dx: usize| &l[yy * wu + x0 - 1 + dx..][..n];
             let (ul, uc, ur) = (row(y - 1, 0), row(y - 1, 1), row(y - 1, 2));
@@ -873,7 +880,7 @@ impl Observation {
             if self.keep_nearest {
                 self.subpixel[row.clone()].fill([0.0; 2]);
             }
-            for (x, &m) in (edge_rect.x0..).zip(&self.mag[row]) {
+            for (x, &m) in (edge_rect.x0..).zip(&mag[row]) {
                 if m < t {
                     continue;
                 }
@@ -897,7 +904,7 @@ impl Observation {
                     } else {
                         (wu - 1, [-1.0, 1.0])
                     };
-                    let (a, b) = (self.mag[i - across], self.mag[i + across]);
+                    let (a, b) = (mag[i - across], mag[i + across]);
                     // Ties broken towards the lower index so a two-pixel plateau keeps one pixel.
                     edge = m > a && m >= b;
                     if edge && self.keep_nearest {
@@ -962,9 +969,10 @@ impl Observation {
             let row = y * w + r.x0;
             let yi = y as i32;
             let edges = &self.edges[row..row + rw];
-            // Without NEAREST the edge rows are not kept: one row of scratch takes them.
+            // Each pixel's nearest edge row goes where its nearest edge will (the row pass moves
+            // a row of them to `near_row` first); without NEAREST, a row of scratch takes none.
             let near = if NEAREST {
-                &mut self.near_row[row..row + rw]
+                &mut self.nearest[row..row + rw]
             } else {
                 &mut self.near_row[..rw]
             };
@@ -973,7 +981,7 @@ impl Observation {
                 let at = if e != 0 { yi } else { *l };
                 *l = at;
                 if NEAREST {
-                    *n = at;
+                    *n = at as u32;
                 }
                 let d = (yi - at) as f32;
                 *s = if at == NONE { FAR_SQ } else { d * d };
@@ -985,7 +993,7 @@ impl Observation {
             let yi = y as i32;
             let edges = &self.edges[row..row + rw];
             let near = if NEAREST {
-                &mut self.near_row[row..row + rw]
+                &mut self.nearest[row..row + rw]
             } else {
                 &mut self.near_row[..rw]
             };
@@ -998,15 +1006,17 @@ impl Observation {
                 let closer = at != NONE && d2 < *s;
                 *s = if closer { d2 } else { *s };
                 if NEAREST {
-                    *n = if closer { at } else { *n };
+                    *n = if closer { at as u32 } else { *n };
                 }
             }
         }
         // Rows.
         for y in r.y0..r.y1 {
             let row = y * w + r.x0..y * w + r.x0 + rw;
-            let (nearest, near_row): (&mut [u32], &[i32]) = if NEAREST {
-                (&mut self.nearest[row.clone()], &self.near_row[row.clone()])
+            let (nearest, near_row): (&mut [u32], &[u32]) = if NEAREST {
+                let near_row = &mut self.near_row[..rw];
+                near_row.copy_from_slice(&self.nearest[row.clone()]);
+                (&mut self.nearest[row.clone()], near_row)
             } else {
                 (&mut [], &[])
             };
@@ -1110,6 +1120,25 @@ impl Observation {
             && (x as u32) < self.width
             && (y as u32) < self.height
             && self.edges[y as usize * self.width as usize + x as usize] != 0
+    }
+}
+
+/// Zeroes the pixels of `rect` that lie on the border of the `w × h` image (row-major `buf`).
+fn zero_image_border(buf: &mut [f32], rect: Rect, w: usize, h: usize) {
+    if rect.is_empty() {
+        return;
+    }
+    for y in [0, h - 1] {
+        if (rect.y0..rect.y1).contains(&y) {
+            buf[y * w + rect.x0..y * w + rect.x1].fill(0.0);
+        }
+    }
+    for x in [0, w - 1] {
+        if (rect.x0..rect.x1).contains(&x) {
+            for y in rect.y0..rect.y1 {
+                buf[y * w + x] = 0.0;
+            }
+        }
     }
 }
 
@@ -1249,7 +1278,7 @@ fn edt_row<const NEAREST: bool>(
     f: &[f32],
     dt: &mut [f32],
     nearest: &mut [u32],
-    near_row: &[i32],
+    near_row: &[u32],
     w: usize,
     x0: usize,
     cap_sq: f32,
