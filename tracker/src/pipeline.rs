@@ -1538,9 +1538,11 @@ impl Tracker {
     }
 
     /// Starts the track afresh at `pose`: no motion, no history, no pending turn, no wait for a
-    /// re-detection.
+    /// re-detection, and no doubt from the last RGB pair (the old track's residual must not send
+    /// a new track to re-detection on its first pair).
     fn restart_at(&mut self, pose: Isometry3<f64>) {
         self.redetect_wait = 0;
+        self.last_pair_residual_px = 0.0;
         self.pose = pose;
         self.rate = UnitQuaternion::identity();
         self.velocity = Vector3::zeros();
@@ -1905,20 +1907,24 @@ mod test {
                     Translation3::new(0.025, -0.012, 0.46),
                     UnitQuaternion::from_euler_angles(0.45, -0.55, 0.35),
                 );
+                // The lost track's last RGB pair fitted nothing.
+                t.last_pair_residual_px = f64::INFINITY;
                 t.lose(LossReason::Unexplained);
             }
             let out = t.step(&input, &mut posestreamer_hal::ManualClock::new(0, 1));
             assert!(out.m3d.centre_cam_m.is_none());
             // The loss was the step before's: this step's output does not repeat it.
             assert_eq!(out.lost, None);
-            (out, t.pose)
+            (out, t.pose, t.last_pair_residual_px)
         };
         // Never tracked: without a centre there is nowhere to start.
-        let (out, _) = run(false);
+        let (out, _, _) = run(false);
         assert!(!out.initialised && out.sample.flags.contains(PoseFlags::LOST));
         // Lost moments ago, 1 cm and 5° off: re-initialised at its last centre, onto the truth.
-        let (out, pose) = run(true);
+        let (out, pose, pair_residual_px) = run(true);
         assert!(out.initialised);
+        // The new track's first RGB pair is judged by its own fit, not the lost track's.
+        assert_eq!(pair_residual_px, 0.0);
         let group = crate::symmetry::SymmetryGroup::new(mesh.symmetry());
         let e = group.angle(&pose.rotation, &truth.rotation).to_degrees();
         let et = (pose.translation.vector - truth.translation.vector).norm();
