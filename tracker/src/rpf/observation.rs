@@ -337,8 +337,8 @@ impl Observation {
 
     /// As [`Observation::new`], keeping only the distance transform: [`Observation::sample`] finds
     /// no edge, [`Observation::sample_bilinear`] and [`Observation::distance_at`] work. Cheaper, for
-    /// a consumer that reads nothing else (the right eye's depth search), and 16 bytes a pixel
-    /// smaller (no nearest edges, sub-pixel offsets or column edge rows).
+    /// a consumer that reads nothing else (the right eye's depth search), and 12 bytes a pixel
+    /// smaller (no nearest edges or sub-pixel offsets).
     pub fn distance_only(width: u32, height: u32) -> Self {
         Self::with_nearest(width, height, false)
     }
