@@ -28,3 +28,4 @@ pub mod raster;
 pub mod rng;
 pub mod rpf;
 pub mod symmetry;
+pub mod time_surface;

@@ -850,7 +850,7 @@ impl Tracker {
                 others_until_us: view.older_max_t_us,
             });
             self.obs
-                .set_edges_from_time_surface(view.last_t_us, w, h, input.t_us, look, recent)
+                .set_edges_from_time_surface(view.time_surface, w, h, input.t_us, look, recent)
                 .ok()
         } else {
             None
@@ -909,7 +909,7 @@ impl Tracker {
                 have_right = self
                     .obs_right
                     .set_from_time_surface(
-                        view.last_t_us,
+                        view.time_surface,
                         w,
                         h,
                         input.t_us,

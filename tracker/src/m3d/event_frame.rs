@@ -15,6 +15,7 @@
 //! and the signed counts of the window are kept for the Ray Pose Filter.
 
 use super::image::{nonzero_span, Span};
+use crate::time_surface::{TimeSurface, TimeSurfaceBuf};
 use alloc::vec;
 use alloc::vec::Vec;
 use posestreamer_hal::event::Event;
@@ -37,7 +38,7 @@ pub struct EventFrame {
     width: usize,
     height: usize,
     counts: Vec<i16>,
-    last_t_us: Vec<u64>,
+    surface: TimeSurfaceBuf,
     trace: Vec<u16>,
     image: Vec<u8>,
     /// Per row, the columns outside of which `trace` and `image` are 0.
@@ -68,8 +69,8 @@ pub struct EventFrameView<'a> {
     pub height: usize,
     /// Signed event count of the window per pixel (ON − OFF), row-major `width × height`.
     pub counts: &'a [i16],
-    /// Time surface: time of each pixel's latest event, µs (0 = never), row-major.
-    pub last_t_us: &'a [u64],
+    /// Time surface: time of each pixel's latest event, row-major.
+    pub time_surface: TimeSurface<'a>,
     /// The 8-bit tracking image (splatted unsigned count), row-major.
     pub image: &'a [u8],
     /// This window's event pixels (row-major indices, repeats kept); `None` when some did not fit
@@ -97,7 +98,7 @@ impl EventFrame {
             width,
             height,
             counts: vec![0; n],
-            last_t_us: vec![0; n],
+            surface: TimeSurfaceBuf::new(n),
             trace: vec![0; n],
             image: vec![0; n],
             spans: vec![[0, 0]; height],
@@ -137,6 +138,8 @@ impl EventFrame {
             }
         }
         self.t_us = t_us;
+        // The window's events are no later than its end (a later one saturates its tick).
+        self.surface.prepare(t_us);
         let n = events.len();
         let take = n.min(max_events.max(1));
         self.used = 0;
@@ -163,8 +166,9 @@ impl EventFrame {
             } else {
                 self.touched_all = true;
             }
-            let supported = self.has_recent_neighbour(x, y, e.t_us);
-            self.last_t_us[i] = e.t_us;
+            let tick = self.surface.view().tick(e.t_us);
+            let supported = self.has_recent_neighbour(x, y, tick);
+            self.surface.set(i, tick);
             self.max_t_us = self.max_t_us.max(e.t_us);
             if !supported {
                 self.isolated += 1;
@@ -191,15 +195,17 @@ impl EventFrame {
         }
     }
 
-    /// True when a pixel of the 8-neighbourhood of (x, y) fired in `[t − SUPPORT_WINDOW_US, t]`.
-    fn has_recent_neighbour(&self, x: usize, y: usize, t_us: u64) -> bool {
-        // `t <= t_us && t_us - t <= window` in one comparison (a later t wraps to a huge age).
-        let recent = |t: u64| t != 0 && t_us.wrapping_sub(t) <= SUPPORT_WINDOW_US;
+    /// True when a pixel of the 8-neighbourhood of (x, y) fired in `[t − SUPPORT_WINDOW_US, t]`
+    /// (`tick`: t on the time surface).
+    fn has_recent_neighbour(&self, x: usize, y: usize, tick: u32) -> bool {
+        // `t <= tick && tick - t <= window` in one comparison (a later t wraps to a huge age).
+        let recent = |t: u32| t != 0 && u64::from(tick.wrapping_sub(t)) <= SUPPORT_WINDOW_US;
+        let ticks = self.surface.view().ticks;
         let w = self.width;
         if x >= 1 && y >= 1 && x + 1 < w && y + 1 < self.height {
             // Interior: the three rows of the 3 × 3 block as slices, no test per neighbour.
             let i = y * w + x;
-            let row = |c: usize| &self.last_t_us[c - 1..c + 2];
+            let row = |c: usize| &ticks[c - 1..c + 2];
             let (up, mid, down) = (row(i - w), row(i), row(i + w));
             return up.iter().any(|&t| recent(t))
                 || recent(mid[0])
@@ -213,7 +219,7 @@ impl EventFrame {
                 if xx == x && yy == y {
                     continue;
                 }
-                if recent(self.last_t_us[yy * w + xx]) {
+                if recent(ticks[yy * w + xx]) {
                     return true;
                 }
             }
@@ -272,7 +278,7 @@ impl EventFrame {
             width: self.width,
             height: self.height,
             counts: &self.counts,
-            last_t_us: &self.last_t_us,
+            time_surface: self.surface.view(),
             image: &self.image,
             recent: (!self.touched_all).then_some(&self.touched[..]),
             older_max_t_us: self.older_max_t_us,
@@ -331,8 +337,8 @@ mod test {
         assert_eq!(v.counts[3 * 8 + 2], 0);
         assert_eq!(v.counts[3 * 8 + 3], 1);
         assert_eq!(v.counts[0], -1);
-        assert_eq!(v.last_t_us[3 * 8 + 2], 7);
-        assert_eq!(v.last_t_us[0], 8);
+        assert_eq!(v.time_surface.time_us(3 * 8 + 2), Some(7));
+        assert_eq!(v.time_surface.time_us(0), Some(8));
         // The first event and the lone one at (0, 0) have no recent neighbour: not in the image.
         assert_eq!((v.used, v.dropped, v.isolated), (4, 1, 2));
         assert_eq!(f.sites(), &[27, 26]);
@@ -344,14 +350,22 @@ mod test {
         f.accumulate(&[], 100, 20);
         assert_eq!(f.view().counts[3 * 8 + 3], 0);
         assert_eq!(f.view().image[3 * 8 + 2], (3 * SPLAT_GAIN) as u8);
-        assert_eq!(f.view().last_t_us[3 * 8 + 2], 7);
+        assert_eq!(f.view().time_surface.time_us(3 * 8 + 2), Some(7));
     }
 
     #[test]
     fn sparse_bookkeeping_matches_the_dense_definition() {
-        // Clusters of events that move, pause and vanish over many windows, on a frame whose cap is
-        // sometimes exceeded by the caller's: counts and image equal a whole-image recomputation,
-        // and the image is 0 outside its spans.
+        // From the start of a recording, across a rebase of the time surface, and late in one.
+        use crate::time_surface::REBASE_AFTER_US;
+        for t0 in [0, REBASE_AFTER_US - 41_000, 5_000_000_000] {
+            bookkeeping_from(t0);
+        }
+    }
+
+    /// Clusters of events that move, pause and vanish over many windows from `t0` µs on, on a
+    /// frame whose cap is sometimes exceeded by the caller's: counts, image and time surface
+    /// equal a whole-image recomputation, and the image is 0 outside its spans.
+    fn bookkeeping_from(t0: u64) {
         let (w, h) = (41usize, 23usize);
         let mut f = EventFrame::new(w, h, 60);
         let mut trace = vec![0u16; w * h];
@@ -363,7 +377,7 @@ mod test {
         };
         let (mut older_max, mut window_max) = (0u64, 0u64);
         for k in 0..40u64 {
-            let t_end = 2000 * (k + 1);
+            let t_end = t0 + 2000 * (k + 1);
             older_max = older_max.max(window_max);
             window_max = 0;
             let n = if k % 7 == 6 { 0 } else { rnd(90) };
@@ -416,7 +430,10 @@ mod test {
             let v = f.view();
             assert_eq!(v.counts, &counts[..], "window {k}");
             assert_eq!(v.image, &image[..], "window {k}");
-            assert_eq!(v.last_t_us, &last[..], "window {k}");
+            let times: Vec<u64> = (0..w * h)
+                .map(|i| v.time_surface.time_us(i).unwrap_or(0))
+                .collect();
+            assert_eq!(times, last, "window {k}");
             // Every pixel later than the earlier windows is listed (while the list holds them).
             assert_eq!(v.older_max_t_us, older_max, "window {k}");
             assert!(take > 60 || v.recent.is_some(), "window {k}");
@@ -447,6 +464,6 @@ mod test {
         assert_eq!(v.counts.iter().map(|&c| i32::from(c)).sum::<i32>(), 100);
         assert_eq!(v.counts[0], 25);
         assert_eq!(v.counts[1], 0);
-        assert_eq!(v.last_t_us[6], 990);
+        assert_eq!(v.time_surface.time_us(6), Some(990));
     }
 }

@@ -20,6 +20,7 @@ use core::fmt;
 use posestreamer_hal::{ImageFrame, PixelFormat};
 
 use crate::raster::Roi;
+use crate::time_surface::TimeSurface;
 
 /// Distance stored where no edge exists anywhere in the image, pixels.
 pub const DT_NO_EDGE_PX: f32 = 1.0e4;
@@ -143,30 +144,34 @@ pub struct RecentPixels<'a> {
     pub others_until_us: u64,
 }
 
-/// The pixels a look-back lights on a time surface: those whose latest event time `last` (µs, 0 =
-/// never) satisfies `t_us − look_back < last ≤ t_us`.
+/// The pixels a look-back lights on a time surface: those whose latest event time `last` (a
+/// tick of the surface, 0 = never) satisfies `now − look_back < last ≤ now`.
 #[derive(Clone, Copy)]
 struct Lit {
-    /// `t_us − look_back`, saturated at 0 (which also leaves out "never").
-    after: u64,
-    /// `t_us − after`.
-    span: u64,
+    /// `t_us` on the surface.
+    now: u32,
+    /// `now − look_back`, saturated at 0 (which also leaves out "never").
+    after: u32,
+    /// `now − after`.
+    span: u32,
 }
 
 impl Lit {
-    fn new(t_us: u64, look_back_us: u64) -> Self {
-        let after = t_us.saturating_sub(look_back_us);
+    fn new(surface: &TimeSurface<'_>, t_us: u64, look_back_us: u64) -> Self {
+        let now = surface.tick(t_us);
+        let after = u64::from(now).saturating_sub(look_back_us) as u32;
         Self {
+            now,
             after,
-            span: t_us - after,
+            span: now - after,
         }
     }
 
-    /// One wrapping subtraction and compare (`after < last ≤ t_us`): the passes over the whole
+    /// One wrapping subtraction and compare (`after < last ≤ now`): the passes over the whole
     /// surface stay cheap.
     #[inline(always)]
-    fn test(self, last_t_us: u64) -> bool {
-        last_t_us.wrapping_sub(self.after.wrapping_add(1)) < self.span
+    fn test(self, last: u32) -> bool {
+        last.wrapping_sub(self.after.wrapping_add(1)) < self.span
     }
 }
 
@@ -572,8 +577,8 @@ impl Observation {
         Ok(())
     }
 
-    /// Edges over the whole image from a time surface (each pixel's latest event time, µs, 0 =
-    /// never; row-major `width × height`), looking back `window_us · 2^k` up to `t_us` for the
+    /// Edges over the whole image from a time surface (each pixel's latest event time; row-major
+    /// `width × height`), looking back `window_us · 2^k` up to `t_us` for the
     /// smallest k allowed by `look` that lights at least `look.min_pixels` (a slow object fires few
     /// events per window; looking further back gives it a full outline instead of a fragment, it
     /// moved little meanwhile). Returns the look-back, µs, and the pixels it lights
@@ -588,40 +593,41 @@ impl Observation {
     /// the pixel count to choose the region.
     pub fn set_edges_from_time_surface(
         &mut self,
-        last_t_us: &[u64],
+        surface: TimeSurface<'_>,
         width: u32,
         height: u32,
         t_us: u64,
         look: LookBack,
         recent: Option<RecentPixels<'_>>,
     ) -> Result<(u64, usize), ObservationError> {
-        self.check(last_t_us.len(), width, height)?;
+        self.check(surface.len(), width, height)?;
         let levels = (look.max_doublings as usize).min(MAX_LOOKBACK_DOUBLINGS);
         let window = look.window_us.max(1);
         let look_back = |k: usize| window.saturating_mul(1 << k);
-        let lit_by = |k: usize| Lit::new(t_us, look_back(k));
+        let lit_by = |k: usize| Lit::new(&surface, t_us, look_back(k));
         let n = width as usize * height as usize;
+        let ticks = &surface.ticks[..n];
         let full = self.full_rect();
-        let sparse = recent.filter(|r| lit_by(0).after >= r.others_until_us);
+        let sparse = recent.filter(|r| t_us.saturating_sub(look_back(0)) >= r.others_until_us);
         let mut lit = match sparse {
-            Some(r) => self.write_recent_edges(&last_t_us[..n], r.pixels, lit_by(0)),
+            Some(r) => self.write_recent_edges(ticks, r.pixels, lit_by(0)),
             None => {
                 self.nonzero_rect = full;
-                write_lit(&mut self.edges[..n], &last_t_us[..n], lit_by(0))
+                write_lit(&mut self.edges[..n], ticks, lit_by(0))
             }
         };
         // A sparse window counts the longer look-backs (all in one pass), takes the shortest that
         // lights enough and rewrites the edges.
         let mut k = 0;
         if lit < look.min_pixels && levels > 0 {
-            let counts = count_lit_levels(&last_t_us[..n], t_us, look_back, levels);
+            let counts = count_lit_levels(ticks, levels, lit_by);
             while lit < look.min_pixels && k < levels {
                 k += 1;
                 lit = counts[k];
             }
         }
         if k > 0 {
-            write_lit(&mut self.edges[..n], &last_t_us[..n], lit_by(k));
+            write_lit(&mut self.edges[..n], ticks, lit_by(k));
             self.nonzero_rect = full;
         }
         self.edge_count = lit;
@@ -634,7 +640,7 @@ impl Observation {
 
     /// Sets the edges of the `pixels` lit by `lit` (every other pixel unlit: cleared) and returns
     /// how many distinct pixels that is.
-    fn write_recent_edges(&mut self, surface: &[u64], pixels: &[u32], lit: Lit) -> usize {
+    fn write_recent_edges(&mut self, surface: &[u32], pixels: &[u32], lit: Lit) -> usize {
         self.clear_edges();
         let (mut count, mut first, mut last) = (0, usize::MAX, 0);
         for &i in pixels {
@@ -683,21 +689,21 @@ impl Observation {
         }
     }
 
-    /// Edges from a time surface (each pixel's latest event time, µs, 0 = never; row-major
-    /// `width × height`): the pixels that fired in the last `look_back_us` up to `t_us`
+    /// Edges from a time surface (each pixel's latest event time; row-major `width × height`):
+    /// the pixels that fired in the last `look_back_us` up to `t_us`
     /// (the look-back of [`Observation::set_edges_from_time_surface`], say), over the whole image
     /// or, with [`EdgeExtent::Region`], only inside the region (for a consumer that reads nothing but the
     /// distance transform, which only the region's edges shape anyway).
     pub fn set_from_time_surface(
         &mut self,
-        last_t_us: &[u64],
+        surface: TimeSurface<'_>,
         width: u32,
         height: u32,
         t_us: u64,
         look_back_us: u64,
         extent: EdgeExtent,
     ) -> Result<(), ObservationError> {
-        self.check(last_t_us.len(), width, height)?;
+        self.check(surface.len(), width, height)?;
         let rect = match extent {
             EdgeExtent::Image => self.full_rect(),
             EdgeExtent::Region => {
@@ -706,11 +712,11 @@ impl Observation {
             }
         };
         let w = width as usize;
-        let lit = Lit::new(t_us, look_back_us);
+        let lit = Lit::new(&surface, t_us, look_back_us);
         let mut count = 0usize;
         for y in rect.y0..rect.y1 {
             let span = y * w + rect.x0..y * w + rect.x1;
-            count += write_lit(&mut self.edges[span.clone()], &last_t_us[span], lit);
+            count += write_lit(&mut self.edges[span.clone()], &surface.ticks[span], lit);
         }
         self.edge_count = count;
         self.edges_rect = rect;
@@ -1210,7 +1216,7 @@ fn sort3(a: f32, b: f32, c: f32) -> [f32; 3] {
 
 /// Sets `edges` to the pixels of `surface` that `lit` lights, returns their number. Narrow
 /// per-chunk counters let the pass vectorise.
-fn write_lit(edges: &mut [u8], surface: &[u64], lit: Lit) -> usize {
+fn write_lit(edges: &mut [u8], surface: &[u32], lit: Lit) -> usize {
     edges
         .chunks_mut(256)
         .zip(surface.chunks(256))
@@ -1226,24 +1232,23 @@ fn write_lit(edges: &mut [u8], surface: &[u64], lit: Lit) -> usize {
         .sum()
 }
 
-/// The pixels `look_back(k)` lights, for every k in `0..=levels` (≤ [`MAX_LOOKBACK_DOUBLINGS`]),
-/// in one pass: the look-backs are nested, so each lit pixel is counted at the shortest that
-/// lights it and the counts summed up.
+/// The pixels `lit_by(k)` lights, for every k in `0..=levels` (≤ [`MAX_LOOKBACK_DOUBLINGS`]),
+/// in one pass: the look-backs are nested (the same `now`, longer spans), so each lit pixel is
+/// counted at the shortest that lights it and the counts summed up.
 fn count_lit_levels(
-    surface: &[u64],
-    t_us: u64,
-    look_back: impl Fn(usize) -> u64,
+    surface: &[u32],
     levels: usize,
+    lit_by: impl Fn(usize) -> Lit,
 ) -> [usize; MAX_LOOKBACK_DOUBLINGS + 1] {
     let levels = levels.min(MAX_LOOKBACK_DOUBLINGS);
-    let spans: [u64; MAX_LOOKBACK_DOUBLINGS + 1] =
-        core::array::from_fn(|k| Lit::new(t_us, look_back(k.min(levels))).span);
-    let widest = Lit::new(t_us, look_back(levels));
+    let spans: [u32; MAX_LOOKBACK_DOUBLINGS + 1] =
+        core::array::from_fn(|k| lit_by(k.min(levels)).span);
+    let widest = lit_by(levels);
     let mut counts = [0usize; MAX_LOOKBACK_DOUBLINGS + 1];
     for &t in surface {
         if widest.test(t) {
-            // Lit by look-back k exactly when its age is below k's span (`after < t ≤ t_us`).
-            let age = t_us - t;
+            // Lit by look-back k exactly when its age is below k's span (`after < t ≤ now`).
+            let age = widest.now - t;
             let k = spans[..levels].iter().take_while(|&&s| age >= s).count();
             counts[k] += 1;
         }
@@ -1396,13 +1401,17 @@ mod test {
         let (w, h) = (640u32, 480u32);
         let (rate_hz, t_us, look_back_us) = (1.1, 100_000u64, 4000u64);
         let mut rng = crate::rng::Rng::new(7);
-        let surface: Vec<u64> = (0..w * h)
+        let ticks: Vec<u32> = (0..w * h)
             .map(|_| {
                 // The latest event before t_us: exponential waiting time back from t_us.
                 let age_s = -libm::log(rng.uniform_open()) / rate_hz;
-                t_us.saturating_sub((age_s * 1.0e6) as u64)
+                t_us.saturating_sub((age_s * 1.0e6) as u64) as u32
             })
             .collect();
+        let surface = TimeSurface {
+            epoch_us: 0,
+            ticks: &ticks,
+        };
         let mut o = Observation::new(w, h);
         let look = LookBack {
             window_us: look_back_us,
@@ -1410,7 +1419,7 @@ mod test {
             max_doublings: 0,
         };
         let (_, lit) = o
-            .set_edges_from_time_surface(&surface, w, h, t_us, look, None)
+            .set_edges_from_time_surface(surface, w, h, t_us, look, None)
             .unwrap();
         o.compute_distance(Some(Roi {
             x0: 300,
@@ -1629,43 +1638,59 @@ mod test {
         let mut rng = crate::rng::Rng::new(5);
         // Never (0), long ago, recent, exactly on a look-back's bound, and after `t_us`.
         let t_us = 40_000u64;
-        let mut surface: alloc::vec::Vec<u64> = (0..5000)
+        let mut ticks: alloc::vec::Vec<u32> = (0..5000)
             .map(|_| match rng.below(6) {
                 0 => 0,
                 1 => t_us + u64::from(rng.below(100)),
                 2 => t_us - 500 * (1 << rng.below(7)),
                 _ => t_us - u64::from(rng.below(40_000)),
-            })
+            } as u32)
             .collect();
-        surface.push(t_us);
+        ticks.push(t_us as u32);
+        let surface = TimeSurface {
+            epoch_us: 0,
+            ticks: &ticks,
+        };
         for (first, levels) in [(500u64, 5usize), (2000, 3), (300, 0), (100, 8)] {
-            let look_back = |k: usize| first << k;
-            let counts = count_lit_levels(&surface, t_us, look_back, levels);
+            let lit_by = |k: usize| Lit::new(&surface, t_us, first << k);
+            let counts = count_lit_levels(&ticks, levels, lit_by);
             for (k, &count) in counts.iter().enumerate().take(levels + 1) {
-                let lit = Lit::new(t_us, look_back(k));
-                let want = surface.iter().filter(|&&t| lit.test(t)).count();
-                assert_eq!(count, want, "look-back {} µs", look_back(k));
+                let lit = lit_by(k);
+                let want = ticks.iter().filter(|&&t| lit.test(t)).count();
+                assert_eq!(count, want, "look-back {} µs", first << k);
             }
         }
     }
 
     #[test]
     fn time_surface_looks_back_only_as_far_as_needed() {
+        // The same ticks read the same whatever the surface's epoch (a late recording's).
+        for epoch_us in [0, 5_000_000_000] {
+            looks_back_only_as_far_as_needed(epoch_us);
+        }
+    }
+
+    fn looks_back_only_as_far_as_needed(epoch_us: u64) {
         let (w, h) = (10u32, 10u32);
-        // Pixel i fired last at 10 000 − 500·i µs (0..=99); pixel 99 never fired.
-        let mut ts: alloc::vec::Vec<u64> = (0..100u64).map(|i| 10_000 - 500 * i).collect();
-        ts[99] = 0;
+        // Pixel i fired last at 10 000 − 500·i µs after the epoch (0..=99); pixel 99 never fired.
+        let mut ticks: alloc::vec::Vec<u32> = (0..100u32).map(|i| 10_000 - 500 * i).collect();
+        ticks[99] = 0;
+        let ts = TimeSurface {
+            epoch_us,
+            ticks: &ticks,
+        };
         let mut o = Observation::new(w, h);
         // Reused across calls: its sparse writes must clear what the previous call left.
         let mut sparse = Observation::new(w, h);
         let mut observe = |t_us: u64, min_pixels: usize, max_doublings: u32| {
+            let t_us = epoch_us + t_us;
             let look = LookBack {
                 window_us: 1000,
                 min_pixels,
                 max_doublings,
             };
             let (back, lit) = o
-                .set_edges_from_time_surface(&ts, w, h, t_us, look, None)
+                .set_edges_from_time_surface(ts, w, h, t_us, look, None)
                 .unwrap();
             assert_eq!(lit, o.edge_count());
             let edges = o.edges().to_vec();
@@ -1673,7 +1698,7 @@ mod test {
             // image), the same result.
             let others_until_us = t_us - 1000;
             let mut recent: alloc::vec::Vec<u32> = (0..100u32)
-                .filter(|&i| ts[i as usize] > others_until_us)
+                .filter(|&i| ts.time_us(i as usize).is_some_and(|t| t > others_until_us))
                 .flat_map(|i| [i, i])
                 .collect();
             recent.extend([40, 1000]);
@@ -1682,13 +1707,13 @@ mod test {
                 others_until_us,
             };
             let got = sparse
-                .set_edges_from_time_surface(&ts, w, h, t_us, look, Some(r))
+                .set_edges_from_time_surface(ts, w, h, t_us, look, Some(r))
                 .unwrap();
             assert_eq!((got, sparse.edges()), ((back, lit), edges.as_slice()));
             // The same edges as the fixed look-back's, and the same distances once computed.
             let mut fixed = Observation::new(w, h);
             fixed
-                .set_from_time_surface(&ts, w, h, t_us, back, EdgeExtent::Image)
+                .set_from_time_surface(ts, w, h, t_us, back, EdgeExtent::Image)
                 .unwrap();
             assert_eq!((edges.as_slice(), lit), (fixed.edges(), fixed.edge_count()));
             assert!(o.distance().iter().all(|&d| d == DT_NO_EDGE_PX));
