@@ -216,6 +216,12 @@ pub const SCAN_STRIDE: usize = 2;
 pub const SCAN_PASS_STEPS: usize = 4;
 
 /// Smallest turn a scanned challenger must make, radians (nearer is the track's own basin).
+/// Swept against 0.5 on the A/B sets (76 sequences of the cube, L-block and wedge in scenes a and
+/// b / 48 of scene c, seeds 201–248), ADD(S)@0.1d % (Switch): 0.5: 94.96 (119) / 70.10 (731);
+/// 0.4: 94.93 (119) / 69.72 (713); 0.3: 95.10 (112) / 70.89 (711); 0.2: 95.25 (102) / 70.09
+/// (687); 0.1: 95.05 (118) / 70.09 (720). The best of five noisy settings is not a measurement:
+/// 0.2 on the bench's own 25 sequences (seeds 1–5) left the headline ADD(S) at 93.1 % and raised
+/// its Switch 99 → 108 (scene b 20 → 29), so 0.5 stays.
 pub const SCAN_MIN_TURN_RAD: f64 = 0.5;
 
 impl Initialiser<ChamferScorer> {
