@@ -174,8 +174,7 @@ impl Detector {
                         c += self.gyy[i + xx];
                     }
                 }
-                let disc = libm::sqrtf((a - c) * (a - c) + 4.0 * b * b);
-                let r = 0.5 * (a + c - disc);
+                let r = min_eigenvalue(a, b, c);
                 let (gx, gy) = self.cell_of([x as f32, y as f32]);
                 let best = &mut self.cell_best[gy * self.gw + gx];
                 if r > best.0 {
@@ -272,6 +271,13 @@ fn point_response(img: &GrayView<'_>, x: usize, y: usize) -> f32 {
             c += gy * gy;
         }
     }
+    min_eigenvalue(a, b, c)
+}
+
+/// The smaller eigenvalue of the symmetric 2 × 2 matrix `[a b; b c]` (the Shi–Tomasi response
+/// of a summed structure tensor).
+#[inline]
+fn min_eigenvalue(a: f32, b: f32, c: f32) -> f32 {
     let disc = libm::sqrtf((a - c) * (a - c) + 4.0 * b * b);
     0.5 * (a + c - disc)
 }
