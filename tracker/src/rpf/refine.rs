@@ -136,6 +136,9 @@ pub struct RefineParams {
     pub obs_weight: f32,
     /// Run the second half of the iterations on sub-pixel edge positions (accuracy; one extra
     /// render at the switch). Off: all on the smooth distance transform (a cheap basin probe).
+    /// The sub-pixel stage ends at its first rejected step: the pose is then at the noise floor
+    /// of the sub-pixel edges, and a retry with more damping almost never helps (see
+    /// [`refine`]).
     pub subpixel_stage: bool,
     /// Render passes (fill is needed by the observation → model term).
     pub passes: Passes,
@@ -704,7 +707,13 @@ pub fn refine(
         } else {
             lambda *= 8.0;
         }
-        if last {
+        // A rejected sub-pixel step ends the refinement. Measured on scene a seed 1 (2001 steps,
+        // 2605 refinements with the stage): 28 % of the stage's first steps were kept, but after
+        // a rejection only 1.6 %, 6 % and 15 % of the retries (ever smaller steps); the retries
+        // were 12 % of all renders. Stopping there: ADD(S)@0.1d 94.96 -> 94.90 % on 76 object
+        // sequences (Switch 119 -> 105), scene c 70.10 -> 70.45 % on 48 (731 -> 757), both
+        // within their noise; `Tracker::step` 6.1 % fewer instructions.
+        if last || (stage && !kept) {
             break;
         }
     }
