@@ -711,8 +711,10 @@ pub fn refine(
         // 2605 refinements with the stage): 28 % of the stage's first steps were kept, but after
         // a rejection only 1.6 %, 6 % and 15 % of the retries (ever smaller steps); the retries
         // were 12 % of all renders. Stopping there: ADD(S)@0.1d 94.96 -> 94.90 % on 76 object
-        // sequences (Switch 119 -> 105), scene c 70.10 -> 70.45 % on 48 (731 -> 757), both
-        // within their noise; `Tracker::step` 6.1 % fewer instructions.
+        // sequences (Switch 119 -> 105), scene c 70.12 -> 70.23 % on 80 (1241 -> 1300), both
+        // within their noise; `Tracker::step` 6.1 % fewer instructions. The same rule for the
+        // smooth stage (a rejection moves on to the sub-pixel stage) lost 1.4 points on the
+        // objects and 1.8 on scene c: there a retry with more damping still finds the basin.
         if last || (stage && !kept) {
             break;
         }
