@@ -136,9 +136,6 @@ pub struct RefineParams {
     pub obs_weight: f32,
     /// Run the second half of the iterations on sub-pixel edge positions (accuracy; one extra
     /// render at the switch). Off: all on the smooth distance transform (a cheap basin probe).
-    /// The sub-pixel stage ends at its first rejected step: the pose is then at the noise floor
-    /// of the sub-pixel edges, and a retry with more damping almost never helps (see
-    /// [`refine`]).
     pub subpixel_stage: bool,
     /// Render passes (fill is needed by the observation → model term).
     pub passes: Passes,
@@ -707,15 +704,7 @@ pub fn refine(
         } else {
             lambda *= 8.0;
         }
-        // A rejected sub-pixel step ends the refinement. Measured on scene a seed 1 (2001 steps,
-        // 2605 refinements with the stage): 28 % of the stage's first steps were kept, but after
-        // a rejection only 1.6 %, 6 % and 15 % of the retries (ever smaller steps); the retries
-        // were 12 % of all renders. Stopping there: ADD(S)@0.1d 94.96 -> 94.90 % on 76 object
-        // sequences (Switch 119 -> 105), scene c 70.12 -> 70.23 % on 80 (1241 -> 1300), both
-        // within their noise; `Tracker::step` 6.1 % fewer instructions. The same rule for the
-        // smooth stage (a rejection moves on to the sub-pixel stage) lost 1.4 points on the
-        // objects and 1.8 on scene c: there a retry with more damping still finds the basin.
-        if last || (stage && !kept) {
+        if last {
             break;
         }
     }

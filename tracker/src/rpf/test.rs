@@ -226,54 +226,6 @@ fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
 }
 
 #[test]
-fn the_sub_pixel_stage_ends_at_its_first_rejected_step() {
-    // From perturbed starts the smooth stage brings the pose close and the sub-pixel stage soon
-    // proposes a step that does not lower its cost: the refinement ends there, before its cap,
-    // with the rejected candidate's render in the target (no spare), at the pose it had.
-    let mesh = Mesh::cube(0.057);
-    let truth = true_pose();
-    let obs = synthetic_observation(&mesh, &truth);
-    let c = truth.translation.vector;
-    let mut rpf = aimed_rpf(&mesh, &obs, &c);
-    let g = SymmetryGroup::new(Symmetry::Cube);
-    let cap = 12;
-    let mut early = 0;
-    for k in 1..=6u32 {
-        let d = 0.015 * f64::from(k);
-        let start = Isometry3::from_parts(
-            Translation3::from(c + Vector3::new(0.002, -0.001, 0.003) * f64::from(k % 3)),
-            UnitQuaternion::from_euler_angles(d, -0.5 * d, d) * truth.rotation,
-        );
-        let params = refine::RefineParams {
-            iterations: cap,
-            ..refine::RefineParams::default()
-        };
-        let r = refine::refine(
-            &mut rpf.raster,
-            &mut rpf.target,
-            &rpf.mesh,
-            &rpf.camera,
-            &obs,
-            &rpf.obs_points,
-            start,
-            &params,
-            None,
-            None,
-        );
-        let e = g.angle(&r.pose.rotation, &truth.rotation).to_degrees();
-        let et = (r.pose.translation.vector - c).norm();
-        // One eye reads the depth from the apparent size only: 2.3 mm off at 0.45 m here.
-        assert!(e < 0.5 && et < 0.003, "start {k}: {e}°, {et} m");
-        if r.iterations < cap {
-            early += 1;
-            assert!(r.iterations > cap / 2, "start {k}: {r:?}");
-            assert!(!r.rendered, "start {k}: ended early on a kept step");
-        }
-    }
-    assert!(early > 0, "no refinement ended before its cap");
-}
-
-#[test]
 fn a_challenger_turned_back_recovers_a_flipped_l_block() {
     let mesh = crate::model::test_meshes::lblock();
     let truth = true_pose();
@@ -425,8 +377,7 @@ fn a_sample_hidden_in_one_eye_but_seen_by_the_other_pulls_nothing() {
     // right eye, a disparity away, sees the whole cube. From the truth, the left eye's samples
     // in the band find the board's edge inside the cube and pull the fit there; hidden in the
     // left eye and seen by the right, they pull nothing. Measured: 1.97 mm off without the gate,
-    // 1.73 mm with the gate but not the hidden rule, 1.28 mm with both (0.99 mm while the
-    // sub-pixel stage still retried a rejected step: one retry was kept here).
+    // 1.73 mm with the gate but not the hidden rule, 0.99 mm with both.
     let mesh = Mesh::cube(0.057);
     let truth = true_pose();
     let right_obs = right_eye_observation(&mesh, &truth);
@@ -447,7 +398,7 @@ fn a_sample_hidden_in_one_eye_but_seen_by_the_other_pulls_nothing() {
     let (off, on) = (off_mm(0.0), off_mm(2.0));
     assert!(off > 1.0, "without the gate: {off} mm off");
     assert!(
-        on < 0.75 * off,
+        on < 0.6 * off,
         "with the gate: {on} mm off, without: {off} mm"
     );
 }
