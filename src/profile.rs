@@ -312,6 +312,9 @@ pub struct Tracker {
     pub rpf_refine_iterations: u32,
     /// Run RPF every k-th step (1 = every step).
     pub rpf_every_k: u32,
+    /// Run the refinement's multi-start on every k-th step that qualifies for it (1 = all, 0 =
+    /// never; see `RpfConfig::multistart_every_k`).
+    pub rpf_multistart_every_k: u32,
     /// Rotations tried by the initial global search (before symmetry reduction).
     pub init_rotation_samples: u32,
     /// Confidence below which the track is declared lost.
@@ -355,6 +358,8 @@ impl Default for Tracker {
             rpf_roi_px: 96,
             rpf_refine_iterations: 8,
             rpf_every_k: 1,
+            rpf_multistart_every_k: posestreamer_tracker::rpf::RpfConfig::default()
+                .multistart_every_k,
             init_rotation_samples: 4608,
             lost_min_confidence: 0.2,
             lost_max_jump_m: 0.1,
@@ -624,6 +629,11 @@ impl Profile {
             0..=50,
         )?;
         v.int("tracker.rpf_every_k", t.rpf_every_k, 1..=1000)?;
+        v.int(
+            "tracker.rpf_multistart_every_k",
+            t.rpf_multistart_every_k,
+            0..=1000,
+        )?;
         v.int(
             "tracker.init_rotation_samples",
             t.init_rotation_samples,

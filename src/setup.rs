@@ -84,6 +84,7 @@ pub fn tracker_config(p: &Profile) -> TrackerConfig {
         profile::AmqBlend::Euler => AmqBlend::Euler,
     };
     c.rpf_every_k = t.rpf_every_k;
+    c.rpf.multistart_every_k = t.rpf_multistart_every_k;
     c.lost_min_confidence = t.lost_min_confidence;
     c.lost_max_jump_m = t.lost_max_jump_m;
     c.event_window_us = u64::from(t.event_window_us);

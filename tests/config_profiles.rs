@@ -147,6 +147,14 @@ fn inconsistent_values_are_rejected() {
         msg.contains("tracker.min_features = 300 is out of range 1..=256"),
         "{msg}"
     );
+    let msg = reject(&broken(
+        "rpf_multistart_every_k = 1 ",
+        "rpf_multistart_every_k = 1001 ",
+    ));
+    assert!(
+        msg.contains("tracker.rpf_multistart_every_k = 1001 is out of range 0..=1000"),
+        "{msg}"
+    );
 }
 
 /// The profile restates the tracker crate's defaults (its f64 keys would print f32 noise if

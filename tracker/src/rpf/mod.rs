@@ -10,7 +10,8 @@
 //! 4. confidence = softmax of the best score (temperature `softmax_temperature_px`), top-1;
 //! 5. refine ΔC and ΔR of the top-1 by at most `refine_iterations` Levenberg–Marquardt steps on the
 //!    observation's distance transform;
-//! 6. multi-start, only when that refinement's mean residual exceeds `multistart_residual_px`:
+//! 6. multi-start, only when that refinement's mean residual exceeds `multistart_residual_px`
+//!    (and then on the first and every `multistart_every_k`-th such step):
 //!    `multistart_starts` rotations of the refined pose by `multistart_deg` about axes perpendicular
 //!    to the viewing ray (evenly spaced around it), each refined `multistart_iterations`; the best
 //!    start, if it beats the first refinement by more than `multistart_margin_px`, is refined
@@ -21,12 +22,13 @@
 //! Rule for the multi-start, measured on the simulator (scenes a and b, frames 0–8, 120 random
 //! 3°/10° perturbations): on RGB-frame edges, refinements that found the right basin ended at mean
 //! residuals of 0.39–0.61 px and wrong minima at 0.66–0.85 px, hence the 0.6 px default; event
-//! windows sit at 2–4 px, so the multi-start runs on every event step (4 × 3 + 8 more LM iterations
-//! at most). Set `multistart_starts` to 0 where that cost matters more than the recovery. Four
-//! starts, not six: the starts are most of a tracking step's work (six: 70 % of its refinement
-//! iterations on scene a). Over 67 simulated sequences, ADD(S) of the cube, L-block and wedge in
-//! scenes a and b measured 92.9 % with six and 93.1 % with four; scene c 66.6 and 65.3 % (67.6 %
-//! with four and the tracker's hold of windows that barely light the object).
+//! windows sit at 2–4 px, so the multi-start runs on every event step (4 × 3 + 8 more LM
+//! iterations at most). Set `multistart_every_k` to 2 or more, or `multistart_starts` to 0, where
+//! that cost matters more than the recovery. Four starts, not six: the starts are most of a
+//! tracking step's work (six: 70 % of its refinement iterations on scene a). Over 67 simulated
+//! sequences, ADD(S) of the cube, L-block and wedge in scenes a and b measured 92.9 % with six
+//! and 93.1 % with four; scene c 66.6 and 65.3 % (67.6 % with four and the tracker's hold of
+//! windows that barely light the object).
 //!
 //! [`Rpf::step_stereo`] adds the right camera's observation to every refinement of 5–6 (residuals of
 //! both eyes in one system, see [`refine::RightView`]): the hypotheses and scores stay the left
@@ -166,6 +168,14 @@ pub struct RpfConfig {
     /// The multi-start runs only when the first refinement's mean residual exceeds this, pixels
     /// (0 = always).
     pub multistart_residual_px: f64,
+    /// Of the steps whose refinement qualifies for the multi-start (residual above
+    /// `multistart_residual_px`), it runs on the first and every k-th after it (1 = on all of
+    /// them, 0 = never): a board short of time can trade some accuracy for about a seventh of a
+    /// tracking step. Measured with 2 against 1 on the A/B sequences: ADD(S)@0.1d of the cube,
+    /// L-block and wedge in scenes a and b 94.96 -> 94.25 % (76 sequences; Switch 119 -> 114),
+    /// scene c 70.12 -> 69.41 % (80; Switch 1241 -> 1281); `Tracker::step` 13.2 % fewer
+    /// instructions (scene a seed 1).
+    pub multistart_every_k: u32,
     /// Weight of the right camera's residuals in the refinements of [`Rpf::step_stereo`] and
     /// [`Rpf::challenge_stereo`], relative to the left camera's (0 = the left eye only). The two
     /// eyes see an occluder in front of the object, and the object's near-symmetric outlines, from
@@ -213,6 +223,7 @@ impl Default for RpfConfig {
             multistart_starts: 4,
             multistart_iterations: 3,
             multistart_residual_px: 0.6,
+            multistart_every_k: 1,
             multistart_margin_px: 0.1,
             stereo_weight: 1.0,
             stereo_sample_spacing_px: 4.0,
@@ -257,6 +268,9 @@ pub struct Rpf<S: Scorer = ChamferScorer> {
     rng: Rng,
     offsets: Vec<f64>,
     scores: Vec<f32>,
+    /// Steps whose refinement qualified for the multi-start so far (see
+    /// [`RpfConfig::multistart_every_k`]).
+    multistart_qualified: u64,
     obs_points: Vec<[i32; 2]>,
     /// The right camera's renders of a stereo refinement, and its centre in the left frame.
     right_raster: Rasterizer,
@@ -306,6 +320,7 @@ impl<S: Scorer> Rpf<S> {
             rng: Rng::new(config.seed),
             offsets: alloc::vec![0.0; config.hypotheses],
             scores: alloc::vec![0.0; config.hypotheses],
+            multistart_qualified: 0,
             obs_points: Vec::with_capacity(score::MAX_REGION_POINTS),
             right_raster,
             right_target: RenderTarget::with_scale(
@@ -580,11 +595,17 @@ impl<S: Scorer> Rpf<S> {
         let mut score = self.score_refined(obs, &refined);
         let mut iterations = refined.iterations;
         let ms = &self.config;
-        if ms.multistart_deg > 0.0
+        let qualifies = ms.multistart_deg > 0.0
             && ms.multistart_starts > 0
             && ms.multistart_iterations > 0
-            && refined.mean_residual_px > ms.multistart_residual_px
-        {
+            && ms.multistart_every_k > 0
+            && refined.mean_residual_px > ms.multistart_residual_px;
+        let due = qualifies && self.multistart_qualified % u64::from(ms.multistart_every_k) == 0;
+        if qualifies {
+            self.multistart_qualified += 1;
+        }
+        let ms = &self.config;
+        if due {
             let ms_margin = ms.multistart_margin_px.max(0.0);
             let (starts, step, its) = (
                 ms.multistart_starts.min(8),

@@ -168,6 +168,34 @@ fn same_seed_same_result() {
 }
 
 #[test]
+fn the_multi_start_runs_on_every_kth_qualifying_step() {
+    // Every step qualifies here (no residual threshold). The same step four times: with k = 2
+    // the first and the third are those of a filter that always runs the multi-start, the second
+    // and the fourth those of one that never does, bit for bit (the hypotheses' draws do not
+    // depend on it).
+    let mesh = Mesh::cube(0.057);
+    let truth = true_pose();
+    let obs = synthetic_observation(&mesh, &truth);
+    let c = truth.translation.vector * 1.02;
+    let pivot = UnitQuaternion::from_euler_angles(0.05, -0.03, 0.02) * truth.rotation;
+    let every = |k| {
+        let config = RpfConfig {
+            multistart_residual_px: 0.0,
+            multistart_every_k: k,
+            ..RpfConfig::default()
+        };
+        Rpf::new(config, CALIB, &mesh)
+    };
+    let (mut alternate, mut always, mut never) = (every(2), every(1), every(0));
+    for step in 0..4 {
+        let a = alternate.step(&obs, c, pivot);
+        let (y, n) = (always.step(&obs, c, pivot), never.step(&obs, c, pivot));
+        assert!(y.refine_iterations > n.refine_iterations, "step {step}");
+        assert_eq!(a, if step % 2 == 0 { y } else { n }, "step {step}");
+    }
+}
+
+#[test]
 fn a_refinement_that_says_it_holds_its_render_scores_as_a_fresh_render() {
     // From a few perturbed starts and iteration caps, in both eyes: without a spare target both
     // outcomes (last candidate kept or rejected) occur; whenever `rendered` is claimed, scoring
