@@ -170,7 +170,7 @@ pub struct RpfConfig {
     pub multistart_residual_px: f64,
     /// Of the steps whose refinement qualifies for the multi-start (residual above
     /// `multistart_residual_px`), it runs on the first and every k-th after it (1 = on all of
-    /// them, 0 = never): a board short of time can trade some accuracy for about a seventh of a
+    /// them, 0 = never): a board short of time can trade some accuracy for about an eighth of a
     /// tracking step. Measured with 2 against 1 on the A/B sequences: ADD(S)@0.1d of the cube,
     /// L-block and wedge in scenes a and b 94.96 -> 94.25 % (76 sequences; Switch 119 -> 114),
     /// scene c 70.12 -> 69.41 % (80; Switch 1241 -> 1281); `Tracker::step` 13.2 % fewer
