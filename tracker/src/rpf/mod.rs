@@ -391,6 +391,24 @@ impl<S: Scorer> Rpf<S> {
         }
     }
 
+    /// Whether the multi-start runs after a first refinement with mean residual `residual_px`:
+    /// it is configured, the refinement qualifies, and this is the first or a
+    /// `multistart_every_k`-th qualifying one (counted here).
+    fn multistart_due(&mut self, residual_px: f64) -> bool {
+        let ms = &self.config;
+        let qualifies = ms.multistart_deg > 0.0
+            && ms.multistart_starts > 0
+            && ms.multistart_iterations > 0
+            && ms.multistart_every_k > 0
+            && residual_px > ms.multistart_residual_px;
+        if !qualifies {
+            return false;
+        }
+        let due = self.multistart_qualified % u64::from(ms.multistart_every_k) == 0;
+        self.multistart_qualified += 1;
+        due
+    }
+
     /// Renders `pose` into the region and scores it.
     fn score_pose(&mut self, obs: &Observation, pose: &Isometry3<f64>) -> f32 {
         score::render_and_score(
@@ -594,18 +612,8 @@ impl<S: Scorer> Rpf<S> {
         let mut refined = self.refine(obs, right, start, self.config.refine_iterations, false);
         let mut score = self.score_refined(obs, &refined);
         let mut iterations = refined.iterations;
-        let ms = &self.config;
-        let qualifies = ms.multistart_deg > 0.0
-            && ms.multistart_starts > 0
-            && ms.multistart_iterations > 0
-            && ms.multistart_every_k > 0
-            && refined.mean_residual_px > ms.multistart_residual_px;
-        let due = qualifies && self.multistart_qualified % u64::from(ms.multistart_every_k) == 0;
-        if qualifies {
-            self.multistart_qualified += 1;
-        }
-        let ms = &self.config;
-        if due {
+        if self.multistart_due(refined.mean_residual_px) {
+            let ms = &self.config;
             let ms_margin = ms.multistart_margin_px.max(0.0);
             let (starts, step, its) = (
                 ms.multistart_starts.min(8),
