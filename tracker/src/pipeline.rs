@@ -334,8 +334,8 @@ pub struct TrackStats {
     /// Candidate centres an initial search ran at (M3D's, the last tracked centre, an RGB
     /// pair's proposals).
     pub init_candidates: u32,
-    /// Candidates whose best pose was invalid, cost more than [`INIT_MAX_COST_FRACTION`] of the
-    /// truncation, or projected too small ([`INIT_MIN_PROJECTED_TRUNCATIONS`]).
+    /// Candidates whose best pose was invalid, cost more than [`INIT_MAX_COST_FRACTION`] (at
+    /// M3D's centre) or [`PROPOSAL_MAX_COST_FRACTION`] of the truncation, or projected too small ([`INIT_MIN_PROJECTED_TRUNCATIONS`]).
     pub init_rejected_fit: u32,
     /// Candidates whose pose fitted the left eye but that the right eye disagreed with
     /// ([`M3D_INIT_MAX_RIGHT_COST_PX`], [`PROPOSAL_MAX_RIGHT_COST_PX`]).
@@ -411,9 +411,22 @@ pub const LOST_AFTER_STEPS: u32 = 25;
 pub const LOST_RESIDUAL_FRACTION: f64 = 0.6;
 /// Fewest observed edge pixels for RPF to run; below, the pose is held (nothing to compare with).
 pub const MIN_OBSERVED_EDGES: usize = 24;
-/// The initial search's best pose is accepted when its cost (−score) is below this share of the
-/// chamfer truncation (good fits measure 0.5–2 px of 8, fits to nothing ≈ 8).
+/// The initial search's best pose at M3D's centre is accepted when its cost (−score) is below this
+/// share of the chamfer truncation (good fits measure 0.5–2 px of 8 on clean frames, fits to
+/// nothing ≈ 8). M3D finds a centre by motion, and in scene c that is often a moving board: at 0.7
+/// a pose on one passed (`no_pose_is_streamed_on_a_moving_occluder`, 18 cm from the cube).
 pub const INIT_MAX_COST_FRACTION: f64 = 0.5;
+/// [`INIT_MAX_COST_FRACTION`] for a start at an RGB pair's stereo proposal and for a
+/// re-detection's candidates, which the right eye vets closely ([`PROPOSAL_MAX_RIGHT_COST_PX`],
+/// [`REDETECT_MAX_RIGHT_COST_PX`]). Scene c's noisy frames (σ 3 %, salt and pepper) fit the cube
+/// at 4–5 px: at 0.5 the tracker stayed lost on seed 206 for 1098 of 2001 steps (365 of 396
+/// candidates fitted poorly), at 0.7 for 618 (200 of 228). On the A/B sets (ADD(S)@0.1d %,
+/// Switch in brackets; 76 sequences of the cube, L-block and wedge in scenes a and b / 80 of
+/// scene c), against 94.96 (119) / 70.12 (1241) at 0.5: 95.73 (114) / 71.95 (1239). With every
+/// candidate at the one fraction (M3D's centre too): 0.6 95.31 / 71.24, 0.7 95.73 / 72.54, 0.8
+/// 95.76 / 71.48, 0.9 95.78 / 71.50, but 0.7 started a track on the board above; with only the
+/// proposals at 0.7, 95.73 / 70.27.
+pub const PROPOSAL_MAX_COST_FRACTION: f64 = 0.7;
 /// The ray search runs when the refined pose's residual exceeds this share of the lost threshold.
 pub const RAY_SEARCH_RESIDUAL_FRACTION: f64 = 0.5;
 /// Fewest event pixels of a window for RPF to run on it; below, the pose is held (predicted).
@@ -966,7 +979,12 @@ impl Tracker {
                             r.score = t.score;
                         }
                     }
-                    if !self.fits_initially(&r) {
+                    let fraction = if proposed {
+                        PROPOSAL_MAX_COST_FRACTION
+                    } else {
+                        INIT_MAX_COST_FRACTION
+                    };
+                    if !self.fits_initially(&r, fraction) {
                         tally(&mut self.stats.init_rejected_fit);
                         continue;
                     }
@@ -1490,7 +1508,7 @@ impl Tracker {
         let mut best: Option<(f64, RpfResult)> = None;
         for &c in candidates {
             let r = self.init.initialise_with_prior(&self.obs, c, None);
-            if !self.fits_initially(&r) {
+            if !self.fits_initially(&r, PROPOSAL_MAX_COST_FRACTION) {
                 continue;
             }
             let pose = self.settled_start(&r.pose, true);
@@ -1530,10 +1548,11 @@ impl Tracker {
     }
 
     /// Whether the initial search's result `r` fits as an initial pose must: valid, costing at
-    /// most [`INIT_MAX_COST_FRACTION`] of the truncation, and wide enough for the chamfer
+    /// most `max_cost_fraction` of the truncation ([`INIT_MAX_COST_FRACTION`] at M3D's centre,
+    /// [`PROPOSAL_MAX_COST_FRACTION`] elsewhere), and wide enough for the chamfer
     /// ([`Tracker::wide_enough_to_initialise`]).
-    fn fits_initially(&self, r: &InitResult) -> bool {
-        let max_cost = INIT_MAX_COST_FRACTION * f64::from(self.config.init.truncation_px);
+    fn fits_initially(&self, r: &InitResult, max_cost_fraction: f64) -> bool {
+        let max_cost = max_cost_fraction * f64::from(self.config.init.truncation_px);
         r.valid && r.score > -max_cost && self.wide_enough_to_initialise(&r.pose.translation.vector)
     }
 
