@@ -335,7 +335,8 @@ pub struct TrackStats {
     /// pair's proposals).
     pub init_candidates: u32,
     /// Candidates whose best pose was invalid, cost more than [`INIT_MAX_COST_FRACTION`] (at
-    /// M3D's centre) or [`PROPOSAL_MAX_COST_FRACTION`] of the truncation, or projected too small ([`INIT_MIN_PROJECTED_TRUNCATIONS`]).
+    /// M3D's centre) or [`PROPOSAL_MAX_COST_FRACTION`] (at a proposal) of the truncation, or
+    /// projected too small ([`INIT_MIN_PROJECTED_TRUNCATIONS`]).
     pub init_rejected_fit: u32,
     /// Candidates whose pose fitted the left eye but that the right eye disagreed with
     /// ([`M3D_INIT_MAX_RIGHT_COST_PX`], [`PROPOSAL_MAX_RIGHT_COST_PX`]).
@@ -411,10 +412,11 @@ pub const LOST_AFTER_STEPS: u32 = 25;
 pub const LOST_RESIDUAL_FRACTION: f64 = 0.6;
 /// Fewest observed edge pixels for RPF to run; below, the pose is held (nothing to compare with).
 pub const MIN_OBSERVED_EDGES: usize = 24;
-/// The initial search's best pose at M3D's centre is accepted when its cost (−score) is below this
-/// share of the chamfer truncation (good fits measure 0.5–2 px of 8 on clean frames, fits to
-/// nothing ≈ 8). M3D finds a centre by motion, and in scene c that is often a moving board: at 0.7
-/// a pose on one passed (`no_pose_is_streamed_on_a_moving_occluder`, 18 cm from the cube).
+/// The initial search's best pose at M3D's centre (or, just after a loss, the last tracked one) is
+/// accepted when its cost (−score) is below this share of the chamfer truncation (good fits
+/// measure 0.5–2 px of 8 on clean frames, fits to nothing ≈ 8). M3D finds a centre by motion, and
+/// in scene c that is often a moving board: at 0.7 a pose on one passed
+/// (`no_pose_is_streamed_on_a_moving_occluder`, 18 cm from the cube).
 pub const INIT_MAX_COST_FRACTION: f64 = 0.5;
 /// [`INIT_MAX_COST_FRACTION`] for a start at an RGB pair's stereo proposal and for a
 /// re-detection's candidates, which the right eye vets closely ([`PROPOSAL_MAX_RIGHT_COST_PX`],
@@ -1548,8 +1550,8 @@ impl Tracker {
     }
 
     /// Whether the initial search's result `r` fits as an initial pose must: valid, costing at
-    /// most `max_cost_fraction` of the truncation ([`INIT_MAX_COST_FRACTION`] at M3D's centre,
-    /// [`PROPOSAL_MAX_COST_FRACTION`] elsewhere), and wide enough for the chamfer
+    /// most `max_cost_fraction` of the truncation ([`INIT_MAX_COST_FRACTION`] or
+    /// [`PROPOSAL_MAX_COST_FRACTION`], by where the search started), and wide enough for the chamfer
     /// ([`Tracker::wide_enough_to_initialise`]).
     fn fits_initially(&self, r: &InitResult, max_cost_fraction: f64) -> bool {
         let max_cost = max_cost_fraction * f64::from(self.config.init.truncation_px);
