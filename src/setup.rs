@@ -111,8 +111,12 @@ pub fn build_tracker(
     mesh: &MeshData,
     symmetry: Symmetry,
 ) -> Result<Tracker, CmdError> {
-    let mesh = Mesh::from_triangles(&mesh.positions, &mesh.triangles, symmetry)
-        .map_err(|e| format!("object model: {e}"))?;
+    let model = Mesh::from_triangles(&mesh.positions, &mesh.triangles, symmetry);
+    let model = match &mesh.face_colors {
+        Some(colours) => model.and_then(|m| m.with_face_colours(colours)),
+        None => model,
+    };
+    let mesh = model.map_err(|e| format!("object model: {e}"))?;
     Ok(Tracker::new(config, calib, &mesh)?)
 }
 

@@ -249,6 +249,26 @@ fn load_mesh_dispatches_by_extension() {
         std::fs::write(&p, bytes).unwrap();
         assert_eq!(load_mesh(&p).unwrap().triangles.len(), 12);
     }
+    // An OBJ file's material library is read from beside it.
+    let coloured = dir.join("coloured.obj");
+    std::fs::write(
+        &coloured,
+        format!(
+            "mtllib coloured.mtl\nusemtl c\n{}",
+            String::from_utf8(obj()).unwrap()
+        ),
+    )
+    .unwrap();
+    assert_eq!(
+        load_mesh(&coloured).unwrap().face_colors,
+        None,
+        "no library yet"
+    );
+    std::fs::write(dir.join("coloured.mtl"), "newmtl c\nKd 0 1 0\n").unwrap();
+    assert_eq!(
+        load_mesh(&coloured).unwrap().face_colors,
+        Some(vec![[0, 255, 0]; 12])
+    );
     assert!(matches!(
         load_mesh(&dir.join("cube.3ds")),
         Err(MeshError::UnknownFormat { .. })

@@ -20,6 +20,7 @@ extern crate alloc;
 pub mod amq;
 pub mod budget;
 pub mod challenge;
+pub mod colour;
 pub mod init;
 pub mod m3d;
 pub mod model;

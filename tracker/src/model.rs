@@ -57,6 +57,13 @@ pub enum ModelError {
     },
     /// Every triangle has zero area.
     Degenerate,
+    /// Face colours were given, but not one per triangle.
+    FaceColourCount {
+        /// Colours given.
+        colours: usize,
+        /// Triangles of the mesh.
+        faces: usize,
+    },
 }
 
 impl fmt::Display for ModelError {
@@ -79,6 +86,9 @@ impl fmt::Display for ModelError {
                 "triangle {face} refers to vertex {index}, but there are only {vertex_count}"
             ),
             Self::Degenerate => f.write_str("every triangle of the mesh has zero area"),
+            Self::FaceColourCount { colours, faces } => {
+                write!(f, "{colours} face colours for {faces} triangles")
+            }
         }
     }
 }
@@ -107,6 +117,8 @@ pub struct Mesh {
     diameter_m: f64,
     radius_m: f64,
     symmetry: Symmetry,
+    /// One sRGB colour per face, when the model has them (see [`crate::colour`]).
+    face_colours: Option<Vec<[u8; 3]>>,
 }
 
 fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
@@ -200,6 +212,7 @@ impl Mesh {
             diameter_m: diameter(positions),
             radius_m,
             symmetry,
+            face_colours: None,
         })
     }
 
@@ -233,6 +246,24 @@ impl Mesh {
             Ok(m) => m,
             Err(_) => unreachable_mesh(),
         }
+    }
+
+    /// The mesh with one sRGB colour per face (in the order of its triangles), which the tracker
+    /// compares with RGB frames ([`crate::colour`]).
+    pub fn with_face_colours(mut self, colours: &[[u8; 3]]) -> Result<Self, ModelError> {
+        if colours.len() != self.faces.len() {
+            return Err(ModelError::FaceColourCount {
+                colours: colours.len(),
+                faces: self.faces.len(),
+            });
+        }
+        self.face_colours = Some(colours.to_vec());
+        Ok(self)
+    }
+
+    /// One sRGB colour per face, when the model has them.
+    pub fn face_colours(&self) -> Option<&[[u8; 3]]> {
+        self.face_colours.as_deref()
     }
 
     /// Vertex positions, object frame, metres.
@@ -311,6 +342,7 @@ fn unreachable_mesh() -> Mesh {
         diameter_m: 0.0,
         radius_m: 0.0,
         symmetry: Symmetry::None,
+        face_colours: None,
     }
 }
 

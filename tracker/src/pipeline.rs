@@ -43,7 +43,10 @@
 //!    object without symmetry, about one of its principal axes ([`crate::challenge`]), is refined
 //!    in the same region and replaces the pose when it scores better by
 //!    [`TrackerConfig::challenge_margin_px`] (for an object without symmetry, only when the same
-//!    turn wins again on the next challenged step, see `Tracker::challenge`);
+//!    turn wins again on the next challenged step, see `Tracker::challenge`); on a step with an RGB
+//!    pair, a model with face colours whose tracked pose's colours disagree with the frame, and
+//!    that no challenger turned, is challenged once more from the grid rotation whose colours
+//!    agree best ([`TrackerConfig::colour_search`], `Tracker::colour_search`, [`crate::colour`]);
 //! 5. the refined rotation goes into the AMQ (turned first with a winning challenger's turn).
 //!
 //! Until the first centre is known the tracker reports `LOST`; the first centre triggers the global
@@ -89,7 +92,9 @@ use posestreamer_hal::{Clock, Event, ImageFrame, PoseFlags, PoseSample, StereoCa
 use crate::amq::{Amq, AmqBlend, AmqError};
 use crate::budget::{Budgets, OverrunCounters, OverrunPolicy, Stage, StepClock, StepTiming};
 use crate::challenge::Challengers;
+use crate::colour::ColourJudge;
 use crate::init::proposal::{ProposalConfig, Proposer, MAX_PROPOSALS};
+use crate::init::templates::line_of_sight;
 use crate::init::{InitConfig, InitResult, Initialiser};
 use crate::m3d::{M3d, M3dConfig, M3dError, M3dOutput, Side};
 use crate::model::Mesh;
@@ -183,6 +188,9 @@ pub struct TrackerConfig {
     /// While searching, an RGB pair proposes initialisation centres by stereo depth alone (see
     /// [`crate::init::proposal`]), tried after M3D's centre.
     pub stereo_proposals: bool,
+    /// For a model with face colours, an RGB pair whose colours disagree with the tracked pose
+    /// searches the rotation by colour (see `Tracker::colour_search` and [`crate::colour`]).
+    pub colour_search: bool,
 }
 
 impl TrackerConfig {
@@ -220,6 +228,18 @@ impl TrackerConfig {
     }
 }
 
+/// Colour mismatch of the tracked pose ([`crate::colour`], 0..=1) above which an RGB pair searches
+/// its rotation by colour (`Tracker::colour_search`). Measured in the tracker on 6 scene c
+/// sequences: at the RGB pairs with a mismatch below 0.3 the track was more than 15° off in 0–12 %
+/// of them, at 0.4–0.5 in 67–100 %. ADD(S)@0.1d on 80 scene c sequences: 71.95 % without the
+/// search, 73.82 % at 0.25, 73.76 % at 0.3 (fewer searches), 71.89 % at 0.4 (with an edge slack of
+/// 1 px in place of the challenge margin, 72.59 % at 0.3).
+pub const COLOUR_SEARCH_ABOVE: f64 = 0.3;
+/// How much lower than the track's a colour search's mismatch must be, both at the grid rotation
+/// it starts from and once refined (0..=1). 80 scene c sequences (with an edge slack of 1 px in
+/// place of the challenge margin): 0.05 71.73 %, 0.1 72.59 %, 0.15 72.18 %.
+pub const COLOUR_SEARCH_MARGIN: f64 = 0.1;
+
 /// The tracker's RPF depth hypotheses per ray search, where the paper draws 64: the search runs
 /// only when a refinement from the prediction fails (in the benchmark, under scene c's
 /// occluders), and the refinement of the best hypothesis decides the outcome, not their density.
@@ -252,6 +272,7 @@ impl Default for TrackerConfig {
             challenge_every_k: 1,
             challenge_margin_px: 0.3,
             stereo_proposals: true,
+            colour_search: true,
         }
     }
 }
@@ -608,6 +629,8 @@ pub struct Tracker {
     lost_steps: u32,
     /// See [`Tracker::track_stats`].
     stats: TrackStats,
+    /// Judges poses by the model's face colours on RGB pairs (`None`: the model has none).
+    colour: Option<ColourJudge>,
 }
 
 impl Tracker {
@@ -686,6 +709,7 @@ impl Tracker {
             stats: TrackStats::default(),
             proposer: Proposer::new(ProposalConfig::default(), calib),
             centre_behind_surface_m: m3d_config.centre_depth_offset_m,
+            colour: ColourJudge::new(mesh, &calib),
         })
     }
 
@@ -935,6 +959,11 @@ impl Tracker {
                     .is_ok();
             }
         }
+        if let Some(judge) = self.colour.as_mut() {
+            // Classified where this step renders (the whole image without a region).
+            let left = input.frames.as_ref().map(|(left, _)| left);
+            judge.observe(left.filter(|_| self.config.colour_search), render_squares);
+        }
         if let Some((left, right)) = &input.frames {
             self.obs.set_region(region);
             have_obs = self
@@ -1121,6 +1150,9 @@ impl Tracker {
                 if modules.rpf && degrade.is_none() && k > 0 && self.steps % u64::from(k) == 0 {
                     if let Some(r) = rpf_out.as_mut().filter(|r| r.valid) {
                         turned = self.challenge(r, have_right);
+                        if turned.is_none() && obs_from_frame {
+                            turned = self.colour_search(r, have_right);
+                        }
                     }
                 }
                 // Depth along the ray from the right eye (the left eye's is biased by inner edges).
@@ -1389,6 +1421,68 @@ impl Tracker {
         } else {
             r.score
         }
+    }
+
+    /// On an RGB pair, a tracked pose whose colours disagree with the frame (mismatch above
+    /// [`COLOUR_SEARCH_ABOVE`], see [`crate::colour`]) is challenged from the initialiser's grid
+    /// rotation (one per symmetry class) whose colours, placed at the track's centre, agree best:
+    /// refined as any challenger, it replaces the pose when its colours still agree better by
+    /// [`COLOUR_SEARCH_MARGIN`] and both eyes judge it better by
+    /// [`TrackerConfig::challenge_margin_px`]. Returns its object-frame turn then.
+    ///
+    /// The edges alone prefer a wrong rotation where the boards hide part of the cube (scene c),
+    /// and the cube's scan proposes the truth there almost never; its colours tell the truth
+    /// apart (in the tracker, on 4 scene c sequences at the RGB pairs where the track was more
+    /// than 20° off: mismatch median 0.45–0.52 for the track, 0.22–0.37 for the truth, truth
+    /// lower in 78–95 % of them). So colour proposes and the edges still judge: letting the
+    /// colours judge too (a score term of 8 px per unit of mismatch) lost 1.4 points on 80 scene c
+    /// sequences, since a render's mismatch is lower the less of it reaches past the outline,
+    /// which a smaller, farther pose does; refined tilts of the track (25° and 40° about eight
+    /// axes across the ray), judged with colour, turned the track away from the truth as often as
+    /// towards it. How the refined pose must fare with the edges (80 scene c sequences): judged up
+    /// to 1 px worse 72.59 %, 0.3 px worse 72.90 %, no worse 73.24 %, better by the challenge
+    /// margin (0.3 px) 73.76 %, by 0.6 px 73.24 %; refining the three best grid rotations instead
+    /// of the best, 72.33 %. The cube, L-block and wedge of scenes a and b (76 sequences) measured
+    /// 95.73 → 95.72 % (Switch 114 → 111).
+    fn colour_search(
+        &mut self,
+        r: &mut RpfResult,
+        have_right: bool,
+    ) -> Option<UnitQuaternion<f64>> {
+        let mismatch = self.colour_mismatch(&r.pose)?;
+        if mismatch <= COLOUR_SEARCH_ABOVE {
+            return None;
+        }
+        let centre = r.pose.translation;
+        let view = line_of_sight(&centre.vector);
+        let mut best: Option<(f64, UnitQuaternion<f64>)> = None;
+        for i in 0..self.init.rotations().len() {
+            let rotation = view * self.init.rotations()[i];
+            let m = self.colour_mismatch(&Isometry3::from_parts(centre, rotation));
+            if let Some(m) = m.filter(|&m| best.map_or(true, |(b, _)| m < b)) {
+                best = Some((m, rotation));
+            }
+        }
+        let agrees_better = |m: f64| m <= mismatch - COLOUR_SEARCH_MARGIN;
+        let (_, rotation) = best.filter(|&(m, _)| agrees_better(m))?;
+        let turn = r.pose.rotation.inverse() * rotation;
+        let (c, judged) = self.judged_challenger(r, &turn, have_right);
+        let wins = c.valid
+            && judged > self.judged_score(r, have_right) + self.config.challenge_margin_px
+            && self.colour_mismatch(&c.pose).is_some_and(agrees_better);
+        if !wins {
+            return None;
+        }
+        let turned = r.pose.rotation.inverse() * c.pose.rotation;
+        *r = c;
+        Some(turned)
+    }
+
+    /// The colour mismatch (0..=1) of `pose` in this step's RGB frame ([`crate::colour`]); `None`
+    /// without colours, a classified frame or enough classified pixels.
+    fn colour_mismatch(&mut self, pose: &Isometry3<f64>) -> Option<f64> {
+        let judge = self.colour.as_mut()?;
+        judge.mismatch(self.rpf.mesh(), pose).map(f64::from)
     }
 
     /// `r` turned by `turn` (object frame) and refined ([`crate::rpf::Rpf::challenge_stereo`]),
@@ -1856,6 +1950,45 @@ mod test {
             pose,
             ..hold(pose.translation.vector, pose.rotation)
         }
+    }
+
+    #[test]
+    fn a_colour_search_turns_back_a_track_whose_colours_disagree() {
+        use crate::colour::test::{coloured_cube, frame_of, meta};
+        let mesh = coloured_cube();
+        let truth = Isometry3::from_parts(
+            Translation3::new(0.01, -0.005, 0.35),
+            UnitQuaternion::from_euler_angles(0.4, -0.5, 0.3),
+        );
+        let pixels = frame_of(&mesh, &truth, 0.8);
+        let frame = ImageFrame::new(meta(posestreamer_hal::PixelFormat::Rgb8), &pixels).unwrap();
+        let mut t = Tracker::new(TrackerConfig::default(), CALIB, &mesh).unwrap();
+        t.obs.set_from_frame(&frame).unwrap();
+        t.colour
+            .as_mut()
+            .unwrap()
+            .observe(Some(&frame), Roi::default());
+        // The track turned 45° about an axis across the ray, refined there: the edges settle it
+        // 52° off (turned by 30°, or about the other axis across the ray, they turn it back).
+        let axis = Vector3::y_axis();
+        let off = UnitQuaternion::from_axis_angle(&axis, 45f64.to_radians()) * truth.rotation;
+        let start = t
+            .refine_only
+            .step_stereo(&t.obs, None, truth.translation.vector, off);
+        let group = crate::symmetry::SymmetryGroup::new(mesh.symmetry());
+        let err_deg = |r: &RpfResult| group.angle(&r.pose.rotation, &truth.rotation).to_degrees();
+        assert!(start.valid && err_deg(&start) > 15.0, "{}", err_deg(&start));
+        let mut r = start;
+        let turned = t.colour_search(&mut r, false);
+        assert!(turned.is_some());
+        assert!(err_deg(&r) < 3.0, "{}° from the truth", err_deg(&r));
+        // The turn is the one from the track to the result.
+        let turn = turned.unwrap();
+        assert!((start.pose.rotation * turn).angle_to(&r.pose.rotation) < 1.0e-9);
+        // A track that agrees with the colours is not searched; nor is any without a frame.
+        assert_eq!(t.colour_search(&mut r.clone(), false), None);
+        t.colour.as_mut().unwrap().observe(None, Roi::default());
+        assert_eq!(t.colour_search(&mut start.clone(), false), None);
     }
 
     #[test]

@@ -13,7 +13,7 @@ mod stl;
 use std::path::{Path, PathBuf};
 
 pub use crate::events::Location;
-pub use obj::parse_obj;
+pub use obj::{parse_obj, parse_obj_with, MaterialLibraries};
 pub use ply::parse_ply;
 pub use stl::parse_stl;
 
@@ -77,6 +77,16 @@ pub enum MeshError {
         /// Where the value is.
         at: Location,
     },
+    /// An OBJ file's material library is malformed.
+    #[error("material library {library}, {at}: {message}")]
+    Material {
+        /// The library's name as the OBJ file's `mtllib` gives it.
+        library: String,
+        /// Where the damage is.
+        at: Location,
+        /// What is wrong.
+        message: String,
+    },
     /// The file has no triangles.
     #[error("{format} mesh has no triangles")]
     Empty {
@@ -102,7 +112,19 @@ pub fn load_mesh(path: &Path) -> Result<MeshData, MeshError> {
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     let parse: fn(&[u8]) -> Result<MeshData, MeshError> = match ext.as_deref() {
-        Some("obj") => parse_obj,
+        Some("obj") => {
+            let bytes = read(path)?;
+            let dir = path.parent().unwrap_or(Path::new(""));
+            // A library is looked for beside the OBJ file, as exporters write it.
+            return parse_obj_with(&bytes, &mut |name| {
+                let lib = dir.join(name);
+                match std::fs::read(&lib) {
+                    Ok(b) => Ok(Some(b)),
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+                    Err(source) => Err(MeshError::Io { path: lib, source }),
+                }
+            });
+        }
         Some("ply") => parse_ply,
         Some("stl") => parse_stl,
         _ => {
@@ -111,11 +133,14 @@ pub fn load_mesh(path: &Path) -> Result<MeshData, MeshError> {
             })
         }
     };
-    let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
+    parse(&read(path)?)
+}
+
+fn read(path: &Path) -> Result<Vec<u8>, MeshError> {
+    std::fs::read(path).map_err(|source| MeshError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
-    parse(&bytes)
+    })
 }
 
 /// Fan-triangulates polygon `poly` (vertex indices) into `out`.

@@ -92,6 +92,8 @@ mod test {
         );
         let mtl = std::fs::read_to_string(dir.join("m.mtl")).unwrap();
         assert!(mtl.starts_with("newmtl c_FF0010\nKd 1 0 0.0627"), "{mtl}");
+        // What is written reads back, colours included.
+        assert_eq!(crate::mesh::load_mesh(&p).unwrap(), mesh);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
