@@ -25,7 +25,8 @@ struct Fixture {
     mesh: Mesh,
 }
 
-/// 2.2 s of scene a (≥ 1000 steps of 2 ms), simulated once for every test of this file.
+/// 2.2 s of scene a (≥ 1000 steps of 2 ms), simulated once for every test of this file; the cube
+/// with its face colours, so that every RGB pair is also judged by colour.
 fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
@@ -34,7 +35,13 @@ fn fixture() -> &'static Fixture {
         let m = rig.model().clone();
         let (frames, l, r, _truth) = rig.split();
         let recording = Recording::record(frames, l, r, |_| {}).unwrap();
-        let mesh = Mesh::from_triangles(&m.positions, &m.triangles, Symmetry::Cube).unwrap();
+        let colours = m
+            .face_colors
+            .as_deref()
+            .expect("the simulated cube has face colours");
+        let mesh = Mesh::from_triangles(&m.positions, &m.triangles, Symmetry::Cube)
+            .and_then(|mesh| mesh.with_face_colours(colours))
+            .unwrap();
         Fixture {
             recording,
             calib,

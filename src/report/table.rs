@@ -382,7 +382,8 @@ pub struct TrackLosses {
 }
 
 /// The track-loss table: searching share, losses by reason, what became of the
-/// initialisation's candidate centres, and the tracks a re-detection replaced.
+/// initialisation's candidate centres, the tracks a re-detection replaced, and the colour
+/// searches and the tracks they turned.
 pub fn track_losses(rows: &[TrackLosses]) -> String {
     let mut s = header(&[
         "Scene",
@@ -396,6 +397,8 @@ pub fn track_losses(rows: &[TrackLosses]) -> String {
         "fitted poorly",
         "rejected by the right eye",
         "re-detections",
+        "colour searches",
+        "colour turns",
     ]);
     for r in rows {
         let st = &r.stats;
@@ -416,6 +419,8 @@ pub fn track_losses(rows: &[TrackLosses]) -> String {
             st.init_rejected_fit.to_string(),
             st.init_rejected_right_eye.to_string(),
             st.redetections.to_string(),
+            st.colour_searches.to_string(),
+            st.colour_turns.to_string(),
         ]));
     }
     s
@@ -474,6 +479,8 @@ mod test {
                 init_rejected_fit: 30,
                 init_rejected_right_eye: 5,
                 redetections: 2,
+                colour_searches: 6,
+                colour_turns: 1,
             },
         }];
         let t = track_losses(&rows);
@@ -481,7 +488,7 @@ mod test {
         assert_eq!(lines.len(), 3);
         assert_eq!(
             lines[2],
-            "| c | 12.5 | 4 | 3 | 1 | 0 | 4 | 40 | 30 | 5 | 2 |"
+            "| c | 12.5 | 4 | 3 | 1 | 0 | 4 | 40 | 30 | 5 | 2 | 6 | 1 |"
         );
     }
 

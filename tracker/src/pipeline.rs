@@ -364,6 +364,11 @@ pub struct TrackStats {
     pub init_rejected_right_eye: u32,
     /// Tracks replaced by a pose a re-detection found ([`REDETECT_RESIDUAL_FRACTION`]).
     pub redetections: u32,
+    /// RGB pairs on which the tracked pose's colours disagreed with the frame enough to search its
+    /// rotation by colour ([`COLOUR_SEARCH_ABOVE`]).
+    pub colour_searches: u32,
+    /// Tracks a colour search turned.
+    pub colour_turns: u32,
 }
 
 impl TrackStats {
@@ -397,6 +402,8 @@ impl core::ops::Add for TrackStats {
                 .init_rejected_right_eye
                 .saturating_add(other.init_rejected_right_eye),
             redetections: self.redetections.saturating_add(other.redetections),
+            colour_searches: self.colour_searches.saturating_add(other.colour_searches),
+            colour_turns: self.colour_turns.saturating_add(other.colour_turns),
         }
     }
 }
@@ -409,12 +416,13 @@ impl core::iter::Sum for TrackStats {
 
 impl core::fmt::Display for TrackStats {
     /// One line for a run's summary: losses by reason, then the initialisation's candidates, then
-    /// the re-detections.
+    /// the re-detections and colour searches.
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         write!(
             f,
             "losses: {} (jump {}, unexplained {}, implausible {}); initialisation candidates: \
-             {} tried, {} fitted poorly, {} rejected by the right eye; re-detections: {}",
+             {} tried, {} fitted poorly, {} rejected by the right eye; re-detections: {}; \
+             colour searches: {} ({} turned the track)",
             self.losses(),
             self.lost_jump,
             self.lost_unexplained,
@@ -422,7 +430,9 @@ impl core::fmt::Display for TrackStats {
             self.init_candidates,
             self.init_rejected_fit,
             self.init_rejected_right_eye,
-            self.redetections
+            self.redetections,
+            self.colour_searches,
+            self.colour_turns
         )
     }
 }
@@ -1453,6 +1463,7 @@ impl Tracker {
         if mismatch <= COLOUR_SEARCH_ABOVE {
             return None;
         }
+        tally(&mut self.stats.colour_searches);
         let centre = r.pose.translation;
         let view = line_of_sight(&centre.vector);
         let mut best: Option<(f64, UnitQuaternion<f64>)> = None;
@@ -1473,6 +1484,7 @@ impl Tracker {
         if !wins {
             return None;
         }
+        tally(&mut self.stats.colour_turns);
         let turned = r.pose.rotation.inverse() * c.pose.rotation;
         *r = c;
         Some(turned)
@@ -1981,6 +1993,7 @@ mod test {
         let mut r = start;
         let turned = t.colour_search(&mut r, false);
         assert!(turned.is_some());
+        assert_eq!((t.stats.colour_searches, t.stats.colour_turns), (1, 1));
         assert!(err_deg(&r) < 3.0, "{}° from the truth", err_deg(&r));
         // The turn is the one from the track to the result.
         let turn = turned.unwrap();
@@ -2332,6 +2345,8 @@ mod test {
             init_rejected_fit: 5,
             init_rejected_right_eye: 6,
             redetections: 7,
+            colour_searches: 8,
+            colour_turns: 9,
         };
         let two: TrackStats = [one, one].into_iter().sum();
         assert_eq!(
@@ -2344,6 +2359,8 @@ mod test {
                 init_rejected_fit: 10,
                 init_rejected_right_eye: 12,
                 redetections: 14,
+                colour_searches: 16,
+                colour_turns: 18,
             }
         );
         assert_eq!(two.losses(), 12);

@@ -176,14 +176,23 @@ fn parse_mtl(
                     return Err(error(n, "Kd before any newmtl".into()));
                 };
                 let vals: Vec<&str> = tok.collect();
-                if vals.len() != 3 {
-                    return Err(error(
-                        n,
-                        format!("Kd needs r g b, got {} values", vals.len()),
-                    ));
+                // `Kd spectral file` and `Kd xyz x y z` give no sRGB colour: that material has none.
+                if matches!(vals.first(), Some(&"spectral") | Some(&"xyz")) {
+                    continue;
                 }
+                // `Kd r` alone is a grey (the format's rule: g and b default to r).
+                let rgb = match vals[..] {
+                    [r] => [r, r, r],
+                    [r, g, b] => [r, g, b],
+                    _ => {
+                        return Err(error(
+                            n,
+                            format!("Kd needs r [g b], got {} values", vals.len()),
+                        ))
+                    }
+                };
                 let mut c = [0u8; 3];
-                for (k, s) in vals.iter().enumerate() {
+                for (k, s) in rgb.iter().enumerate() {
                     match s.parse::<f32>() {
                         Ok(v) if (0.0..=1.0).contains(&v) => c[k] = colour_byte(f64::from(v), true),
                         _ => {
@@ -241,6 +250,13 @@ mod test {
         );
         // Without its library, or with a face of a material it lacks, the mesh is uncoloured.
         assert_eq!(parse_obj(TWO_MATERIALS).unwrap().face_colors, None);
+        // `Kd r` is a grey; a spectral or CIE XYZ colour gives the material none.
+        let grey = b"newmtl red\nKd 0.5\nnewmtl blue\nKd 0 0 1\n";
+        let m = parse_obj_with(TWO_MATERIALS, &mut library(grey)).unwrap();
+        assert_eq!(m.face_colors.unwrap()[0], [128, 128, 128]);
+        let xyz = b"newmtl red\nKd xyz 0.4 0.2 0.1\nnewmtl blue\nKd 0 0 1\n";
+        let m = parse_obj_with(TWO_MATERIALS, &mut library(xyz)).unwrap();
+        assert_eq!(m.face_colors, None);
         let only_red = b"newmtl red\nKd 1 0 0\n";
         let m = parse_obj_with(TWO_MATERIALS, &mut library(only_red)).unwrap();
         assert_eq!(m.face_colors, None);
@@ -250,7 +266,10 @@ mod test {
     #[test]
     fn a_malformed_material_library_names_itself_and_the_line() {
         for (mtl, says) in [
-            (&b"newmtl red\nKd 1 0\n"[..], "Kd needs r g b"),
+            (
+                &b"newmtl red\nKd 1 0\n"[..],
+                "Kd needs r [g b], got 2 values",
+            ),
             (b"newmtl red\nKd 1 0 2\n", "\"2\" is not a number in 0..=1"),
             (b"newmtl red\nKd 1 0 nan\n", "\"nan\""),
             (b"Kd 1 0 0\n", "before any newmtl"),
