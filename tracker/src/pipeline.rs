@@ -229,7 +229,7 @@ impl TrackerConfig {
 }
 
 /// Colour mismatch of the tracked pose ([`crate::colour`], 0..=1) above which an RGB pair searches
-/// its rotation by colour (`Tracker::colour_search`). Measured in the tracker on 6 scene c
+/// its rotation by colour (`Tracker::colour_search`). Measured in the tracker on 3 scene c
 /// sequences: at the RGB pairs with a mismatch below 0.3 the track was more than 15° off in 0–12 %
 /// of them, at 0.4–0.5 in 67–100 %. ADD(S)@0.1d on 80 scene c sequences: 71.95 % without the
 /// search, 73.82 % at 0.25, 73.76 % at 0.3 (fewer searches), 71.89 % at 0.4 (with an edge slack of
