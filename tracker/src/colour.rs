@@ -21,12 +21,10 @@ use posestreamer_hal::{ImageFrame, PixelFormat, StereoCalib};
 
 use crate::model::Mesh;
 use crate::raster::{Camera, Passes, Rasterizer, RenderTarget, Roi};
-use crate::symmetry::SymmetryGroup;
+use crate::symmetry::{SymmetryGroup, CUBE_ROTATION_COUNT};
 
 /// Most distinct face colours a model's palette may hold; a model with more is not judged by colour.
 pub const MAX_PALETTE: usize = 8;
-/// Most symmetries whose colour permutations are kept (the cube's 24).
-const MAX_SYMMETRIES: usize = 24;
 /// Class of a pixel too dark to classify, or outside the classified region.
 const UNKNOWN: u8 = u8::MAX;
 /// Below this sum of the three sRGB channels (of 765) a pixel has no reliable chromaticity: the
@@ -44,7 +42,7 @@ pub struct ColourModel {
     face_entry: Vec<u8>,
     /// For each symmetry the colouring respects: the entry seen at a face of entry `e` when the
     /// object is turned by it (identity first).
-    permutations: heapless::Vec<[u8; MAX_PALETTE], MAX_SYMMETRIES>,
+    permutations: heapless::Vec<[u8; MAX_PALETTE], CUBE_ROTATION_COUNT>,
 }
 
 impl ColourModel {
@@ -123,7 +121,7 @@ fn symmetry_permutations(
     mesh: &Mesh,
     face_entry: &[u8],
     entries: usize,
-) -> heapless::Vec<[u8; MAX_PALETTE], MAX_SYMMETRIES> {
+) -> heapless::Vec<[u8; MAX_PALETTE], CUBE_ROTATION_COUNT> {
     let normals = mesh.normals();
     let group = SymmetryGroup::new(mesh.symmetry());
     let mut out = heapless::Vec::new();
