@@ -64,10 +64,11 @@ fn config() -> TrackerConfig {
 /// DESIGN.md §6's memory bound of the core.
 const CORE_MAX_BYTES: u64 = 16 * 1024 * 1024;
 
-/// The core on the default rig (346×260): the heap the tracker holds after construction, plus
-/// the tracker itself, within [`CORE_MAX_BYTES`]. `bench` reports the figure (and 640×480's).
+/// The core on the default rig (346×260) and on 640×480 cameras of the same field of view (as
+/// `bench` runs them): the heap the tracker holds after construction, plus the tracker itself,
+/// within [`CORE_MAX_BYTES`]. `bench` reports both figures.
 #[test]
-fn the_core_fits_in_16_mib_on_the_default_rig() {
+fn the_core_fits_in_16_mib_at_346x260_and_640x480() {
     let f = fixture();
     // The counter measures: a vector holds its bytes until it is dropped.
     let (v, used) = heap::measure(|| vec![0u8; 1000]);
@@ -76,22 +77,30 @@ fn the_core_fits_in_16_mib_on_the_default_rig() {
         heap::measure(|| drop(v)).1.map(|u| u.net_bytes),
         Some(-1000)
     );
-    let (tracker, used) = heap::measure(|| Tracker::new(config(), f.calib, &f.mesh).unwrap());
-    let held = used.unwrap().net_bytes;
-    let core = held as u64 + std::mem::size_of_val(&tracker) as u64;
-    println!(
-        "core {:.2} MiB at {}x{}",
-        core as f64 / (1024.0 * 1024.0),
-        f.calib.width,
-        f.calib.height
-    );
-    // It holds at least both eyes' distance transforms (f32 per pixel): the count is the buffers'.
-    let pixels = u64::from(f.calib.width) * u64::from(f.calib.height);
-    assert!(held as u64 >= 2 * 4 * pixels, "{held} bytes held");
-    assert!(
-        core <= CORE_MAX_BYTES,
-        "core {core} bytes > {CORE_MAX_BYTES}"
-    );
+    let vga = StereoCalib {
+        width: 640,
+        height: 480,
+        fx: 555.0,
+        fy: 555.0,
+        cx: 319.5,
+        cy: 239.5,
+        baseline_m: f.calib.baseline_m,
+    };
+    for calib in [f.calib, vga] {
+        let (tracker, used) = heap::measure(|| Tracker::new(config(), calib, &f.mesh).unwrap());
+        let held = used.unwrap().net_bytes;
+        let core = held as u64 + std::mem::size_of_val(&tracker) as u64;
+        let size = format!("{}x{}", calib.width, calib.height);
+        println!("core {:.2} MiB at {size}", core as f64 / (1024.0 * 1024.0));
+        // It holds at least both eyes' distance transforms (f32 per pixel): the count is the
+        // buffers'.
+        let pixels = u64::from(calib.width) * u64::from(calib.height);
+        assert!(held as u64 >= 2 * 4 * pixels, "{held} bytes held at {size}");
+        assert!(
+            core <= CORE_MAX_BYTES,
+            "core {core} bytes > {CORE_MAX_BYTES} at {size}"
+        );
+    }
 }
 
 /// Runs the tracker over the fixture; returns every sample and the allocations counted during steps.

@@ -277,9 +277,15 @@ impl ColourObservation {
     }
 }
 
-/// Image pixels per render pixel of a colour verdict: a 2 × 2 block is one sample (a cube 80 px
-/// across still gives about 1600).
+/// Image pixels per render pixel of a colour verdict in an image whose shorter side is at most
+/// [`RENDER_SCALE_SIDE_PX`]: a 2 × 2 block is one sample (a cube 80 px across still gives about
+/// 1600).
 const RENDER_SCALE: u32 = 2;
+/// A larger image renders its verdicts at [`RENDER_SCALE`] times its shorter side in these,
+/// rounded up (2 × 2 blocks at 346 × 260, 4 × 4 at 640 × 480): its objects project larger by about
+/// as much, so a verdict keeps about as many samples and costs as little, and its buffer stays as
+/// small (0.13 MiB at 640 × 480 instead of 0.52).
+const RENDER_SCALE_SIDE_PX: u32 = 320;
 /// Pixels added to a pose's projected diameter for the square its verdict renders in.
 const RENDER_MARGIN_PX: f64 = 6.0;
 
@@ -299,11 +305,17 @@ impl ColourJudge {
     /// usable colours ([`ColourModel::new`]).
     pub fn new(mesh: &Mesh, calib: &StereoCalib) -> Option<Self> {
         let model = ColourModel::new(mesh)?;
+        let side = calib.width.min(calib.height);
         Some(Self {
             model,
             obs: ColourObservation::new(calib.width, calib.height),
             raster: Rasterizer::new(mesh, 0),
-            target: RenderTarget::with_scale(calib.width, calib.height, RENDER_SCALE),
+            // A verdict's square is at most the image's shorter side.
+            target: RenderTarget::with_scale(
+                side,
+                side,
+                RENDER_SCALE * side.div_ceil(RENDER_SCALE_SIDE_PX).max(1),
+            ),
             camera: Camera::from_calib(calib),
             radius_m: mesh.radius_m(),
         })

@@ -678,7 +678,9 @@ impl Tracker {
         );
         let init = Initialiser::new(config.init, calib, mesh);
         let mut obs = Observation::new(calib.width, calib.height);
-        let mut obs_right = Observation::distance_only(calib.width, calib.height);
+        // The right eye's observation is updated after the left one's, never at once: it borrows
+        // the left one's scratch (8 bytes a pixel: 2.3 MiB at 640 × 480).
+        let mut obs_right = Observation::distance_only_sharing_scratch(calib.width, calib.height);
         let cap_px = config.observation_reach_px() + REGION_MARGIN_PX as f32;
         obs.set_distance_cap(cap_px);
         obs_right.set_distance_cap(cap_px);
@@ -717,7 +719,12 @@ impl Tracker {
             redetect_wait: 0,
             lost_steps: 0,
             stats: TrackStats::default(),
-            proposer: Proposer::new(ProposalConfig::default(), calib),
+            // The proposals match the frames' first pyramid level (see `Tracker::step`).
+            proposer: Proposer::new(
+                ProposalConfig::default(),
+                calib,
+                1 << u32::from(config.m3d.pyramid_levels > 1),
+            ),
             centre_behind_surface_m: m3d_config.centre_depth_offset_m,
             colour: ColourJudge::new(mesh, &calib),
         })
@@ -838,6 +845,7 @@ impl Tracker {
             if (searching || redetect) && frames_loaded && self.config.stereo_proposals {
                 sc.begin();
                 let (left, right) = self.m3d.frame_pyramids();
+                // The first level (a quarter of the blocks) when there is one: `Proposer::new`'s.
                 let level = usize::from(left.len() > 1);
                 let n = self.proposer.propose(
                     &left.level(level),
@@ -957,15 +965,18 @@ impl Tracker {
                 let view = self.m3d.event_frame(Side::Right);
                 have_right = self
                     .obs_right
-                    .set_from_time_surface(
-                        view.time_surface,
-                        w,
-                        h,
-                        input.t_us,
-                        look_back_us,
-                        // Only the depth search reads it, through the region's distance transform.
-                        EdgeExtent::Region,
-                    )
+                    .with_scratch_of(&mut self.obs, |right| {
+                        right.set_from_time_surface(
+                            view.time_surface,
+                            w,
+                            h,
+                            input.t_us,
+                            look_back_us,
+                            // Only the depth search reads it, through the region's distance
+                            // transform.
+                            EdgeExtent::Region,
+                        )
+                    })
                     .is_ok();
             }
         }
@@ -983,7 +994,10 @@ impl Tracker {
             obs_from_frame = have_obs;
             if modules.stereo_depth {
                 self.obs_right.set_region(right_region);
-                have_right = self.obs_right.set_from_frame(right).is_ok();
+                have_right = self
+                    .obs_right
+                    .with_scratch_of(&mut self.obs, |obs| obs.set_from_frame(right))
+                    .is_ok();
             }
         }
         sc.end(Stage::Events);

@@ -63,6 +63,8 @@ impl Default for ProposalConfig {
 pub struct Proposer {
     config: ProposalConfig,
     calib: StereoCalib,
+    /// The finest level's scale the buffers hold one point per block of.
+    finest_scale: u32,
     /// The matched blocks as points, left camera frame, metres.
     points: Vec<Vector3<f64>>,
     /// Per point: its support (see the module docs).
@@ -74,14 +76,18 @@ pub struct Proposer {
 }
 
 impl Proposer {
-    /// Buffers for the blocks of a `calib.width × calib.height` image (at most one point per block
-    /// of the finest level).
-    pub fn new(config: ProposalConfig, calib: StereoCalib) -> Self {
+    /// Buffers for the blocks of a `calib.width × calib.height` image's pyramid level at
+    /// `finest_scale` (image pixels per level pixel: 1 = full resolution, 2 = the first level, ...;
+    /// at most one point per block): [`Proposer::propose`] takes that level or coarser ones.
+    pub fn new(config: ProposalConfig, calib: StereoCalib, finest_scale: u32) -> Self {
         let block = config.block.max(2);
-        let n = (calib.width as usize).div_ceil(block) * (calib.height as usize).div_ceil(block);
+        let finest_scale = finest_scale.max(1);
+        let level_blocks = |side: u32| (side.div_ceil(finest_scale) as usize).div_ceil(block);
+        let n = level_blocks(calib.width) * level_blocks(calib.height);
         Self {
             config: ProposalConfig { block, ..config },
             calib,
+            finest_scale,
             points: Vec::with_capacity(n),
             support: Vec::with_capacity(n),
             taken: Vec::with_capacity(n),
@@ -98,7 +104,8 @@ impl Proposer {
     /// distance of its surface from its centre) between `depth_m.0` and `depth_m.1`, from a left /
     /// right pair of one rectified level whose pixels are `scale` image pixels wide (1 = full
     /// resolution, 2 = the first pyramid level, ...). `behind_surface_m`: how far the centre lies
-    /// behind the visible surface, metres. Returns how many were written to `out`.
+    /// behind the visible surface, metres. Returns how many were written to `out`: none for a
+    /// level finer than [`Proposer::new`]'s, or a pair of two sizes.
     #[allow(clippy::too_many_arguments)]
     pub fn propose(
         &mut self,
@@ -111,7 +118,11 @@ impl Proposer {
         out: &mut [Vector3<f64>; MAX_PROPOSALS],
     ) -> usize {
         self.points.clear();
-        if left.width != right.width || left.height != right.height || radius_m <= 0.0 {
+        if left.width != right.width
+            || left.height != right.height
+            || radius_m <= 0.0
+            || scale.max(1) < self.finest_scale
+        {
             return 0;
         }
         self.match_blocks(left, right, f64::from(scale.max(1)), depth_m);
@@ -255,6 +266,10 @@ impl Proposer {
                 // scale·i .. scale·(i + 1), so its centre is at scale·(i + ½) − ½.
                 let u = scale * (x0 as f64 + 0.5 * b as f64) - 0.5;
                 let v = scale * (y0 as f64 + 0.5 * b as f64) - 0.5;
+                if self.points.len() == self.points.capacity() {
+                    // A level larger than its scale says: the buffers never grow.
+                    return;
+                }
                 self.points.push(Vector3::new(
                     (u - c.cx) * z / c.fx,
                     (v - c.cy) * z / c.fy,
@@ -375,7 +390,8 @@ mod test {
             height: h,
             data,
         };
-        let mut p = Proposer::new(ProposalConfig::default(), CALIB);
+        // Sized for the level matched, as the tracker sizes it.
+        let mut p = Proposer::new(ProposalConfig::default(), CALIB, scale);
         let mut out = [Vector3::zeros(); MAX_PROPOSALS];
         let n = p.propose(
             &view(left),
@@ -410,6 +426,25 @@ mod test {
                 e
             );
         }
+        // Buffers sized for the first level hold a quarter of the full resolution's blocks: that
+        // level is refused rather than matched in part (or by growing them).
+        let mut p = Proposer::new(ProposalConfig::default(), CALIB, 2);
+        let full = |data| GrayView {
+            width: CALIB.width as usize,
+            height: CALIB.height as usize,
+            data,
+        };
+        let mut out = [Vector3::zeros(); MAX_PROPOSALS];
+        let n = p.propose(
+            &full(&left),
+            &full(&right),
+            1,
+            RADIUS_M,
+            (0.1, 5.0),
+            0.0,
+            &mut out,
+        );
+        assert_eq!((n, p.points().len()), (0, 0));
     }
 
     #[test]
@@ -448,7 +483,7 @@ mod test {
             height: h,
             data: &grey,
         };
-        let mut p = Proposer::new(ProposalConfig::default(), CALIB);
+        let mut p = Proposer::new(ProposalConfig::default(), CALIB, 1);
         let mut out = [Vector3::zeros(); MAX_PROPOSALS];
         let n = p.propose(&view, &view, 1, RADIUS_M, (0.1, 5.0), 0.0, &mut out);
         assert_eq!((n, p.points().len()), (0, 0));

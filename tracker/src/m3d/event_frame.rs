@@ -1,4 +1,5 @@
-//! Event windows to event frames: a signed-count frame, a time surface and the 8-bit image LK tracks.
+//! Event windows to event frames: a time surface and the trace whose saturation is the 8-bit image
+//! LK tracks.
 //!
 //! The tracking image is a *leaky* unsigned event count: every window the previous trace is halved
 //! ([`TRACE_DECAY_SHIFT`]) and each new event adds the 3×3 binomial kernel `[1 2 1; 2 4 2; 1 2 1]`
@@ -12,9 +13,10 @@
 //! Polarity is dropped because it flips with the edge's direction of contrast, which would split one
 //! edge into two of opposite sign. Per window the per-pixel work is one shift and one clamp (both
 //! vectorised); the rest is proportional to the events. The time surface (last event time per pixel)
-//! and the signed counts of the window are kept for the Ray Pose Filter.
+//! is kept for the Ray Pose Filter. The image is made where it is read, in the pyramid's base
+//! ([`super::image::Pyramid::build_sparse_saturating`]): a frame holds 6 bytes a pixel.
 
-use super::image::{nonzero_span, Span};
+use super::image::Span;
 use crate::time_surface::{TimeSurface, TimeSurfaceBuf};
 use alloc::vec;
 use alloc::vec::Vec;
@@ -26,7 +28,7 @@ pub const SPLAT_GAIN: u16 = 8;
 pub const TRACE_DECAY_SHIFT: u32 = 1;
 /// Background-activity filter: an event enters the tracking image only when one of its 8 neighbours
 /// fired within this many µs before it (edges fire in neighbouring pixels together; sensor noise is
-/// isolated). The counts and the time surface keep every event.
+/// isolated). The time surface keeps every event.
 pub const SUPPORT_WINDOW_US: u64 = 5000;
 /// Mean age of the tracking image's content behind the window's end, in windows: half a window for
 /// events spread over the window plus `a / (1 − a)` = 1 for the decay a = ½.
@@ -37,17 +39,16 @@ pub const TRACE_LAG_WINDOWS: f32 = 1.5;
 pub struct EventFrame {
     width: usize,
     height: usize,
-    counts: Vec<i16>,
     surface: TimeSurfaceBuf,
     trace: Vec<u16>,
-    image: Vec<u8>,
-    /// Per row, the columns outside of which `trace` and `image` are 0.
+    /// Per row, the columns outside of which `trace` is 0.
     spans: Vec<Span>,
     sites: Vec<u32>,
-    /// Pixels whose count this window changed (the only non-zero ones), to clear the next window.
+    /// Pixels this window's events fell on (repeats kept): the pixels later than the earlier
+    /// windows on the time surface.
     touched: Vec<u32>,
-    /// Some changed pixel did not fit in `touched` (only when [`EventFrame::accumulate`] is given a
-    /// larger cap than [`EventFrame::new`]): clear every count.
+    /// Some event pixel did not fit in `touched` (only when [`EventFrame::accumulate`] is given a
+    /// larger cap than [`EventFrame::new`]): the view has no `recent` list.
     touched_all: bool,
     /// Latest event time of the windows before this one, µs (0 = none): no pixel outside
     /// `touched` holds a later time.
@@ -67,12 +68,10 @@ pub struct EventFrameView<'a> {
     pub width: usize,
     /// Height, pixels.
     pub height: usize,
-    /// Signed event count of the window per pixel (ON − OFF), row-major `width × height`.
-    pub counts: &'a [i16],
     /// Time surface: time of each pixel's latest event, row-major.
     pub time_surface: TimeSurface<'a>,
-    /// The 8-bit tracking image (splatted unsigned count), row-major.
-    pub image: &'a [u8],
+    /// The leaky splatted event count, row-major; the 8-bit tracking image is it saturated at 255.
+    pub trace: &'a [u16],
     /// This window's event pixels (row-major indices, repeats kept); `None` when some did not fit
     /// the list.
     pub recent: Option<&'a [u32]>,
@@ -97,10 +96,8 @@ impl EventFrame {
         Self {
             width,
             height,
-            counts: vec![0; n],
             surface: TimeSurfaceBuf::new(n),
             trace: vec![0; n],
-            image: vec![0; n],
             spans: vec![[0, 0]; height],
             sites: Vec::with_capacity(max_events),
             touched: Vec::with_capacity(max_events.max(1)),
@@ -118,15 +115,7 @@ impl EventFrame {
     /// deterministically and evenly spread over the window (event `⌊k·n/max⌋` for k = 0..max). Events
     /// outside the sensor are skipped. The time surface keeps earlier windows' times.
     pub fn accumulate(&mut self, events: &[Event], max_events: usize, t_us: u64) {
-        // Only the last window's pixels have non-zero counts, and the trace and image are 0 outside
-        // the row spans: the per-pixel work is done there only.
-        if self.touched_all {
-            self.counts.fill(0);
-        } else {
-            for &i in &self.touched {
-                self.counts[i as usize] = 0;
-            }
-        }
+        // The trace is 0 outside the row spans: the per-pixel work is done there only.
         self.touched.clear();
         self.touched_all = false;
         self.older_max_t_us = self.older_max_t_us.max(self.max_t_us);
@@ -160,7 +149,6 @@ impl EventFrame {
             }
             self.used += 1;
             let i = y * self.width + x;
-            self.counts[i] = self.counts[i].saturating_add(i16::from(e.polarity.sign()));
             if self.touched.len() < self.touched.capacity() {
                 self.touched.push(i as u32);
             } else {
@@ -181,12 +169,12 @@ impl EventFrame {
         }
         for (y, s) in self.spans.iter_mut().enumerate() {
             let (a, b) = (y * w + s[0], y * w + s[1]);
-            let img = &mut self.image[a..b];
-            for (o, &v) in img.iter_mut().zip(&self.trace[a..b]) {
-                *o = v.min(255) as u8;
-            }
-            // The trace is 0 exactly where the image is: shrink the span to it.
-            let t = nonzero_span(img);
+            // Shrink the span to the trace's non-zero pixels (the decay zeroes some).
+            let row = &self.trace[a..b];
+            let t = match row.iter().position(|&v| v != 0) {
+                Some(lo) => [lo, row.iter().rposition(|&v| v != 0).map_or(lo, |i| i) + 1],
+                None => [0, 0],
+            };
             *s = if t[0] < t[1] {
                 [s[0] + t[0], s[0] + t[1]]
             } else {
@@ -277,9 +265,8 @@ impl EventFrame {
         EventFrameView {
             width: self.width,
             height: self.height,
-            counts: &self.counts,
             time_surface: self.surface.view(),
-            image: &self.image,
+            trace: &self.trace,
             recent: (!self.touched_all).then_some(&self.touched[..]),
             older_max_t_us: self.older_max_t_us,
             t_us: self.t_us,
@@ -294,13 +281,13 @@ impl EventFrame {
         &self.sites
     }
 
-    /// The 8-bit tracking image, row-major.
-    pub fn image(&self) -> &[u8] {
-        &self.image
+    /// The leaky splatted event count, row-major (see the module's doc).
+    pub fn trace(&self) -> &[u16] {
+        &self.trace
     }
 
-    /// Per row of the tracking image, the columns outside of which it is 0 (see [`Span`]).
-    pub fn image_spans(&self) -> &[Span] {
+    /// Per row of the trace, the columns outside of which it is 0 (see [`Span`]).
+    pub fn spans(&self) -> &[Span] {
         &self.spans
     }
 }
@@ -320,7 +307,7 @@ mod test {
     }
 
     #[test]
-    fn counts_signs_time_surface_and_splat() {
+    fn time_surface_and_splat() {
         let mut f = EventFrame::new(8, 6, 100);
         f.accumulate(
             &[
@@ -334,22 +321,18 @@ mod test {
             10,
         );
         let v = f.view();
-        assert_eq!(v.counts[3 * 8 + 2], 0);
-        assert_eq!(v.counts[3 * 8 + 3], 1);
-        assert_eq!(v.counts[0], -1);
         assert_eq!(v.time_surface.time_us(3 * 8 + 2), Some(7));
         assert_eq!(v.time_surface.time_us(0), Some(8));
         // The first event and the lone one at (0, 0) have no recent neighbour: not in the image.
         assert_eq!((v.used, v.dropped, v.isolated), (4, 1, 2));
         assert_eq!(f.sites(), &[27, 26]);
-        assert_eq!(v.image[3 * 8 + 2], (6 * SPLAT_GAIN) as u8);
-        assert_eq!(v.image[3 * 8 + 3], (6 * SPLAT_GAIN) as u8);
-        assert_eq!(v.image[2 * 8 + 2], (3 * SPLAT_GAIN) as u8);
-        assert_eq!(v.image[0], 0);
-        // A new window clears the counts, halves the trace and keeps the time surface.
+        assert_eq!(v.trace[3 * 8 + 2], 6 * SPLAT_GAIN);
+        assert_eq!(v.trace[3 * 8 + 3], 6 * SPLAT_GAIN);
+        assert_eq!(v.trace[2 * 8 + 2], 3 * SPLAT_GAIN);
+        assert_eq!(v.trace[0], 0);
+        // A new window halves the trace and keeps the time surface.
         f.accumulate(&[], 100, 20);
-        assert_eq!(f.view().counts[3 * 8 + 3], 0);
-        assert_eq!(f.view().image[3 * 8 + 2], (3 * SPLAT_GAIN) as u8);
+        assert_eq!(f.view().trace[3 * 8 + 2], 3 * SPLAT_GAIN);
         assert_eq!(f.view().time_surface.time_us(3 * 8 + 2), Some(7));
     }
 
@@ -363,8 +346,8 @@ mod test {
     }
 
     /// Clusters of events that move, pause and vanish over many windows from `t0` µs on, on a
-    /// frame whose cap is sometimes exceeded by the caller's: counts, image and time surface
-    /// equal a whole-image recomputation, and the image is 0 outside its spans.
+    /// frame whose cap is sometimes exceeded by the caller's: trace and time surface equal a
+    /// whole-image recomputation, and the trace is 0 outside its spans.
     fn bookkeeping_from(t0: u64) {
         let (w, h) = (41usize, 23usize);
         let mut f = EventFrame::new(w, h, 60);
@@ -392,7 +375,6 @@ mod test {
             let cap = if k % 5 == 4 { 80 } else { 60 };
             f.accumulate(&events, cap, t_end);
             // The definition, over the whole image.
-            let mut counts = vec![0i16; w * h];
             for v in &mut trace {
                 *v >>= TRACE_DECAY_SHIFT;
             }
@@ -403,7 +385,6 @@ mod test {
                 if x >= w || y >= h {
                     continue;
                 }
-                counts[y * w + x] = counts[y * w + x].saturating_add(i16::from(e.polarity.sign()));
                 let mut support = false;
                 for yy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
                     for xx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
@@ -426,10 +407,8 @@ mod test {
                     }
                 }
             }
-            let image: Vec<u8> = trace.iter().map(|&v| v.min(255) as u8).collect();
             let v = f.view();
-            assert_eq!(v.counts, &counts[..], "window {k}");
-            assert_eq!(v.image, &image[..], "window {k}");
+            assert_eq!(v.trace, &trace[..], "window {k}");
             let times: Vec<u64> = (0..w * h)
                 .map(|i| v.time_surface.time_us(i).unwrap_or(0))
                 .collect();
@@ -442,8 +421,8 @@ mod test {
                     assert!(t <= older_max || recent.contains(&(i as u32)), "window {k}");
                 }
             }
-            for (y, sp) in f.image_spans().iter().enumerate() {
-                let row = &image[y * w..(y + 1) * w];
+            for (y, sp) in f.spans().iter().enumerate() {
+                let row = &trace[y * w..(y + 1) * w];
                 assert!(row
                     .iter()
                     .enumerate()
@@ -461,9 +440,10 @@ mod test {
         let v = f.view();
         assert_eq!((v.used, v.dropped), (100, 900));
         // Indices 0, 10, 20, ... : x = 0, 2, 4, 6 repeating, the last one is event 990.
-        assert_eq!(v.counts.iter().map(|&c| i32::from(c)).sum::<i32>(), 100);
-        assert_eq!(v.counts[0], 25);
-        assert_eq!(v.counts[1], 0);
+        let recent = v.recent.unwrap();
+        assert_eq!(recent.len(), 100);
+        assert_eq!(recent.iter().filter(|&&i| i == 0).count(), 25);
+        assert!(recent.iter().all(|&i| i % 2 == 0));
         assert_eq!(v.time_surface.time_us(6), Some(990));
     }
 }

@@ -233,10 +233,20 @@ impl Pyramid {
         true
     }
 
-    /// [`Pyramid::build`] from an image whose row `y` is 0 outside `spans[y]` (columns, see
-    /// [`Span`]): only the spans are copied and blurred. False (nothing changed) when a length does
-    /// not match or a span leaves the row.
-    pub fn build_sparse(&mut self, src: &[u8], spans: &[Span]) -> bool {
+    /// [`Pyramid::build`] from a frame's luma ([`GrayImage::load_frame`], converted straight into
+    /// the base); false (nothing changed) when its size differs.
+    pub fn build_from_frame(&mut self, frame: &ImageFrame<'_>) -> bool {
+        if !self.levels[0].load_frame(frame) {
+            return false;
+        }
+        self.rebuild();
+        true
+    }
+
+    /// [`Pyramid::build`] from an event trace (saturated at 255: the tracking image) whose row `y`
+    /// is 0 outside `spans[y]` (columns, see [`Span`]): only the spans are converted and blurred.
+    /// False (nothing changed) when a length does not match or a span leaves the row.
+    pub fn build_sparse_saturating(&mut self, src: &[u16], spans: &[Span]) -> bool {
         let (w, h) = (self.levels[0].width, self.levels[0].height);
         if src.len() != w * h || spans.len() != h || spans.iter().any(|s| s[0] > s[1] || s[1] > w) {
             return false;
@@ -245,7 +255,10 @@ impl Pyramid {
         for (y, (&new, old)) in spans.iter().zip(self.spans[0].iter_mut()).enumerate() {
             let row = &mut base[y * w..(y + 1) * w];
             clear_outside(row, *old, new);
-            row[new[0]..new[1]].copy_from_slice(&src[y * w + new[0]..y * w + new[1]]);
+            let src = &src[y * w + new[0]..y * w + new[1]];
+            for (o, &v) in row[new[0]..new[1]].iter_mut().zip(src) {
+                *o = v.min(255) as u8;
+            }
             *old = new;
         }
         self.rebuild_above_base();
@@ -442,18 +455,20 @@ mod test {
                 (s >> 8) as usize % n.max(1)
             };
             for round in 0..12 {
-                let mut img = vec![0u8; w * h];
+                let mut img = vec![0u16; w * h];
                 for _ in 0..(round % 4) * 3 {
                     let (bx, by, bw, bh) = (rnd(w), rnd(h), 1 + rnd(w / 3), 1 + rnd(h / 3));
                     for y in by..(by + bh).min(h) {
                         for x in bx..(bx + bw).min(w) {
-                            img[y * w + x] = 1 + rnd(255) as u8;
+                            // Trace values, saturated at 255 by the sparse build.
+                            img[y * w + x] = 1 + rnd(400) as u16;
                         }
                     }
                 }
-                let spans: Vec<Span> = img.chunks(w).map(nonzero_span).collect();
+                let image: Vec<u8> = img.iter().map(|&v| v.min(255) as u8).collect();
+                let spans: Vec<Span> = image.chunks(w).map(nonzero_span).collect();
                 for (y, sp) in spans.iter().enumerate() {
-                    let row = &img[y * w..(y + 1) * w];
+                    let row = &image[y * w..(y + 1) * w];
                     let nz: Vec<usize> = (0..w).filter(|&x| row[x] != 0).collect();
                     let want = nz.first().map_or([0, 0], |&a| [a, nz[nz.len() - 1] + 1]);
                     assert_eq!(*sp, want, "{w}x{h} row {y}");
@@ -463,10 +478,10 @@ mod test {
                     .iter()
                     .map(|s| if round % 2 == 0 { *s } else { [0, w] })
                     .collect();
-                assert!(scan.build(&img));
-                assert!(given.build_sparse(&img, &loose));
+                assert!(scan.build(&image));
+                assert!(given.build_sparse_saturating(&img, &loose));
                 let mut want = Pyramid::new(w, h, 1);
-                assert!(want.build(&img));
+                assert!(want.build(&image));
                 let mut level = want.levels[0].clone();
                 for l in 0..3 {
                     assert_eq!(
@@ -485,8 +500,8 @@ mod test {
                     level.data_mut().copy_from_slice(&next);
                 }
             }
-            assert!(!given.build_sparse(&vec![0u8; w * h], &vec![[0, w + 1]; h]));
-            assert!(!given.build_sparse(&vec![0u8; w * h], &vec![[0, 0]; h + 1]));
+            assert!(!given.build_sparse_saturating(&vec![0u16; w * h], &vec![[0, w + 1]; h]));
+            assert!(!given.build_sparse_saturating(&vec![0u16; w * h], &vec![[0, 0]; h + 1]));
         }
     }
 

@@ -89,6 +89,11 @@ const EVENT_LK_LEVELS: usize = 2;
 /// wide): a 15 px window holds enough of an edge crossing to fix both coordinates, and costs about
 /// half of a 21 px one (16 lanes × 15 rows against 24 × 21); the RGB track keeps `lk_window_px`.
 pub const EVENT_LK_WINDOW_PX: usize = 15;
+/// Event points whose finest LK template is kept between windows (see [`lk::TemplateSlot`]); a
+/// point beyond samples it again, the same floats. The benchmark's event windows track 11–53
+/// points on average and at most 86: 64 slots keep nearly all, in 0.19 MiB instead of the 0.74 of
+/// one per [`M3dConfig::max_features`].
+const EVENT_LK_TEMPLATE_SLOTS: usize = 64;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
 /// Half side of the search patches at the top pyramid level, px.
@@ -366,11 +371,13 @@ struct Feature {
     template: Option<u16>,
 }
 
-/// Per-modality state: pyramids of the previous and current image of each eye, and the tracks.
+/// Per-modality state: pyramids of the previous and current left image and of the current right
+/// one, and the tracks.
 #[derive(Clone, Debug)]
 struct Track {
     left: [Pyramid; 2],
-    right: [Pyramid; 2],
+    /// Only the current right image is read (stereo matching); rebuilt with each new left one.
+    right: Pyramid,
     cur: usize,
     have_prev: bool,
     feats: Vec<Feature>,
@@ -405,7 +412,7 @@ impl Track {
         let pyr = || Pyramid::new(w, h, cfg.pyramid_levels);
         Self {
             left: [pyr(), pyr()],
-            right: [pyr(), pyr()],
+            right: pyr(),
             cur: 0,
             have_prev: false,
             feats: Vec::with_capacity(n),
@@ -498,7 +505,6 @@ pub struct M3d {
     ev_right: EventFrame,
     events: Track,
     frames: Track,
-    gray: image::GrayImage,
 }
 
 impl M3d {
@@ -535,7 +541,7 @@ impl M3d {
                 window_px: config.lk_window_px.min(EVENT_LK_WINDOW_PX),
                 ..*lk.params()
             },
-            config.max_features,
+            config.max_features.min(EVENT_LK_TEMPLATE_SLOTS),
         );
         Ok(Self {
             engine: Engine {
@@ -566,7 +572,6 @@ impl M3d {
                 )
             },
             frames: Track::new(w, h, &config, 0.0, 0),
-            gray: image::GrayImage::new(w, h),
         })
     }
 
@@ -627,8 +632,9 @@ impl M3d {
             return self.engine.step_outline(t, sites, t_us);
         }
         let nxt = t.cur ^ 1;
-        let ok = t.left[nxt].build_sparse(self.ev_left.image(), self.ev_left.image_spans())
-            && t.right[nxt].build_sparse(self.ev_right.image(), self.ev_right.image_spans());
+        let ok = t.left[nxt].build_sparse_saturating(self.ev_left.trace(), self.ev_left.spans())
+            && t.right
+                .build_sparse_saturating(self.ev_right.trace(), self.ev_right.spans());
         if !ok {
             return M3dOutput {
                 t_us,
@@ -644,10 +650,7 @@ impl M3d {
         let t_us = left.t_us();
         let t = &mut self.frames;
         let nxt = t.cur ^ 1;
-        let ok = self.gray.load_frame(left)
-            && t.left[nxt].build(self.gray.data())
-            && self.gray.load_frame(right)
-            && t.right[nxt].build(self.gray.data());
+        let ok = t.left[nxt].build_from_frame(left) && t.right.build_from_frame(right);
         if !ok {
             return M3dOutput {
                 t_us,
@@ -661,10 +664,10 @@ impl M3d {
     /// The pyramids (left, right) of the last RGB pair that [`M3d::step_frames`] loaded.
     pub fn frame_pyramids(&self) -> (&Pyramid, &Pyramid) {
         let t = &self.frames;
-        (&t.left[t.cur], &t.right[t.cur])
+        (&t.left[t.cur], &t.right)
     }
 
-    /// The current event frame of one camera (signed counts, time surface, tracking image), for the
+    /// The current event frame of one camera (time surface, trace, recent pixels), for the
     /// Ray Pose Filter to score against.
     pub fn event_frame(&self, side: Side) -> EventFrameView<'_> {
         match side {
@@ -727,7 +730,7 @@ impl Engine {
         out
     }
 
-    /// Runs one step on `t`, whose `left[cur ^ 1]` / `right[cur ^ 1]` hold the new pyramids.
+    /// Runs one step on `t`, whose `left[cur ^ 1]` and `right` hold the new pyramids.
     /// `sites` (event pixels of the left and right window) restrict re-detection to where events
     /// fired and give the silhouettes for the centre.
     fn step(&mut self, t: &mut Track, t_us: u64, sites: Option<[&[u32]; 2]>) -> M3dOutput {
@@ -955,7 +958,7 @@ impl Engine {
             };
             let m = lk.track_point_levels(
                 &t.left[cur],
-                &t.right[cur],
+                &t.right,
                 f.pos,
                 guess,
                 levels,
@@ -1203,7 +1206,7 @@ impl Engine {
     fn search_disparity(&mut self, t: &Track, cur: usize) -> Option<f32> {
         let top = t.left[cur].len() - 1;
         let scale = (1usize << top) as f32;
-        let (l, r) = (t.left[cur].level(top), t.right[cur].level(top));
+        let (l, r) = (t.left[cur].level(top), t.right.level(top));
         let lo = (self.d_min_px / scale) as usize;
         let hi = ((self.d_max_px / scale) as usize).min(self.search_cost.len() - 1);
         if hi <= lo {

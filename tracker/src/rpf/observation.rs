@@ -22,6 +22,11 @@ use posestreamer_hal::{ImageFrame, PixelFormat};
 use crate::raster::Roi;
 use crate::time_surface::TimeSurface;
 
+/// The step to the neighbour across a frame edge pixel along its quantised gradient direction
+/// (0°, 90°, 45°, 135°), by the pixel's 2-bit direction code: its sub-pixel offset is a multiple
+/// of it.
+const EDGE_STEPS: [[f32; 2]; 4] = [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [-1.0, 1.0]];
+
 /// Distance stored where no edge exists anywhere in the image, pixels.
 pub const DT_NO_EDGE_PX: f32 = 1.0e4;
 /// Default: a pixel with at least this many events (either polarity, absolute count) is an edge.
@@ -223,6 +228,9 @@ pub enum ObservationError {
         /// Values needed.
         needed: usize,
     },
+    /// An observation built without scratch was updated outside
+    /// [`Observation::with_scratch_of`], or with a lender smaller than itself.
+    NoScratch,
 }
 
 impl fmt::Display for ObservationError {
@@ -236,12 +244,25 @@ impl fmt::Display for ObservationError {
             Self::BufferTooShort { len, needed } => {
                 write!(f, "input holds {len} values, {needed} needed")
             }
+            Self::NoScratch => f.write_str(
+                "observation has no scratch of its own: update it through with_scratch_of",
+            ),
         }
     }
 }
 
 #[cfg(feature = "std")]
 impl std::error::Error for ObservationError {}
+
+/// An observation's per-pixel scratch (row-major `width × height`), holding nothing between
+/// updates.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    /// A frame's luma, then the column pass's squared distances.
+    sq: Vec<f32>,
+    /// Median-filtered luma of a noisy frame; a clean frame's gradient magnitudes.
+    smooth: Vec<f32>,
+}
 
 /// Edge evidence of one image and its distance transform (image pixels, (0, 0) = top-left centre).
 #[derive(Clone, Debug)]
@@ -254,16 +275,22 @@ pub struct Observation {
     /// Index of the nearest edge pixel of each pixel (`u32::MAX` when there is none); empty
     /// without `keep_nearest`.
     nearest: Vec<u32>,
-    /// Sub-pixel position of each frame edge pixel relative to its centre, pixels (not read for
-    /// event and given edges, which sit on pixel centres); empty without `keep_nearest`.
-    subpixel: Vec<[f32; 2]>,
+    /// Sub-pixel position of each frame edge pixel relative to its centre, as a multiple of its
+    /// direction's step ([`EDGE_STEPS`] by `subpixel_dir`): 4.25 bytes a pixel, the same floats as
+    /// a `[f32; 2]`'s 8. Only edge pixels are read, each written with its edge (so neither buffer
+    /// is cleared); not read for event and given edges, which sit on pixel centres; empty without
+    /// `keep_nearest`.
+    subpixel_delta: Vec<f32>,
+    /// Each frame edge pixel's direction code, four pixels a byte (pixel `i` in bits
+    /// `2 (i mod 4)`, see [`Observation::subpixel_offset`]).
+    subpixel_dir: Vec<u8>,
     // Scratch, sized at construction.
     /// One row of the column pass's nearest edge rows, for the row pass (which overwrites them
     /// in `nearest`, where the column pass keeps them).
     near_row: Vec<u32>,
-    sq: Vec<f32>,
-    /// Median-filtered luma of a noisy frame; a clean frame's gradient magnitudes.
-    smooth: Vec<f32>,
+    /// The per-pixel scratch; lent by another observation for
+    /// [`Observation::distance_only_sharing_scratch`].
+    scratch: Scratch,
     /// The last frame's luma noise σ, grey levels (see [`Observation::frame_noise_sigma`]).
     frame_noise: f32,
     /// Each column's last edge row in a column scan.
@@ -299,13 +326,15 @@ pub struct Observation {
 impl Observation {
     /// Buffers for `width × height` images; starts with no edges.
     pub fn new(width: u32, height: u32) -> Self {
-        Self::with_nearest(width, height, true)
+        Self::with_buffers(width, height, true, true)
     }
 
     /// [`Observation::new`]; without `keep_nearest` the per-pixel nearest edges and their
-    /// sub-pixel offsets are not kept.
-    fn with_nearest(width: u32, height: u32, keep_nearest: bool) -> Self {
+    /// sub-pixel offsets are not kept, without `own_scratch` the per-pixel scratch is lent (see
+    /// [`Observation::with_scratch_of`]).
+    fn with_buffers(width: u32, height: u32, keep_nearest: bool, own_scratch: bool) -> Self {
         let n = width as usize * height as usize;
+        let scratch_n = if own_scratch { n } else { 0 };
         let m = width.max(height) as usize + 1;
         let nearest_n = if keep_nearest { n } else { 0 };
         Self {
@@ -315,10 +344,13 @@ impl Observation {
             dt: alloc::vec![DT_NO_EDGE_PX; n],
             edge_count: 0,
             nearest: alloc::vec![u32::MAX; nearest_n],
-            subpixel: alloc::vec![[0.0; 2]; nearest_n],
+            subpixel_delta: alloc::vec![0.0; nearest_n],
+            subpixel_dir: alloc::vec![0; nearest_n.div_ceil(4)],
             near_row: alloc::vec![0; width as usize],
-            sq: alloc::vec![0.0; n],
-            smooth: alloc::vec![0.0; n],
+            scratch: Scratch {
+                sq: alloc::vec![0.0; scratch_n],
+                smooth: alloc::vec![0.0; scratch_n],
+            },
             frame_noise: 0.0,
             column_last: alloc::vec![0; m],
             envelope: alloc::vec![Parabola::default(); m],
@@ -342,10 +374,34 @@ impl Observation {
 
     /// As [`Observation::new`], keeping only the distance transform: [`Observation::sample`] finds
     /// no edge, [`Observation::sample_bilinear`] and [`Observation::distance_at`] work. Cheaper, for
-    /// a consumer that reads nothing else (the right eye's depth search), and 12 bytes a pixel
+    /// a consumer that reads nothing else (the right eye's depth search), and 9.25 bytes a pixel
     /// smaller (no nearest edges or sub-pixel offsets).
     pub fn distance_only(width: u32, height: u32) -> Self {
-        Self::with_nearest(width, height, false)
+        Self::with_buffers(width, height, false, true)
+    }
+
+    /// As [`Observation::distance_only`], without per-pixel scratch of its own (8 bytes a pixel
+    /// smaller again): it is updated through [`Observation::with_scratch_of`], with the scratch of
+    /// an observation updated at other times (the left eye's, for the right eye's). Its `set_from_*`
+    /// called directly return [`ObservationError::NoScratch`], and its
+    /// [`Observation::compute_distance`] leaves every distance far.
+    pub fn distance_only_sharing_scratch(width: u32, height: u32) -> Self {
+        Self::with_buffers(width, height, false, false)
+    }
+
+    /// Runs `update` on this observation with `lender`'s per-pixel scratch, which holds nothing
+    /// between updates: `lender`'s edges and distances are untouched, and two observations that
+    /// are never updated at once need one scratch between them. An update whose scratch is too
+    /// small for this observation (a smaller lender) returns [`ObservationError::NoScratch`].
+    pub fn with_scratch_of<R>(
+        &mut self,
+        lender: &mut Self,
+        update: impl FnOnce(&mut Self) -> R,
+    ) -> R {
+        core::mem::swap(&mut self.scratch, &mut lender.scratch);
+        let r = update(self);
+        core::mem::swap(&mut self.scratch, &mut lender.scratch);
+        r
     }
 
     /// Caps the distance transform at `cap_px`: a distance below it stays exact (bit for bit), a
@@ -546,7 +602,16 @@ impl Observation {
         if len < needed {
             return Err(ObservationError::BufferTooShort { len, needed });
         }
+        if !self.has_scratch() {
+            return Err(ObservationError::NoScratch);
+        }
         Ok(())
+    }
+
+    /// The scratch covers the image.
+    fn has_scratch(&self) -> bool {
+        let n = self.width as usize * self.height as usize;
+        self.scratch.sq.len() >= n && self.scratch.smooth.len() >= n
     }
 
     /// Edges from an event frame: signed per-pixel event counts, row-major `width × height`.
@@ -759,7 +824,7 @@ impl Observation {
     /// [`Observation::frame_noise_sigma`] of the luma in `sq` over `r`.
     fn estimate_frame_noise(&self, r: Rect) -> f32 {
         let (w, h) = (self.width as usize, self.height as usize);
-        let l = &self.sq;
+        let l = &self.scratch.sq;
         let mut sum = 0.0f64;
         let mut n = 0usize;
         let (x0, x1) = (r.x0.max(1), r.x1.min(w.saturating_sub(1)));
@@ -827,7 +892,7 @@ impl Observation {
         let format = frame.meta().format;
         for y in luma_rect.y0..luma_rect.y1 {
             let row = frame.row(y as u32);
-            let out = &mut self.sq[y * wu + luma_rect.x0..y * wu + luma_rect.x1];
+            let out = &mut self.scratch.sq[y * wu + luma_rect.x0..y * wu + luma_rect.x1];
             match format {
                 PixelFormat::Gray8 => {
                     for (o, &p) in out.iter_mut().zip(&row[luma_rect.x0..]) {
@@ -846,15 +911,21 @@ impl Observation {
         self.frame_noise = self.estimate_frame_noise(detect);
         let denoise = self.frame_noise > self.frame_denoise_above_sigma;
         if denoise {
-            median_3x3(&self.sq, &mut self.smooth, filtered_rect, wu, hu);
+            median_3x3(
+                &self.scratch.sq,
+                &mut self.scratch.smooth,
+                filtered_rect,
+                wu,
+                hu,
+            );
         }
         // Gradient magnitude of the interior pixels of the halo (0 on the image border), into
         // whichever scratch does not hold the luma it reads: the raw luma is not read again
         // once filtered, and the filtered is not made for a clean frame.
         let (l, mag) = if denoise {
-            (&self.smooth, &mut self.sq)
+            (&self.scratch.smooth, &mut self.scratch.sq)
         } else {
-            (&self.sq, &mut self.smooth)
+            (&self.scratch.sq, &mut self.scratch.smooth)
         };
         zero_image_border(mag, mag_rect, wu, hu);
         let (x0, x1) = (mag_rect.x0.max(1), mag_rect.x1.min(wu.saturating_sub(1)));
@@ -883,9 +954,6 @@ impl Observation {
             // Most pixels are below the threshold: they are cleared a row at a time and only the
             // others are visited (and their gradient direction computed again, the same floats).
             self.edges[row.clone()].fill(0);
-            if self.keep_nearest {
-                self.subpixel[row.clone()].fill([0.0; 2]);
-            }
             for (x, &m) in (edge_rect.x0..).zip(&mag[row]) {
                 if m < t {
                     continue;
@@ -902,13 +970,13 @@ impl Observation {
                     // neighbours across the edge, and the unit step towards the second.
                     let (ax, ay) = (gx.abs(), gy.abs());
                     let (across, dir) = if ay <= 0.4142 * ax {
-                        (1, [1.0, 0.0])
+                        (1, 0)
                     } else if ax <= 0.4142 * ay {
-                        (wu, [0.0, 1.0])
+                        (wu, 1)
                     } else if (gx > 0.0) == (gy > 0.0) {
-                        (wu + 1, [1.0, 1.0])
+                        (wu + 1, 2)
                     } else {
-                        (wu - 1, [-1.0, 1.0])
+                        (wu - 1, 3)
                     };
                     let (a, b) = (mag[i - across], mag[i + across]);
                     // Ties broken towards the lower index so a two-pixel plateau keeps one pixel.
@@ -921,7 +989,10 @@ impl Observation {
                         } else {
                             0.0
                         };
-                        self.subpixel[i] = [delta * dir[0], delta * dir[1]];
+                        self.subpixel_delta[i] = delta;
+                        let (byte, shift) = (i / 4, 2 * (i % 4));
+                        self.subpixel_dir[byte] =
+                            (self.subpixel_dir[byte] & !(3 << shift)) | (dir << shift);
                     }
                 }
                 self.edges[i] = u8::from(edge);
@@ -956,7 +1027,7 @@ impl Observation {
             }
         }
         let r = self.region;
-        if r.is_empty() {
+        if r.is_empty() || !self.has_scratch() {
             return;
         }
         let any = (r.y0..r.y1).any(|y| self.edges[y * w + r.x0..y * w + r.x1].contains(&1));
@@ -982,7 +1053,7 @@ impl Observation {
             } else {
                 &mut self.near_row[..rw]
             };
-            let sq = &mut self.sq[row..row + rw];
+            let sq = &mut self.scratch.sq[row..row + rw];
             for (((l, &e), n), s) in last.iter_mut().zip(edges).zip(near).zip(sq) {
                 let at = if e != 0 { yi } else { *l };
                 *l = at;
@@ -1003,7 +1074,7 @@ impl Observation {
             } else {
                 &mut self.near_row[..rw]
             };
-            let sq = &mut self.sq[row..row + rw];
+            let sq = &mut self.scratch.sq[row..row + rw];
             for (((l, &e), n), s) in last.iter_mut().zip(edges).zip(near).zip(sq) {
                 let at = if e != 0 { yi } else { *l };
                 *l = at;
@@ -1027,7 +1098,7 @@ impl Observation {
                 (&mut [], &[])
             };
             edt_row::<NEAREST>(
-                &self.sq[row.clone()],
+                &self.scratch.sq[row.clone()],
                 &mut self.dt[row],
                 nearest,
                 near_row,
@@ -1037,6 +1108,14 @@ impl Observation {
                 &mut self.envelope,
             );
         }
+    }
+
+    /// The sub-pixel offset of frame edge pixel `e` from its centre, pixels.
+    fn subpixel_offset(&self, e: usize) -> [f32; 2] {
+        let dir = (self.subpixel_dir[e / 4] >> (2 * (e % 4))) & 3;
+        let step = EDGE_STEPS[usize::from(dir)];
+        let delta = self.subpixel_delta[e];
+        [delta * step[0], delta * step[1]]
     }
 
     /// Distance from image point `(u, v)` to the sub-pixel position of the edge pixel nearest to
@@ -1060,7 +1139,7 @@ impl Observation {
         let off = if self.centred_edges {
             [0.0; 2]
         } else {
-            self.subpixel[e]
+            self.subpixel_offset(e)
         };
         let ex = (e % w) as f32 + off[0];
         let ey = (e / w) as f32 + off[1];
@@ -1631,6 +1710,65 @@ mod test {
             assert_eq!(full.distance(), lean.distance());
             assert!(lean.sample(15.0, 9.0).is_none());
         }
+    }
+
+    #[test]
+    fn an_observation_without_scratch_updates_with_a_lent_one_as_with_its_own() {
+        let (w, h) = (31u32, 19u32);
+        let mut rng = crate::rng::Rng::new(4);
+        let mut frame_px =
+            || -> Vec<u8> { (0..w * h).map(|_| (rng.uniform() * 255.0) as u8).collect() };
+        let (a, b) = (frame_px(), frame_px());
+        let frame_a = ImageFrame::new(grey_meta(w, h), &a).unwrap();
+        let frame_b = ImageFrame::new(grey_meta(w, h), &b).unwrap();
+        let edges: Vec<u8> = (0..w * h).map(|i| u8::from(i % 23 == 3)).collect();
+        let mut own = Observation::distance_only(w, h);
+        let mut sharing = Observation::distance_only_sharing_scratch(w, h);
+        // Updated directly it refuses, and its distances stay far.
+        assert_eq!(
+            sharing.set_from_edges(&edges, w, h),
+            Err(ObservationError::NoScratch)
+        );
+        assert_eq!(
+            sharing.set_from_frame(&frame_b),
+            Err(ObservationError::NoScratch)
+        );
+        sharing.compute_distance(None);
+        assert!(sharing.distance().iter().all(|&d| d == DT_NO_EDGE_PX));
+        let mut lender = Observation::new(w, h);
+        lender.set_region(Some(Roi::centred(14.0, 9.0, 14)));
+        lender.set_from_frame(&frame_a).unwrap();
+        let (lent_dt, lent_sample) = (lender.distance().to_vec(), lender.sample(14.2, 9.7));
+        for roi in [Some(Roi::centred(16.0, 10.0, 12)), None] {
+            own.set_region(roi);
+            sharing.set_region(roi);
+            own.set_from_frame(&frame_b).unwrap();
+            sharing
+                .with_scratch_of(&mut lender, |o| o.set_from_frame(&frame_b))
+                .unwrap();
+            assert!(own.edge_count() > 20, "{} frame edges", own.edge_count());
+            assert_eq!(sharing.edge_count(), own.edge_count());
+            assert_eq!(sharing.distance(), own.distance());
+            own.set_from_edges(&edges, w, h).unwrap();
+            sharing
+                .with_scratch_of(&mut lender, |o| o.set_from_edges(&edges, w, h))
+                .unwrap();
+            assert_eq!(sharing.distance(), own.distance());
+        }
+        // The lender's own results are untouched, and its scratch is back: it updates as before.
+        assert_eq!(lender.distance(), &lent_dt[..]);
+        assert_eq!(lender.sample(14.2, 9.7), lent_sample);
+        let mut fresh = Observation::new(w, h);
+        lender.set_region(None);
+        lender.set_from_frame(&frame_b).unwrap();
+        fresh.set_from_frame(&frame_b).unwrap();
+        assert_eq!(lender.distance(), fresh.distance());
+        // A lender of a smaller image lends too little.
+        let mut small = Observation::new(w - 1, h);
+        assert_eq!(
+            sharing.with_scratch_of(&mut small, |o| o.set_from_edges(&edges, w, h)),
+            Err(ObservationError::NoScratch)
+        );
     }
 
     #[test]
