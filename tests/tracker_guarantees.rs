@@ -5,6 +5,7 @@
 
 use std::sync::OnceLock;
 
+use posestreamer::cmd::bench::VGA_CALIB;
 use posestreamer::heap;
 use posestreamer::recording::Recording;
 use posestreamer::runner::Runner;
@@ -77,16 +78,7 @@ fn the_core_fits_in_16_mib_at_346x260_and_640x480() {
         heap::measure(|| drop(v)).1.map(|u| u.net_bytes),
         Some(-1000)
     );
-    let vga = StereoCalib {
-        width: 640,
-        height: 480,
-        fx: 555.0,
-        fy: 555.0,
-        cx: 319.5,
-        cy: 239.5,
-        baseline_m: f.calib.baseline_m,
-    };
-    for calib in [f.calib, vga] {
+    for calib in [f.calib, VGA_CALIB] {
         let (tracker, used) = heap::measure(|| Tracker::new(config(), calib, &f.mesh).unwrap());
         let held = used.unwrap().net_bytes;
         let core = held as u64 + std::mem::size_of_val(&tracker) as u64;

@@ -418,7 +418,7 @@ struct SceneSpec {
 
 /// The cameras of the 640×480 runtime run: the default rig's field of view (its focal length
 /// scaled with the width), centred, the same baseline.
-const VGA_CALIB: StereoCalib = StereoCalib {
+pub const VGA_CALIB: StereoCalib = StereoCalib {
     width: 640,
     height: 480,
     fx: 555.0,
