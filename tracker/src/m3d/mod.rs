@@ -90,9 +90,9 @@ const EVENT_LK_LEVELS: usize = 2;
 /// half of a 21 px one (16 lanes × 15 rows against 24 × 21); the RGB track keeps `lk_window_px`.
 pub const EVENT_LK_WINDOW_PX: usize = 15;
 /// Event points whose finest LK template is kept between windows (see [`lk::TemplateSlot`]); a
-/// point beyond samples it again, the same floats. The benchmark's event windows track 11–53
-/// points on average and at most 86: 64 slots keep nearly all, in 0.19 MiB instead of the 0.74 of
-/// one per [`M3dConfig::max_features`].
+/// point beyond samples it again, the same floats. Simulated event windows (scene a's cube and
+/// L-block, scene c's cube, seed 201) track 11–53 points on average and at most 86: 64 slots keep
+/// nearly all, in 0.19 MiB instead of the 0.74 of one per [`M3dConfig::max_features`].
 const EVENT_LK_TEMPLATE_SLOTS: usize = 64;
 /// Points of the dominant cluster used by the global disparity search when no prior exists.
 const SEARCH_POINTS: usize = 32;
