@@ -9,7 +9,7 @@ use posestreamer_drivers::mesh::MeshData;
 use posestreamer_hal::{PoseFlags, PoseSample, StereoCalib};
 use posestreamer_sim::{SceneKind, SimConfig, SimRig};
 use posestreamer_tracker::budget::{Stage, STAGE_COUNT};
-use posestreamer_tracker::pipeline::{TrackStats, TrackerConfig};
+use posestreamer_tracker::pipeline::{TrackStats, Tracker, TrackerConfig};
 use posestreamer_tracker::symmetry::Symmetry;
 
 use crate::metrics::{score_at_frames, EvalInput, EvalReport, Model, TimedPose};
@@ -160,15 +160,27 @@ pub fn sample_pose(s: &PoseSample) -> Isometry3<f64> {
     )
 }
 
-/// Runs `config` on `seq` and scores it.
-pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, BenchError> {
+/// `config`'s tracker of `seq`'s object with cameras `calib`, and its core: the heap it holds
+/// after construction plus the tracker itself, bytes (`None` without the counting allocator,
+/// [`crate::heap`]).
+pub fn build_measured(
+    seq: &BenchSequence,
+    config: TrackerConfig,
+    calib: StereoCalib,
+) -> Result<(Tracker, Option<u64>), BenchError> {
     let (tracker, heap) =
-        crate::heap::measure(|| build_tracker(config, seq.calib, &seq.mesh, seq.symmetry));
-    let mut tracker = tracker.map_err(|e| BenchError::Tracker(e.to_string()))?;
+        crate::heap::measure(|| build_tracker(config, calib, &seq.mesh, seq.symmetry));
+    let tracker = tracker.map_err(|e| BenchError::Tracker(e.to_string()))?;
     // What construction still holds is the tracker's (the mesh it builds from is freed again).
     let core_bytes =
         heap.map(|h| h.net_bytes.max(0) as u64 + std::mem::size_of_val(&tracker) as u64);
-    let mut step_allocations = heap.map(|_| 0);
+    Ok((tracker, core_bytes))
+}
+
+/// Runs `config` on `seq` and scores it.
+pub fn run(seq: &BenchSequence, config: TrackerConfig) -> Result<RunResult, BenchError> {
+    let (mut tracker, core_bytes) = build_measured(seq, config, seq.calib)?;
+    let mut step_allocations = core_bytes.map(|_| 0);
     let (frames, left, right) = seq.recording.sources();
     let events = config.modules.events;
     let mut runner = Runner::new(

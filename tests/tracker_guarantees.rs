@@ -65,9 +65,11 @@ fn config() -> TrackerConfig {
 /// DESIGN.md §6's memory bound of the core.
 const CORE_MAX_BYTES: u64 = 16 * 1024 * 1024;
 
-/// The core on the default rig (346×260) and on 640×480 cameras of the same field of view (as
-/// `bench` runs them): the heap the tracker holds after construction, plus the tracker itself,
-/// within [`CORE_MAX_BYTES`]. `bench` reports both figures.
+/// The cube's core on the default rig (346×260) and on 640×480 cameras of the same field of view
+/// (as `bench` runs them): the heap the tracker holds after construction, plus the tracker itself,
+/// within [`CORE_MAX_BYTES`]. `bench` reports the largest of its objects' at both sizes (at
+/// 640×480 an object without symmetry, whose initialiser keeps 24 times the cube's grid
+/// templates, holds 0.9 MiB more than the cube: over the bound).
 #[test]
 fn the_core_fits_in_16_mib_at_346x260_and_640x480() {
     let f = fixture();

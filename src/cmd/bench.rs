@@ -14,7 +14,7 @@ use posestreamer_tracker::symmetry::Symmetry;
 use serde_json::json;
 
 use super::CmdError;
-use crate::bench::{generate, run_timed, stage_names, BenchSequence, RunResult};
+use crate::bench::{build_measured, generate, run_timed, stage_names, BenchSequence, RunResult};
 use crate::metrics::{BinMetrics, EvalReport};
 use crate::profile::Profile;
 use crate::report::{self, plot, table};
@@ -92,6 +92,7 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
             sequences: Vec::new(),
             baseline: Vec::new(),
             ours: Vec::new(),
+            vga_core_bytes: None,
         })
         .collect();
     // Seed by seed, so that only one sequence's sensor data is held at a time (scene b's is
@@ -113,6 +114,11 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
                 info.generation_s, info.events, info.frames, info.bins
             );
             scene.sequences.push(info);
+            if scene.sequences.len() == 1 {
+                // The object's tracker at 640×480 too (constructed only): the memory bound holds
+                // at both sizes for every object, not for the cube of the 640×480 run alone.
+                scene.vga_core_bytes = build_measured(&seq, ours_cfg, VGA_CALIB)?.1;
+            }
             scene
                 .baseline
                 .push(run_logged(&seq, baseline_cfg, "Baseline")?);
@@ -323,7 +329,12 @@ pub fn run_bench(args: BenchArgs) -> Result<(), CmdError> {
         vga.report.overall.add_or_s_pct
     );
     md.push_str(&table::sequence_timing(std::slice::from_ref(&vga_timing)));
-    let memory = Memory::of(all_ours(), &vga, args.timing_runs);
+    let memory = Memory::of(
+        all_ours(),
+        scenes.iter().map(|s| s.vga_core_bytes),
+        &vga,
+        args.timing_runs,
+    );
     md.push_str(&memory.section());
 
     let headline = Headline {
@@ -525,6 +536,8 @@ struct SceneRuns {
     sequences: Vec<SequenceInfo>,
     baseline: Vec<RunResult>,
     ours: Vec<RunResult>,
+    /// The core of PoseStreamer's tracker of the scene's object at 640×480, bytes.
+    vga_core_bytes: Option<u64>,
 }
 
 /// One row of an ablation table: a configuration and its runs on every sequence of its scene.
@@ -726,7 +739,7 @@ struct Memory {
     /// The largest core (tracker heap after construction plus the tracker) of the 346×260 runs,
     /// bytes.
     core_bytes: Option<u64>,
-    /// The 640×480 run's core, bytes.
+    /// The largest core at 640×480: the 640×480 run's and every scene's object's, bytes.
     vga_core_bytes: Option<u64>,
     /// Heap allocations inside the timed steps of every run counted.
     step_allocations: Option<u64>,
@@ -735,11 +748,17 @@ struct Memory {
 }
 
 impl Memory {
-    /// Over the PoseStreamer runs `ours` (default rig) and `vga`, each timed `runs` times.
-    fn of<'a>(ours: impl Iterator<Item = &'a RunResult>, vga: &RunResult, runs: u32) -> Self {
+    /// Over the PoseStreamer runs `ours` (default rig) and `vga`, each timed `runs` times, and the
+    /// objects' cores at 640×480 `vga_objects`.
+    fn of<'a>(
+        ours: impl Iterator<Item = &'a RunResult>,
+        vga_objects: impl Iterator<Item = Option<u64>>,
+        vga: &RunResult,
+        runs: u32,
+    ) -> Self {
         let mut m = Self {
             core_bytes: None,
-            vga_core_bytes: vga.core_bytes,
+            vga_core_bytes: vga_objects.fold(vga.core_bytes, Option::max),
             step_allocations: vga.step_allocations,
             steps: vga.steps,
         };
@@ -768,7 +787,8 @@ impl Memory {
         format!(
             "\n## Memory (DESIGN.md §6: core ≤ 16 MiB, no heap allocation per step)\n\n\
              The core: the heap the tracker holds after construction (every buffer is sized there), \
-             plus the tracker itself; PoseStreamer's profile.\n\n\
+             plus the tracker itself; PoseStreamer's profile, the largest of the objects' trackers \
+             at each size (at 640×480 constructed for each object, run for scene a's cube).\n\n\
              | Cameras | core MiB |\n| --- | --- |\n| {}x{} | {} |\n| {}x{} | {} |\n\n\
              Heap allocations inside {} timed steps (every PoseStreamer run, the runner's reads \
              included): {allocations}.\n",
