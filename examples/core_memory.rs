@@ -4,14 +4,15 @@
 //! at `bench`'s 640 × 480, for finding what to shrink when the bound gets close.
 //!
 //! `cargo run --release --example core_memory [MODEL]`: the default configuration's tracker of the
-//! OBJ / PLY model (its face colours included, no symmetry), or without one of a 57 mm cube in a
-//! Rubik's cube's colours (the simulator's).
+//! OBJ / PLY model (its face colours included, no symmetry), or without one of the simulator's
+//! Rubik's cube (its model, colours and symmetry, as `bench` builds it).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use posestreamer::cmd::bench::VGA_CALIB;
 use posestreamer::heap::{self, CountingAllocator};
 use posestreamer_drivers::mesh::load_mesh;
 use posestreamer_hal::StereoCalib;
+use posestreamer_sim::scene::Scene;
 use posestreamer_sim::DEFAULT_CALIB;
 use posestreamer_tracker::colour::ColourJudge;
 use posestreamer_tracker::init::proposal::{ProposalConfig, Proposer};
@@ -26,16 +27,6 @@ use posestreamer_tracker::symmetry::Symmetry;
 
 #[global_allocator]
 static HEAP: CountingAllocator = CountingAllocator;
-
-/// A Rubik's cube's six face colours (the order of `Mesh::cube`'s faces, two triangles each).
-const CUBE_COLOURS: [[u8; 3]; 6] = [
-    [183, 18, 52],
-    [255, 88, 0],
-    [255, 255, 255],
-    [255, 213, 0],
-    [0, 70, 173],
-    [0, 155, 72],
-];
 
 /// MiB the heap grew by while `build` ran, and what it built (kept until the caller drops it, so
 /// that its bytes are counted as held).
@@ -56,8 +47,11 @@ fn model() -> Mesh {
             }
         }
         None => {
-            let colours: Vec<[u8; 3]> = CUBE_COLOURS.iter().flat_map(|&c| [c, c]).collect();
-            Mesh::cube(0.057).with_face_colours(&colours).unwrap()
+            let m = Scene::rubiks_cube().model().clone();
+            let colours = m.face_colors.expect("the simulated cube has face colours");
+            Mesh::from_triangles(&m.positions, &m.triangles, Symmetry::Cube)
+                .and_then(|mesh| mesh.with_face_colours(&colours))
+                .unwrap()
         }
     }
 }

@@ -380,19 +380,13 @@ pub(crate) mod test {
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
     use posestreamer_hal::FrameMeta;
 
-    /// A Rubik's cube's six face colours, two triangles each (the order of `Mesh::cube`'s faces).
-    const COLOURS: [[u8; 3]; 6] = [
-        [183, 18, 52],
-        [255, 88, 0],
-        [255, 255, 255],
-        [255, 213, 0],
-        [0, 70, 173],
-        [0, 155, 72],
-    ];
-
-    /// A 57 mm cube in a Rubik's cube's face colours.
+    /// A 57 mm cube in the simulator's Rubik's cube face colours (`Mesh::cube`'s faces are in the
+    /// same +x, −x, +y, −y, +z, −z order), two triangles each.
     pub(crate) fn coloured_cube() -> Mesh {
-        let colours: Vec<[u8; 3]> = COLOURS.iter().flat_map(|&c| [c, c]).collect();
+        let colours: Vec<[u8; 3]> = posestreamer_sim::scene::CUBE_FACE_COLORS
+            .iter()
+            .flat_map(|&c| [c, c])
+            .collect();
         Mesh::cube(0.057).with_face_colours(&colours).unwrap()
     }
 
